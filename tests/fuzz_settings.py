@@ -9,7 +9,7 @@ Two profiles, chosen by the environment:
 
 Each fuzz test takes a share of the profile's total (:func:`fuzz_settings`); the shares of all
 fuzz tests add up to one (:data:`SHARES`). The profiles are registered under their names but never
-loaded globally, so the other test files keep Hypothesis's defaults.
+loaded globally: the other test files use conftest.py's profile.
 """
 
 from __future__ import annotations

@@ -21,8 +21,11 @@ def post_clearance(scenario, points) -> float:
     """Smallest distance from the footprint's edge to any post (independent of the planner)."""
     line = LineString(points)
     r = scenario.robot.radius
-    return min(line.distance(Point(p)) - g.post_radius - r
-               for g in scenario.gates for p in (g.left, g.right))
+    return min(
+        line.distance(Point(p)) - g.post_radius - r
+        for g in scenario.gates
+        for p in (g.left, g.right)
+    )
 
 
 @pytest.mark.parametrize("planner", ["astar", "exact"])

@@ -100,7 +100,8 @@ ODD_TEXT = st.text(alphabet=st.characters(exclude_categories=()), max_size=24) |
 
 
 MAX_REPEATED = 1200
-"""Longest list a mutation makes: past the loader's limits, small enough to print when it fails."""
+"""Longest list a mutation makes: past the loader's limits. Only small lists are repeated (the
+copies share one object: repeating big ones makes examples too slow to print or describe)."""
 
 
 def nested(depth: int, leaf: object = 0.0) -> object:
@@ -180,7 +181,8 @@ def mutated_mappings(draw) -> object:
             node[key] = draw(st.sampled_from([[node[key]], {"value": node[key]}, nested(30)]))
         else:  # repeat: long lists, beyond and within the loader's limits (1000 entries)
             key = draw(st.sampled_from(keys))
-            if isinstance(node[key], list) and 0 < len(node[key]) <= MAX_REPEATED // 2:
+            small = isinstance(node[key], list) and len(repr(node[key])) <= 4000
+            if small and 0 < len(node[key]) <= MAX_REPEATED // 2:
                 times = draw(st.integers(2, MAX_REPEATED // len(node[key])))
                 node[key] = node[key] * times
     return data
@@ -329,6 +331,20 @@ def test_a_number_too_big_for_a_float_is_invalid_not_a_crash():
     with pytest.raises(BalanceBotError) as caught:
         parse_scenario(data)
     assert caught.value.field == "arena.xmax"
+
+
+def test_a_value_sharing_its_lists_is_described_briefly():
+    """Found by ``make fuzz``: a point made of one list shared 2**60 times deep (small in
+    memory, built from Python) hung the loader while it wrote the whole value's repr."""
+    shared: object = [0.0]
+    for _ in range(60):
+        shared = [shared, shared]
+    data = yaml.safe_load(ARENA + START)
+    data["start"]["x"] = shared
+    with hard_deadline(5.0), pytest.raises(BalanceBotError) as caught:
+        parse_scenario(data)
+    assert caught.value.field == "start.x"
+    assert len(str(caught.value)) < 200
 
 
 # --- memory ------------------------------------------------------------------------------------

@@ -7,14 +7,35 @@ field's path, so one pass over a document reports everything that is wrong with 
 from __future__ import annotations
 
 import math
+import reprlib
 from dataclasses import dataclass, field
 
 from balancebot.errors import ErrorCode, Problem
 
 
+class _ShortRepr(reprlib.Repr):
+    """``repr`` cut short at every level: a value built in Python may share its lists, so its
+    full repr can be exponentially longer than its size in memory."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.maxlevel = 3
+        self.maxdict = self.maxlist = self.maxtuple = self.maxset = 4
+        self.maxstring = self.maxother = self.maxlong = 40
+
+    def repr_int(self, x: int, level: int) -> str:
+        # repr of an int over 4300 digits raises; its size is what the user needs to see.
+        if x.bit_length() > 128:
+            return f"<integer of {x.bit_length()} bits>"
+        return super().repr_int(x, level)
+
+
+_SHORT = _ShortRepr()
+
+
 def describe(value: object) -> str:
     """A short, safe rendering of a bad value for an error message."""
-    text = repr(value)
+    text = _SHORT.repr(value)
     return text if len(text) <= 40 else text[:37] + "..."
 
 
