@@ -319,6 +319,9 @@ START = "start: {x: 0.0, y: 0.0}\n"
         pytest.param(ARENA + START + "!!timestamp 2001-12-14 x: 1\n", id="timestamp-tag-on-text"),
         pytest.param(ARENA + START + "description: !!bool x\n", id="bool-tag-on-text"),
         pytest.param(ARENA + START + "laps: !!int x\n", id="int-tag-on-text"),
+        pytest.param("!<tag:yaml.org,2002:int> #", id="int-tag-on-nothing"),  # found by make fuzz
+        pytest.param(ARENA + START + "laps: !!float ''\n", id="float-tag-on-empty-text"),
+        pytest.param(ARENA + START + "name: !!binary '%%'\n", id="binary-tag-on-bad-base64"),
     ],
 )
 def test_hostile_yaml_gives_a_scenario_or_a_contract_error(text):

@@ -126,19 +126,20 @@ def parse_yaml(text: str, *, source: str | None = None) -> object:
         raise BalanceBotError.of(
             ErrorCode.INVALID_SCENARIO, f"{where}: YAML syntax error{line}: {exc.problem}"
         ) from None
-    except (ValueError, KeyError, AttributeError, TypeError) as exc:
-        # PyYAML's constructors raise these for a value its tag cannot read (`!!bool maybe`,
-        # `!!timestamp hello`), and int() refuses literals over Python's 4300-digit limit.
+    except (yaml.YAMLError, RecursionError) as exc:
+        raise BalanceBotError.of(
+            ErrorCode.INVALID_SCENARIO, f"{where}: YAML error: {exc}"
+        ) from None
+    except Exception as exc:  # only PyYAML runs in the try
+        # SafeLoader's constructors raise whatever their parsing of a tagged value raises
+        # (`!!bool maybe` KeyError, `!!int ''` IndexError, `!!timestamp x` ValueError), and int()
+        # refuses literals over Python's 4300-digit limit: all of it is the file's fault.
         reason = (
             "a number has more than 4300 digits"
             if "digits" in str(exc)
             else f"a value does not fit its YAML tag ({type(exc).__name__}: {exc})"
         )
         raise BalanceBotError.of(ErrorCode.INVALID_SCENARIO, f"{where}: {reason}") from None
-    except (yaml.YAMLError, RecursionError) as exc:
-        raise BalanceBotError.of(
-            ErrorCode.INVALID_SCENARIO, f"{where}: YAML error: {exc}"
-        ) from None
     if data is None:
         raise BalanceBotError.of(ErrorCode.INVALID_SCENARIO, f"{where}: the file is empty")
     return data
