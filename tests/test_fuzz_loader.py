@@ -22,7 +22,7 @@ from pathlib import Path
 
 import pytest
 import yaml
-from fuzz_settings import FUZZ, fuzz_settings, hard_deadline
+from fuzz_settings import fuzz_settings, hard_deadline
 from hypothesis import given
 from hypothesis import strategies as st
 
@@ -355,19 +355,27 @@ def test_a_value_sharing_its_lists_is_described_briefly():
 PEAK_LIMIT_BYTES = 64 << 20
 """Most memory one load of an input up to MAX_FILE_BYTES may add to the process's peak: an
 eighth of the robot's 512 MB, where ``balancebot control`` loads its scenario."""
-INPUT_BYTES = MAX_FILE_BYTES if FUZZ else MAX_FILE_BYTES // 16
-"""The biggest inputs are MAX_FILE_BYTES under the fuzz profile (up to half a minute each: PyYAML
-is pure Python); ``make test`` loads the same shapes at a sixteenth of that size."""
+INPUT_BYTES = MAX_FILE_BYTES
+"""The biggest inputs fill the whole file limit: refused at MAX_YAML_NODES values, each loads in
+about a second."""
 MEASURE = """
-import resource, sys
+import sys
 from balancebot.errors import BalanceBotError
 from balancebot.scenario.loader import load_scenario
-before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+
+def peak_bytes():
+    # VmHWM is this address space's peak; ru_maxrss would start at the peak of the process
+    # that spawned us (Linux keeps it across exec), hiding any growth below the test's own.
+    with open("/proc/self/status") as status:
+        line = next(line for line in status if line.startswith("VmHWM:"))
+    return int(line.split()[1]) * 1024
+
+before = peak_bytes()
 try:
     load_scenario(sys.argv[1])
 except BalanceBotError as exc:
     assert exc.problems
-print((resource.getrusage(resource.RUSAGE_SELF).ru_maxrss - before) * 1024)
+print(peak_bytes() - before)
 """
 
 

@@ -13,6 +13,9 @@ from balancebot.scenario import catalog
 from balancebot.scenario.loader import (
     MAX_FILE_BYTES,
     MAX_GATES,
+    MAX_OBSTACLES,
+    MAX_WAYPOINTS,
+    MAX_YAML_NODES,
     load_scenario,
     load_scenario_file,
     load_scenario_text,
@@ -188,6 +191,40 @@ def test_file_size_limit(tmp_path):
     with pytest.raises(BalanceBotError) as info:
         load_scenario_file(big)
     assert info.value.code == ErrorCode.LIMIT_EXCEEDED
+
+
+def yaml_values(text: str) -> int:
+    """The number of nodes (scalars, lists, mappings) of a YAML document."""
+    stack, count = [yaml.compose(text)], 0
+    while stack:
+        node = stack.pop()
+        count += 1
+        if isinstance(node, yaml.SequenceNode):
+            stack += node.value
+        elif isinstance(node, yaml.MappingNode):
+            stack += [part for pair in node.value for part in pair]
+    return count
+
+
+def test_the_value_limit_leaves_room_for_every_count_limit_at_once():
+    data = copy.deepcopy(BASE)
+    data["gates"] = [copy.deepcopy(BASE["gates"][0]) for _ in range(MAX_GATES)]
+    data["waypoints"] = [[0.5, 0.5]] * MAX_WAYPOINTS
+    data["obstacles"] = [{"circle": {"center": [1.0, 1.0], "radius": 0.1}}] * MAX_OBSTACLES
+    assert yaml_values(yaml.safe_dump(data)) <= MAX_YAML_NODES
+
+
+def test_a_file_of_too_many_values_is_refused_at_the_limit():
+    text = "waypoints: [" + "0, " * MAX_YAML_NODES + "0]\n"
+    with pytest.raises(BalanceBotError, match=f"more than {MAX_YAML_NODES} values") as info:
+        load_scenario_text(text)
+    assert info.value.code == ErrorCode.LIMIT_EXCEEDED
+    fits = "waypoints: [" + "0, " * (MAX_YAML_NODES - 4) + "0]\n"  # with the list, key, root
+    assert yaml_values(fits) == MAX_YAML_NODES
+    with pytest.raises(BalanceBotError) as info:  # read in full: no arena, too many waypoints
+        load_scenario_text(fits)
+    assert ("LIMIT_EXCEEDED", "waypoints") in [(str(p.code), p.field) for p in info.value.problems]
+    assert "values" not in str(info.value)
 
 
 def test_unknown_name_and_missing_file(tmp_path):

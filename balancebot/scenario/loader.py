@@ -31,6 +31,11 @@ MAX_OBSTACLES = 1000
 MAX_WAYPOINTS = 1000
 MAX_POLYGON_VERTICES = 1000
 MAX_LAPS = 1000
+MAX_YAML_NODES = 50_000
+"""Most YAML values (scalars, lists, mappings) one file may hold: PyYAML keeps a node of ~700 bytes
+for each until the document ends, so a 1 MiB flow list of 500,000 numbers would take 340 MiB
+before any limit above is seen. 50,000 holds every limit above at once but the polygons'
+(1000 x 1000 vertices is 3 million values; 16,000 vertices fit)."""
 DEFAULT_POST_RADIUS = 0.02
 
 TOP_KEYS = (
@@ -48,13 +53,25 @@ TOP_KEYS = (
 )
 
 
+class _TooManyNodes(Exception):
+    """The document holds more than MAX_YAML_NODES values."""
+
+
 class _StrictLoader(yaml.SafeLoader):
-    """safe_load that also rejects duplicate keys and aliases (no billion-laughs expansion)."""
+    """safe_load that also rejects duplicate keys and aliases (no billion-laughs expansion), and
+    stops composing past MAX_YAML_NODES values (memory bounded by the count, not the bytes)."""
+
+    def __init__(self, stream) -> None:
+        super().__init__(stream)
+        self._nodes = 0
 
     def compose_node(self, parent, index):
         if self.check_event(yaml.AliasEvent):
             mark = self.peek_event().start_mark
             raise yaml.MarkedYAMLError(None, None, "YAML aliases (*name) are not supported", mark)
+        self._nodes += 1
+        if self._nodes > MAX_YAML_NODES:
+            raise _TooManyNodes(self.peek_event().start_mark.line + 1)
         return super().compose_node(parent, index)
 
     def construct_mapping(self, node, deep=False):
@@ -120,6 +137,11 @@ def parse_yaml(text: str, *, source: str | None = None) -> object:
     where = source or "scenario"
     try:
         data = yaml.load(text, Loader=_StrictLoader)  # a SafeLoader subclass
+    except _TooManyNodes as exc:
+        raise BalanceBotError.of(
+            ErrorCode.LIMIT_EXCEEDED,
+            f"{where}: more than {MAX_YAML_NODES} values (reached at line {exc.args[0]})",
+        ) from None
     except yaml.MarkedYAMLError as exc:
         mark = exc.problem_mark or exc.context_mark
         line = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
