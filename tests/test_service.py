@@ -214,6 +214,26 @@ def test_health_answers_while_every_worker_is_busy(planning_service, planner_cli
             assert handle.result()["scenario"] == "fake-hold"
 
 
+def test_a_full_queue_refuses_at_once_and_loses_nothing_queued(planning_service, planner_client):
+    pid = planning_service.proc.pid
+    wait_health(planner_client, pid, lambda h: h["ready"] == 2)
+    queue_limit = 16 * 2  # WorkerPool's default: 16 waiting requests per worker
+    with tempfile.TemporaryDirectory() as folder:
+        try:
+            held = [planner_client.plan(fake("hold", dir=folder)) for _ in range(2)]
+            wait_health(planner_client, pid, lambda h: h["busy"] == 2)
+            queued = [planner_client.plan(fake("echo")) for _ in range(queue_limit)]
+            wait_health(planner_client, pid, lambda h: h["queued"] == queue_limit)
+            with pytest.raises(BalanceBotError) as caught:
+                planner_client.plan(fake("echo")).result()
+            assert caught.value.code == ErrorCode.LIMIT_EXCEEDED and "busy" in caught.value.message
+            assert not any(handle.done() for handle in queued)
+        finally:
+            Path(folder, "release").touch()
+        assert [h.result()["scenario"] for h in held] == ["fake-hold"] * 2
+        assert [h.result()["scenario"] for h in queued] == ["fake-echo"] * queue_limit
+
+
 def test_overrunning_worker_is_killed_and_replaced(planning_service, planner_client):
     pid = planning_service.proc.pid
     before = set(wait_health(planner_client, pid, lambda h: h["ready"] == 2)["worker_pids"])
