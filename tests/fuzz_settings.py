@@ -46,8 +46,10 @@ _COMMON = {
     "suppress_health_check": (HealthCheck.too_slow, HealthCheck.data_too_large),
     "print_blob": True,
 }
+# Parent: Hypothesis's own defaults, not whatever profile conftest.py has loaded by then.
 settings.register_profile(
     "fuzz-ci",
+    parent=settings.get_profile("default"),
     max_examples=TOTAL_CASES["fuzz-ci"],
     deadline=DEADLINE["fuzz-ci"],
     derandomize=True,
@@ -55,7 +57,11 @@ settings.register_profile(
     **_COMMON,
 )
 settings.register_profile(
-    "fuzz", max_examples=TOTAL_CASES["fuzz"], deadline=DEADLINE["fuzz"], **_COMMON
+    "fuzz",
+    parent=settings.get_profile("default"),
+    max_examples=TOTAL_CASES["fuzz"],
+    deadline=DEADLINE["fuzz"],
+    **_COMMON,
 )
 
 

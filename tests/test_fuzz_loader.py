@@ -100,8 +100,8 @@ ODD_TEXT = st.text(alphabet=st.characters(exclude_categories=()), max_size=24) |
 
 
 MAX_REPEATED = 1200
-"""Longest list a mutation makes: past the loader's limits. Only small lists are repeated (the
-copies share one object: repeating big ones makes examples too slow to print or describe)."""
+"""Longest list a mutation makes: past the loader's limits. Only small lists are repeated, so an
+example stays a few megabytes at most."""
 
 
 def nested(depth: int, leaf: object = 0.0) -> object:
@@ -153,6 +153,12 @@ def at(root: object, path: tuple) -> object:
     return root
 
 
+def pick(draw, items: list) -> object:
+    """One of ``items`` by its index: ``sampled_from(items)`` would put the items in the
+    strategy's repr, which Hypothesis builds for its statistics (megabytes of document)."""
+    return items[draw(st.integers(0, len(items) - 1))]
+
+
 @st.composite
 def mutated_mappings(draw) -> object:
     """A shipped scenario's mapping with one to five random mutations anywhere inside it."""
@@ -161,7 +167,7 @@ def mutated_mappings(draw) -> object:
         places = containers(data)
         if not places:
             break
-        node = at(data, draw(st.sampled_from(places)))
+        node = at(data, pick(draw, places))
         keys = list(node) if isinstance(node, dict) else list(range(len(node)))
         op = draw(st.sampled_from(["replace", "delete", "extra", "wrap", "repeat", "root"]))
         if op == "root":
@@ -173,18 +179,20 @@ def mutated_mappings(draw) -> object:
         elif not keys:
             continue
         elif op == "replace":
-            node[draw(st.sampled_from(keys))] = draw(NUMERIC_JUNK)
+            node[pick(draw, keys)] = draw(NUMERIC_JUNK)
         elif op == "delete":
-            del node[draw(st.sampled_from(keys))]
+            del node[pick(draw, keys)]
         elif op == "wrap":
-            key = draw(st.sampled_from(keys))
-            node[key] = draw(st.sampled_from([[node[key]], {"value": node[key]}, nested(30)]))
+            key = pick(draw, keys)
+            node[key] = pick(draw, [[node[key]], {"value": node[key]}, nested(30)])
         else:  # repeat: long lists, beyond and within the loader's limits (1000 entries)
-            key = draw(st.sampled_from(keys))
+            key = pick(draw, keys)
             small = isinstance(node[key], list) and len(repr(node[key])) <= 4000
             if small and 0 < len(node[key]) <= MAX_REPEATED // 2:
                 times = draw(st.integers(2, MAX_REPEATED // len(node[key])))
-                node[key] = node[key] * times
+                # Copies, not references: a later mutation inside a shared entry would multiply
+                # the document at every repeat (a value of 10**15 entries no JSON encoder ends).
+                node[key] = [copy.deepcopy(entry) for entry in node[key] * times]
     return data
 
 
