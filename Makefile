@@ -54,9 +54,12 @@ bench: $(STAMP)
 	cat out/bench/summary.txt
 
 # >= 10,000 fuzz cases over the scenario loader and the service's payloads, and the 60 s load
-# test (8 clients, 2 workers). `make test` runs a few hundred of the same cases.
+# test (8 clients, 2 workers). `make test` runs a few hundred of the same cases. The address
+# space is capped at 12 GB (runs peak under 1 GB): an input that makes memory run away fails its
+# test with MemoryError, naming the input, instead of meeting the OOM killer.
+FUZZ_MEMORY_KB ?= 12000000
 fuzz: $(STAMP)
-	BALANCEBOT_FUZZ=1 $(BIN)/pytest -q tests/test_fuzz_loader.py \
+	ulimit -v $(FUZZ_MEMORY_KB) && BALANCEBOT_FUZZ=1 $(BIN)/pytest -q tests/test_fuzz_loader.py \
 	  tests/test_fuzz_wire.py tests/test_load.py
 
 clean:
