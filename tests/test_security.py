@@ -40,7 +40,9 @@ CMD_VEL, ESTOP, TELEMETRY = (f"{NS}/robot/{k}" for k in ("cmd_vel", "estop", "te
 
 def send(session: zenoh.Session, key: str, tag: str) -> bytes:
     payload = json.dumps({"version": 1, "linear": 0.0, "angular": 0.0, "tag": tag}).encode()
-    session.put(key, payload)
+    # BLOCK: a put's default congestion control drops it after 1 ms of a full queue, which a
+    # loaded CI machine reached once - a positive control lost looks like a denial.
+    session.put(key, payload, congestion_control=zenoh.CongestionControl.BLOCK)
     return payload
 
 
