@@ -14,16 +14,14 @@ from __future__ import annotations
 
 import json
 import math
-import threading
 
 import numpy as np
 import pytest
-import zenoh
 from fuzz_settings import fuzz_settings, hard_deadline
 from hypothesis import given
 from hypothesis import strategies as st
 from test_fuzz_loader import JUNK, NUMERIC_JUNK, ODD_TEXT, mostly, mutated_mappings
-from zenoh.handlers import Callback
+from zenoh_fixtures import all_replies
 
 from balancebot.errors import BalanceBotError, ErrorCode
 from balancebot.planner_service import wire
@@ -290,32 +288,11 @@ def e2e_corpus(seed: int = 8) -> list[bytes | None]:
     return corpus
 
 
-def replies_to(session: zenoh.Session, key: str, payload: bytes | None, timeout: float):
-    """Every reply a query gets until Zenoh closes it: [(is_error, payload bytes)]."""
-    replies, closed = [], threading.Event()
-
-    def on_reply(reply: zenoh.Reply) -> None:
-        sample = reply.ok if reply.ok is not None else reply.err
-        replies.append((reply.ok is None, sample.payload.to_bytes()))
-
-    kwargs = {} if payload is None else {"payload": payload}
-    session.get(
-        key,
-        Callback(on_reply, closed.set),
-        target=zenoh.QueryTarget.ALL,
-        consolidation=zenoh.ConsolidationMode.NONE,
-        timeout=timeout,
-        **kwargs,
-    )
-    assert closed.wait(timeout + 5.0), "Zenoh never closed the query"
-    return replies
-
-
 def test_fuzzed_payloads_over_zenoh_each_get_one_reply(planning_service, planner_client):
     key = plan_key(planner_client.namespace)
     wrong = []  # every payload whose reply breaks the contract, to see them all at once
     for i, payload in enumerate(e2e_corpus()):
-        replies = replies_to(planner_client.session, key, payload, QUICK_LIMIT_S + 5.0)
+        replies = all_replies(planner_client.session, key, payload, QUICK_LIMIT_S + 5.0)
         shown = None if payload is None else payload[:60]
         if len(replies) != 1:
             wrong.append((i, shown, f"{len(replies)} replies"))
@@ -341,7 +318,7 @@ def test_the_grid_limit_is_enforced_over_zenoh(planning_service, planner_client)
     payload = json.dumps(
         wire.build_request("seed-gates-x10", planner="astar", resolution_m=1e-5)
     ).encode()
-    replies = replies_to(planner_client.session, plan_key(planner_client.namespace), payload, 5.0)
+    replies = all_replies(planner_client.session, plan_key(planner_client.namespace), payload, 5.0)
     assert len(replies) == 1 and replies[0][0]
     error = json.loads(replies[0][1])["error"]
     assert (error["code"], error["field"]) == ("LIMIT_EXCEEDED", "options.resolution_m")

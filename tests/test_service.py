@@ -11,14 +11,12 @@ import math
 import os
 import signal
 import tempfile
-import threading
 import time
 from pathlib import Path
 
 import pytest
 import zenoh
-from zenoh.handlers import Callback
-from zenoh_fixtures import new_namespace, start_service
+from zenoh_fixtures import all_replies, new_namespace, start_service
 
 from balancebot.cli.main import main
 from balancebot.errors import BalanceBotError, ErrorCode
@@ -46,23 +44,8 @@ def fake(name: str, time_limit_s: float = 5.0, **args) -> dict:
 
 def raw_query(session: zenoh.Session, key: str, payload: bytes | None, timeout: float = 10.0):
     """Every reply a query gets, until Zenoh closes it: [(is_error, decoded JSON)]."""
-    replies, closed = [], threading.Event()
-
-    def on_reply(reply: zenoh.Reply) -> None:
-        sample = reply.ok if reply.ok is not None else reply.err
-        replies.append((reply.ok is None, json.loads(sample.payload.to_bytes())))
-
-    kwargs = {} if payload is None else {"payload": payload}
-    session.get(
-        key,
-        Callback(on_reply, closed.set),
-        target=zenoh.QueryTarget.ALL,
-        consolidation=zenoh.ConsolidationMode.NONE,
-        timeout=timeout,
-        **kwargs,
-    )
-    assert closed.wait(timeout + 5.0)
-    return replies
+    replies = all_replies(session, key, payload, timeout)
+    return [(is_error, json.loads(body)) for is_error, body in replies]
 
 
 def health_of(client: PlannerClient, pid: int) -> dict:

@@ -12,11 +12,14 @@ import signal
 import subprocess
 import sys
 import tempfile
+import threading
 import uuid
 from dataclasses import dataclass
 from pathlib import Path
 
 import pytest
+import zenoh
+from zenoh.handlers import Callback
 
 from balancebot.cli.bench_service import free_port
 from balancebot.planner_service import zconfig
@@ -141,3 +144,27 @@ def planning_service(router_endpoint, planner_client):
     service = start_service(router_endpoint, planner_client.namespace, planner_client, workers=2)
     yield service
     assert service.stop() == 0, service.stderr()
+
+
+def all_replies(
+    session: zenoh.Session, key: str, payload: bytes | None, timeout: float = 10.0
+) -> list[tuple[bool, bytes]]:
+    """Every reply a query gets until Zenoh closes it, from every queryable, unconsolidated:
+    [(is_error, payload bytes)]."""
+    replies, closed = [], threading.Event()
+
+    def on_reply(reply: zenoh.Reply) -> None:
+        sample = reply.ok if reply.ok is not None else reply.err
+        replies.append((reply.ok is None, sample.payload.to_bytes()))
+
+    kwargs = {} if payload is None else {"payload": payload}
+    session.get(
+        key,
+        Callback(on_reply, closed.set),
+        target=zenoh.QueryTarget.ALL,
+        consolidation=zenoh.ConsolidationMode.NONE,
+        timeout=timeout,
+        **kwargs,
+    )
+    assert closed.wait(timeout + 5.0), "Zenoh never closed the query"
+    return replies
