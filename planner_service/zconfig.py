@@ -23,7 +23,7 @@ MODES = ("peer", "client", "router")
 
 def build_config(
     *,
-    mode: str = "peer",
+    mode: str | None = "peer",
     listen: Sequence[str] = (),
     connect: Sequence[str] = (),
     config_file: str | Path | None = None,
@@ -31,8 +31,12 @@ def build_config(
     """A Zenoh configuration: ``config_file`` (or the defaults) with these settings written in.
 
     Without a file, an empty ``listen`` means "listen nowhere" (a peer that only connects out),
-    and multicast scouting is disabled. With a file, only the settings given here override it.
+    and multicast scouting is disabled. With a file, only the settings given here override it;
+    ``mode=None`` keeps the file's mode (Zenoh's default, peer, without a file).
     """
+    if mode is None:
+        config = _load(config_file) if config_file is not None else zenoh.Config()
+        return _with_endpoints(config, listen, connect, from_file=config_file is not None)
     if mode not in MODES:
         raise BalanceBotError.of(
             ErrorCode.INVALID_REQUEST,
@@ -41,11 +45,17 @@ def build_config(
         )
     config = _load(config_file) if config_file is not None else zenoh.Config()
     config.insert_json5("mode", json.dumps(mode))
-    if config_file is None or listen:
+    return _with_endpoints(config, listen, connect, from_file=config_file is not None)
+
+
+def _with_endpoints(
+    config: zenoh.Config, listen: Sequence[str], connect: Sequence[str], *, from_file: bool
+) -> zenoh.Config:
+    if not from_file or listen:
         _insert(config, "listen/endpoints", list(listen), "--listen")
-    if config_file is None or connect:
+    if not from_file or connect:
         _insert(config, "connect/endpoints", list(connect), "--connect")
-    if config_file is None:
+    if not from_file:
         config.insert_json5("scouting/multicast/enabled", "false")
     return config
 

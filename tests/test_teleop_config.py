@@ -5,7 +5,10 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import pytest
+
 from balancebot.cli.teleop import _file_config
+from balancebot.errors import BalanceBotError
 
 SECURE = Path(__file__).resolve().parents[1] / "configs" / "zenoh-secure" / "teleop.json5"
 
@@ -20,3 +23,12 @@ def test_the_identity_file_keeps_its_mode_and_credentials():
 def test_without_endpoints_the_files_own_are_used():
     config = _file_config(str(SECURE), None, None)
     assert json.loads(config.get_json("connect/endpoints")) != []
+
+
+def test_a_missing_or_invalid_file_names_the_option(tmp_path):
+    bad = tmp_path / "bad.json5"
+    bad.write_text("{ mode: ")
+    for path in (tmp_path / "missing.json5", bad):
+        with pytest.raises(BalanceBotError) as caught:
+            _file_config(str(path), None, None)
+        assert caught.value.field == "--zenoh-config"

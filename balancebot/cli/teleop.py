@@ -132,11 +132,11 @@ def _initial(args) -> TeleopState:
 
 
 def _file_config(path: str, connect: list[str] | None, listen: list[str] | None) -> zenoh.Config:
-    """The config file's settings, its mode kept, with the command line's endpoints over it."""
+    """The config file's settings, its mode kept, with the command line's endpoints over it
+    (a missing or invalid file is an INVALID_REQUEST naming --zenoh-config)."""
     from balancebot.planner_service.zconfig import build_config
 
-    mode = json.loads(zenoh.Config.from_file(path).get_json("mode"))
-    return build_config(mode=mode, listen=listen or (), connect=connect or (), config_file=path)
+    return build_config(mode=None, listen=listen or (), connect=connect or (), config_file=path)
 
 
 def _open_session(
