@@ -31,16 +31,15 @@ demo: $(STAMP)
 # shipped, OMPL's disk and generated sets, and the grid A* on MovingAI maps; out/bench/ gets the
 # tables, box plots, OMPL logs and databases. --resume reuses finished runs: rm -rf out/bench
 # for a fresh one.
-SHARED ?= ../shared
 BENCH := $(BIN)/balancebot bench planners --runs 3 --time-limit 0.2 --resume
-MOVINGAI := $(SHARED)/benchmarks/movingai
+MOVINGAI := benchmarks/data/movingai
 bench: $(STAMP)
 	mkdir -p out/bench/circles out/bench/generated
-	BALANCEBOT_SHARED=$(abspath $(SHARED)) $(BENCH) --set standard --results out/bench/runs.jsonl \
+	$(BENCH) --set standard --results out/bench/runs.jsonl \
 	  --csv out/bench/runs.csv --plots out/bench --ompl-log out/bench/bench.log --json \
 	  > out/bench/summary.json
 	$(BENCH) --set standard --results out/bench/runs.jsonl > out/bench/summary.txt
-	BALANCEBOT_SHARED=$(abspath $(SHARED)) $(BENCH) --set circles --runs 1 \
+	$(BENCH) --set circles --runs 1 \
 	  --results out/bench/circles/runs.jsonl --csv out/bench/circles/runs.csv \
 	  --plots out/bench/circles --ompl-log out/bench/circles/bench.log --json \
 	  > out/bench/circles/summary.json

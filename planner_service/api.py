@@ -1,7 +1,7 @@
 """The planners' public, transport-free interface: options in, a typed :class:`Plan` out.
 
-``plan_mission(scenario, options)`` (in :mod:`balancebot.planner_service.mission`) is the one
-entry point the CLI, the Zenoh service and the benchmarks call. Failures raise
+``plan_mission(scenario, options)`` (in :mod:`balancebot.planner_service.mission.planner`) is
+the one entry point the CLI, the Zenoh service and the benchmarks call. Failures raise
 :class:`balancebot.errors.BalanceBotError` with a contract error code.
 """
 

@@ -31,7 +31,7 @@ POLL_S = 0.005
 
 def plan(scenario: Scenario, options: PlanOptions) -> Plan:
     if not scenario.name.startswith("fake-"):
-        from balancebot.planner_service.mission import plan_mission
+        from balancebot.planner_service.mission.planner import plan_mission
 
         return plan_mission(scenario, options)
     args = json.loads(scenario.description or "{}")

@@ -22,8 +22,8 @@ import zenoh
 from zenoh.handlers import Callback
 
 from balancebot.cli.bench_service import free_port
-from balancebot.planner_service import zconfig
-from balancebot.planner_service.client import PlannerClient
+from balancebot.planner_service.service.client import PlannerClient
+from balancebot.transport import zconfig
 
 TESTS_DIR = Path(__file__).resolve().parent
 FAKE_PLANNER = "fake_planners:plan"

@@ -25,8 +25,8 @@ import numpy as np
 
 from balancebot.cli.common import add_json_flag, emit_json, formatter, info
 from balancebot.errors import BalanceBotError, ErrorCode
-from balancebot.planner_service.grid_astar import GridAStar
-from balancebot.planner_service.movingai import GridMap, ScenRow, read_map, read_scen
+from balancebot.planner_service.bench.movingai import GridMap, ScenRow, read_map, read_scen
+from balancebot.planner_service.planners.grid_astar import GridAStar
 
 PEER_NAME = "pyastar2d"
 Query = Callable[[tuple[int, int], tuple[int, int]], object]

@@ -11,18 +11,17 @@ from __future__ import annotations
 
 import argparse
 import math
-import sys
-from collections.abc import Callable, Iterator
+from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
 
+from balancebot.cli import bench_output
 from balancebot.cli.common import add_json_flag, emit_json, formatter, info
-from balancebot.cli.serve import add_zenoh_arguments
+from balancebot.cli.zenoh_args import add_zenoh_arguments
 from balancebot.errors import BalanceBotError, ErrorCode
-from balancebot.planner_service import bench_report as report
-from balancebot.planner_service import zconfig
 from balancebot.planner_service.api import PLANNER_IDS
-from balancebot.planner_service.bench_runs import (
+from balancebot.planner_service.bench import report
+from balancebot.planner_service.bench.runs import (
     BenchConfig,
     BenchRunner,
     PlanFn,
@@ -31,9 +30,10 @@ from balancebot.planner_service.bench_runs import (
     local_plan,
     run_keys,
 )
-from balancebot.planner_service.bench_sets import SETS, BenchCase, case_names, resolve_case
-from balancebot.planner_service.bench_store import ResultsStore
-from balancebot.planner_service.service import DEFAULT_NAMESPACE
+from balancebot.planner_service.bench.sets import SETS, BenchCase, case_names, resolve_case
+from balancebot.planner_service.bench.store import ResultsStore
+from balancebot.planner_service.service.node import DEFAULT_NAMESPACE
+from balancebot.transport import zconfig
 
 _DEFAULTS = BenchConfig(planners=PLANNER_IDS)
 
@@ -184,12 +184,12 @@ def run(args: argparse.Namespace) -> int:
         }
     records = [fresh.get(k) or done[k] for k in keys]
     summary = report.summarize(records, config.planners)
-    files = _write_outputs(args, records, summary, cases, config)
+    files = bench_output.write_outputs(args, records, summary, cases, config)
     if args.json:
         emit_json(
             {
                 "ok": True,
-                "runs": [_run_json(r) for r in records],
+                "runs": [bench_output.run_json(r) for r in records],
                 "summary": summary,
                 "scenarios": list(cases),
                 "time_limit_s": config.time_limit_s,
@@ -198,7 +198,7 @@ def run(args: argparse.Namespace) -> int:
             }
         )
     else:
-        _print_table(summary, config)
+        bench_output.print_table(summary, config)
     return 0
 
 
@@ -271,7 +271,7 @@ def _plan_function(args: argparse.Namespace) -> Iterator[tuple[PlanFn, int]]:
     if not args.via_service:
         yield local_plan, 1
         return
-    from balancebot.planner_service.bench_remote import service_planner
+    from balancebot.planner_service.bench.remote import service_planner
 
     with service_planner(
         args.connect,
@@ -300,7 +300,7 @@ def _run_all(
     if store is not None:
         store.open(resume=args.resume)
     try:
-        with _progress(len(todo)) as advance:
+        with bench_output.progress(len(todo)) as advance:
             for record in execute(runner, cases, todo, in_flight):
                 if store is not None:
                     store.append(record.to_json())
@@ -314,91 +314,3 @@ def _run_all(
         if store is not None:
             store.close()
     return fresh
-
-
-@contextmanager
-def _progress(total: int) -> Iterator[Callable[[RunRecord], None]]:
-    """A progress bar on a terminal; elsewhere (logs, pipes) one line per finished run."""
-    if not sys.stderr.isatty():
-        count = 0
-
-        def line(record: RunRecord) -> None:
-            nonlocal count
-            count += 1
-            info(f"[{count}/{total}] {report.describe_run(record)}")
-
-        yield line
-        return
-    from rich.console import Console
-    from rich.progress import (
-        BarColumn,
-        MofNCompleteColumn,
-        Progress,
-        TextColumn,
-        TimeElapsedColumn,
-        TimeRemainingColumn,
-    )
-
-    columns = (
-        TextColumn("{task.description}"),
-        BarColumn(),
-        MofNCompleteColumn(),
-        TimeElapsedColumn(),
-        TimeRemainingColumn(),
-    )
-    with Progress(*columns, console=Console(stderr=True), transient=True) as bar:
-        task = bar.add_task("bench", total=total)
-
-        def step(record: RunRecord) -> None:
-            bar.update(task, advance=1, description=f"{record.scenario} {record.planner}")
-
-        yield step
-
-
-def _run_json(record: RunRecord) -> dict:
-    obj = record.to_json()
-    if obj["lap_time_s"] is None:
-        del obj["lap_time_s"]
-    return obj
-
-
-def _write_outputs(
-    args: argparse.Namespace,
-    records: list[RunRecord],
-    summary: list[dict],
-    cases: dict[str, BenchCase],
-    config: BenchConfig,
-) -> dict:
-    files: dict = {}
-    try:
-        if args.csv:
-            files["csv"] = str(report.write_csv(Path(args.csv), records))
-            path = report.summary_csv_path(Path(args.csv))
-            files["summary_csv"] = str(report.write_summary_csv(path, summary))
-        if args.plots:
-            paths = report.write_box_plots(Path(args.plots), records, config.planners)
-            files["plots"] = [str(p) for p in paths]
-        if args.ompl_log:
-            exps = report.experiments(records, list(cases.values()), config)
-            logs = report.write_ompl_logs(Path(args.ompl_log), exps)
-            files["ompl_logs"] = [str(p) for p in logs]
-            database = report.build_database(logs, Path(args.ompl_log).with_suffix(".db"))
-            files["database"] = str(database) if database else None
-            if database is None:
-                info("ompl_benchmark_statistics not found next to Python: no database built")
-    except OSError as exc:
-        raise BalanceBotError.of(
-            ErrorCode.INVALID_REQUEST, f"cannot write {exc.filename}: {exc.strerror}"
-        ) from None
-    for value in files.values():
-        for path in value if isinstance(value, list) else [value]:
-            if path:
-                info(f"wrote {path}")
-    return files
-
-
-def _print_table(summary: list[dict], config: BenchConfig) -> None:
-    from rich.console import Console
-
-    table = report.summary_table(summary, config)
-    Console(file=sys.stdout, width=max(130, Console().width)).print(table)

@@ -27,9 +27,10 @@ import numpy as np
 
 from balancebot.cli.common import add_json_flag, emit_json, formatter, info
 from balancebot.errors import BalanceBotError, ErrorCode
-from balancebot.planner_service import wire, zconfig
 from balancebot.planner_service.api import PLANNER_IDS
-from balancebot.planner_service.client import NoReply, PlannerClient
+from balancebot.planner_service.service import wire
+from balancebot.planner_service.service.client import NoReply, PlannerClient
+from balancebot.transport import zconfig
 
 START_TIMEOUT_S = 180.0
 WARMUP_REQUESTS = 2

@@ -15,28 +15,21 @@ Exit status: 0 mission complete or stopped by a signal; 2 bad input, no service 
 from __future__ import annotations
 
 import math
-import os
-import signal
-import threading
-import time
 from dataclasses import replace
 
-from balancebot.cli import control_loop
 from balancebot.cli.common import add_json_flag, emit_json, formatter
-from balancebot.cli.serve import add_zenoh_arguments
-from balancebot.cli.teleop import zenoh_config
-from balancebot.controller.experiments import Rig, nominal_odometry
-from balancebot.controller.mission_report import MissionMetrics
-from balancebot.controller.mission_runner import MissionRunner, MissionState
-from balancebot.controller.odometry import HEADING_SOURCES
+from balancebot.cli.zenoh_args import add_zenoh_arguments
+from balancebot.controller.control.odometry import HEADING_SOURCES
+from balancebot.controller.mission.tasks import TRACKERS, TaskOptions, task_robot
+from balancebot.controller.node.process import NodeSetup, run_controller
 from balancebot.controller.params import default_robot
-from balancebot.controller.tasks import TRACKERS, TaskOptions, task_robot
 from balancebot.errors import BalanceBotError, ErrorCode
-from balancebot.planner_service import wire, zconfig
 from balancebot.planner_service.api import PLANNER_IDS
-from balancebot.planner_service.service import DEFAULT_NAMESPACE
+from balancebot.planner_service.service import wire
+from balancebot.planner_service.service.node import DEFAULT_NAMESPACE
 from balancebot.scenario import catalog
 from balancebot.scenario.loader import load_scenario
+from balancebot.transport import zconfig
 
 PLANTS = ("dynamic", "kinematic", "robot")
 DEFAULT_MARGIN = 0.06
@@ -159,50 +152,13 @@ def plan_request(args, scenario) -> dict:
     )
 
 
-def _make_rig(args, scenario, options: TaskOptions):
-    start = (scenario.start.x, scenario.start.y, scenario.start.theta)
-    if args.plant == "robot":
-        from balancebot.controller.robot_plant import RcpyUnavailable, RobotPlant
-        from balancebot.controller.robot_rig import RobotRig
-
-        try:
-            plant = RobotPlant()
-        except RcpyUnavailable as exc:
-            raise BalanceBotError.of(ErrorCode.INVALID_REQUEST, str(exc), "--plant") from None
-        return RobotRig(plant, nominal_odometry(options.robot, options.heading), start_pose=start)
-    return Rig(
-        args.plant,
-        options.profile,
-        seed=args.seed,
-        robot=options.robot,
-        odometry=nominal_odometry(options.robot, options.heading),
-        start_pose=start,
-        record=False,
-    )
-
-
 def _zenoh_config(args):
     connect = args.connect or ([] if args.zenoh_config else [zconfig.DEFAULT_ENDPOINT])
     if args.zenoh_config:
         return zconfig.build_config(
             mode="peer", listen=args.listen, connect=connect, config_file=args.zenoh_config
         )
-    return zenoh_config(connect, args.listen or None)
-
-
-def _stop_on_signals(rig) -> threading.Event:
-    """Set by the first SIGINT or SIGTERM; a second one disarms and ends the process at once."""
-    stop = threading.Event()
-
-    def handler(signum, _frame):
-        if stop.is_set():
-            rig.plant.disarm()
-            os._exit(128 + signum)
-        stop.set()
-
-    signal.signal(signal.SIGINT, handler)
-    signal.signal(signal.SIGTERM, handler)
-    return stop
+    return zconfig.peer_config(connect, args.listen or None)
 
 
 def run(args) -> int:
@@ -220,79 +176,23 @@ def run(args) -> int:
         speed=args.speed,
         robot=robot,
     )
-    rig = _make_rig(args, scenario, options)
-    # After RobotPlant: importing rcpy installs handlers of its own.
-    stop = _stop_on_signals(rig)
-    runner = MissionRunner(rig, options, manual=args.manual)
-    metrics = MissionMetrics(scenario)
-    loop = control_loop.ControlLoop(
-        rig=rig,
-        runner=runner,
-        metrics=metrics,
-        rate=0.0 if args.plant == "robot" else args.rate,
-        stop=stop,
-        simulated=args.plant != "robot",
+    setup = NodeSetup(
+        plant=args.plant,
+        rate=args.rate,
         max_time_s=args.max_time,
+        manual=args.manual,
+        listen=args.listen,
+        namespace=args.namespace,
+        plan_timeout_s=args.plan_timeout,
+        log_path=args.log,
     )
-    began = time.monotonic()
-    try:
-        loop.run(
-            config=_zenoh_config(args),
-            listen=args.listen,
-            namespace=args.namespace,
-            request=request,
-            plan_timeout_s=args.plan_timeout,
-            log_path=args.log,
-        )
-    finally:
-        rig.plant.disarm()
-        if hasattr(rig.plant, "close"):
-            rig.plant.close()
-    result = summary(args, scenario, loop, time.monotonic() - began)
+    run_ = run_controller(scenario, options, setup, _zenoh_config(args), request)
+    result = run_.summary(tracker=args.tracker)
     if args.json:
         emit_json(result)
     else:
         print(text_summary(result))
-    failed = runner.state in (MissionState.FALLEN, MissionState.ESTOPPED)
-    return MISSION_FAILED if failed else 0
-
-
-def summary(args, scenario, loop, wall_s: float) -> dict:
-    """The mission's JSON summary: outcome, laps, lengths, clearance, pitch, drift, the plan."""
-    runner, rig, plan = loop.runner, loop.rig, loop.plan
-    started = runner.started_at
-    end = runner.finished_at if runner.finished_at is not None else rig.t
-    laps, previous = [], started
-    for t in runner.lap_times:
-        laps.append(t - previous)
-        previous = t
-    result = {
-        "ok": True,
-        "scenario": scenario.name,
-        "plant": args.plant,
-        "planner": None if plan is None else plan.get("planner"),
-        "tracker": args.tracker,
-        "state": str(runner.state),
-        "interrupted": loop.interrupted,
-        "timed_out": loop.timed_out,
-        "fell": runner.state == MissionState.FALLEN,
-        "estopped": runner.state == MissionState.ESTOPPED,
-        "laps_requested": scenario.laps,
-        "laps_by_plan": runner.laps,
-        "gates_passed": runner.gates_passed,
-        "lap_times_s": laps,
-        "duration_s": 0.0 if started is None else end - started,
-        "planned_length_m": None if plan is None else plan.get("length_m"),
-        **loop.metrics.summary(),
-        "realtime_factor": rig.realtime_factor,
-        "sim_rate": rig.t / wall_s if wall_s > 0 else None,
-        "telemetry_messages": loop.published,
-        "log": args.log,
-        "plan": plan,
-    }
-    if args.plant == "robot":
-        result["odometry_drift_m"] = None
-    return result
+    return MISSION_FAILED if run_.failed else 0
 
 
 def text_summary(result: dict) -> str:

@@ -34,11 +34,10 @@ from rich.text import Text
 
 from balancebot.cli import demo_report
 from balancebot.cli.common import add_json_flag, emit_json, formatter
-from balancebot.cli.teleop import zenoh_config
 from balancebot.errors import BalanceBotError, ErrorCode
-from balancebot.planner_service import zconfig
-from balancebot.planner_service.client import PlannerClient
+from balancebot.planner_service.service.client import PlannerClient
 from balancebot.scenario.loader import load_scenario
+from balancebot.transport import zconfig
 
 SCENARIO = "seed-gates-x10"
 NAMESPACE = "balancebot-demo"
@@ -243,7 +242,7 @@ def _demo(args, out: Path, children: Children) -> int:
     )
     progress = Progress(args.laps)
     # The demo listens and the controller connects to it, so no telemetry is missed.
-    session = zconfig.open_session(zenoh_config([service_ep], [demo_ep]), what="the demo")
+    session = zconfig.open_session(zconfig.peer_config([service_ep], [demo_ep]), what="the demo")
     try:
         subscriber = session.declare_subscriber(f"{NAMESPACE}/robot/telemetry", progress.on_sample)
         with console.status("starting the planning service…"):

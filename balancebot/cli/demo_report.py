@@ -16,10 +16,10 @@ from pathlib import Path
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from rich.table import Table
 
-from balancebot.controller.telemetry_log import read_telemetry
+from balancebot.controller.node.telemetry_log import read_telemetry
 from balancebot.geometry.plot import FIGSIZE, plot_path, plot_scenario
 from balancebot.planner_service.api import Plan, Waypoint
-from balancebot.planner_service.plan_plot import save_plan_plot
+from balancebot.planner_service.mission.plot import save_plan_plot
 from balancebot.scenario.model import Scenario
 
 SUMMARY_KEYS = (

@@ -6,8 +6,8 @@ import argparse
 from pathlib import Path
 
 from balancebot.cli.common import Parser, add_json_flag, emit_json, formatter, info
-from balancebot.controller.experiments import LOOPS, PLANTS, plot_impulse, run_impulse
-from balancebot.controller.gains import load_profile
+from balancebot.controller.control.gains import load_profile
+from balancebot.controller.mission.experiments import LOOPS, PLANTS, plot_impulse, run_impulse
 from balancebot.errors import BalanceBotError, ErrorCode
 
 

@@ -12,7 +12,7 @@ from pathlib import Path
 from balancebot.cli.common import add_json_flag, emit_json, formatter, info
 from balancebot.errors import BalanceBotError, ErrorCode
 from balancebot.planner_service.api import PLANNER_IDS, Plan, PlanOptions
-from balancebot.planner_service.mission import plan_mission, warm_up
+from balancebot.planner_service.mission.planner import plan_mission, warm_up
 from balancebot.scenario.loader import load_scenario
 
 _DEFAULTS = PlanOptions()
@@ -94,7 +94,7 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _plot(scenario, plan: Plan, out: Path) -> None:
-    from balancebot.planner_service.plan_plot import save_plan_plot
+    from balancebot.planner_service.mission.plot import save_plan_plot
 
     try:
         out.parent.mkdir(parents=True, exist_ok=True)

@@ -8,14 +8,15 @@ contract's ``{"ok": true, "plan": ...}``.
 from __future__ import annotations
 
 from balancebot.cli.common import add_json_flag, emit_json, formatter
-from balancebot.cli.serve import add_zenoh_arguments
+from balancebot.cli.zenoh_args import add_zenoh_arguments
 from balancebot.errors import BalanceBotError, ErrorCode
-from balancebot.planner_service import wire, zconfig
 from balancebot.planner_service.api import PLANNER_IDS
-from balancebot.planner_service.client import NoReply, PlannerClient
-from balancebot.planner_service.service import DEFAULT_NAMESPACE
+from balancebot.planner_service.service import wire
+from balancebot.planner_service.service.client import NoReply, PlannerClient
+from balancebot.planner_service.service.node import DEFAULT_NAMESPACE
 from balancebot.scenario import catalog
 from balancebot.scenario.loader import load_scenario
+from balancebot.transport import zconfig
 
 
 def register(sub) -> None:

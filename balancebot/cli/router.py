@@ -10,8 +10,9 @@ import signal
 import threading
 
 from balancebot.cli.common import formatter, info
-from balancebot.cli.serve import add_zenoh_arguments
-from balancebot.planner_service import zconfig
+from balancebot.cli.zenoh_args import add_zenoh_arguments
+from balancebot.transport import zconfig
+from balancebot.transport.router import run_router
 
 
 def register(sub) -> None:
@@ -41,13 +42,5 @@ def run(args) -> int:
     stop = threading.Event()
     for signum in (signal.SIGINT, signal.SIGTERM):
         signal.signal(signum, lambda *_: stop.set())
-    session = zconfig.open_session(config, what="the Zenoh router")
-    try:
-        where = ", ".join(zconfig.endpoints(config, "listen"))
-        info(f"balancebot router: routing on {where} (zenoh id {session.zid()})")
-        while not stop.wait(0.5):
-            pass
-        info("balancebot router: stopping")
-    finally:
-        session.close()
+    run_router(config, stop, info)
     return 0

@@ -14,48 +14,20 @@ import signal
 import threading
 
 from balancebot.cli.common import formatter, info
+from balancebot.cli.zenoh_args import add_zenoh_arguments
 from balancebot.errors import BalanceBotError, ErrorCode
-from balancebot.planner_service import zconfig
-from balancebot.planner_service.service import (
+from balancebot.planner_service.service.node import (
     DEFAULT_NAMESPACE,
     PlanningService,
     check_namespace,
 )
-from balancebot.planner_service.workers import DEFAULT_PLAN_FUNCTION, WorkerPool
+from balancebot.planner_service.service.workers import DEFAULT_PLAN_FUNCTION, WorkerPool
+from balancebot.transport import zconfig
 
 DEFAULT_WORKERS = max(1, min(os.cpu_count() or 1, 8))
 MAX_WORKERS = 64
 WORKER_START_S = 120.0
 """Seconds the workers may take to start (the first start compiles the planners' kernels)."""
-
-
-def add_zenoh_arguments(
-    parser, *, listen_help: str | None, connect_help: str, default_mode: str | None
-) -> None:
-    """``--listen`` (unless ``listen_help`` is None), ``--connect``, ``--zenoh-config`` and
-    ``--mode`` (unless ``default_mode`` is None), shared by the commands that use Zenoh."""
-    # "%(default).0s" keeps argparse from printing the empty list as the default.
-    if listen_help is not None:
-        parser.add_argument(
-            "--listen",
-            action="append",
-            default=[],
-            metavar="EP",
-            help=f"{listen_help}%(default).0s",
-        )
-    parser.add_argument(
-        "--connect", action="append", default=[], metavar="EP", help=f"{connect_help}%(default).0s"
-    )
-    parser.add_argument(
-        "--zenoh-config",
-        metavar="FILE",
-        help="a Zenoh json5 config file (TLS, authentication, access control); "
-        "the endpoint and mode options are written over it%(default).0s",
-    )
-    if default_mode is not None:
-        parser.add_argument(
-            "--mode", choices=zconfig.MODES, default=default_mode, help="Zenoh mode of this process"
-        )
 
 
 def register(sub) -> None:

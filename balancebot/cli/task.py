@@ -9,10 +9,10 @@ from pathlib import Path
 import numpy as np
 
 from balancebot.cli.common import add_json_flag, emit_json, formatter, info
-from balancebot.controller.experiments import PLANTS, plot_trajectory
-from balancebot.controller.gains import load_profile
-from balancebot.controller.odometry import HEADING_SOURCES
-from balancebot.controller.tasks import (
+from balancebot.controller.control.gains import load_profile
+from balancebot.controller.control.odometry import HEADING_SOURCES
+from balancebot.controller.mission.experiments import PLANTS, plot_trajectory
+from balancebot.controller.mission.tasks import (
     LINE_OPTIONS,
     PLAN_MARGIN,
     TRACKERS,

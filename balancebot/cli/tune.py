@@ -7,9 +7,9 @@ import json
 from pathlib import Path
 
 from balancebot.cli.common import add_json_flag, emit_json, formatter, info
-from balancebot.controller.experiments import LOOPS
-from balancebot.controller.gains import load_profile
-from balancebot.controller.tuning import TUNED_GAINS, gain_value, tune
+from balancebot.controller.control.gains import load_profile
+from balancebot.controller.control.tuning import TUNED_GAINS, gain_value, tune
+from balancebot.controller.mission.experiments import LOOPS
 from balancebot.errors import BalanceBotError, ErrorCode
 
 

@@ -1,0 +1,112 @@
+"""What a mission reports: its telemetry message and the running totals of its summary.
+
+Pure (no Zenoh): :func:`telemetry_message` builds the ``NS/robot/telemetry`` payload of
+CONTRACT section 4 from a rig and its :class:`~balancebot.controller.mission.runner.MissionRunner`;
+:class:`MissionMetrics` accumulates the lengths, clearance, pitch and drift of the run.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from balancebot.controller.mission.runner import MissionRunner
+
+
+def telemetry_message(rig, runner: MissionRunner) -> dict:
+    """The ``NS/robot/telemetry`` payload (CONTRACT section 4) plus the mission's progress.
+
+    ``pitch``, ``v`` and ``omega`` are the controller's estimates; the kinematic plant has no
+    cascade, so there they are its true speeds, and the duties are null.
+    """
+    x, y, theta = rig.pose
+    truth = rig.truth
+    controller = rig.controller
+    if rig.kind == "kinematic":
+        pitch, v, omega, duty = 0.0, truth.v, truth.omega, (None, None)
+    else:
+        pitch, v, omega = controller.pitch, controller.v, controller.omega
+        duty = (controller.duty.left, controller.duty.right)
+    message = {
+        "version": 1,
+        "t": rig.t,
+        "pose_odom": {"x": x, "y": y, "theta": theta},
+        "pose_true": None if truth is None else {"x": truth.x, "y": truth.y, "theta": truth.theta},
+        "pitch": pitch,
+        "v": v,
+        "omega": omega,
+        "duty_left": duty[0],
+        "duty_right": duty[1],
+        "state": str(runner.state),
+        "controller": str(controller.state),
+    }
+    message.update(runner.progress())
+    return message
+
+
+class MissionMetrics:
+    """Running totals for the mission's summary, fed the rig after every period.
+
+    Lengths, clearance and the lap count use the true path when the rig has one (the
+    simulators), else the odometry path (the real robot). ``path`` keeps a sample every
+    ``sample_period_s`` of rig time: (t, odometry x, y, theta, true x, y, theta or NaN).
+    """
+
+    def __init__(self, scenario, sample_period_s: float = 0.02, batch: int = 256):
+        self.scenario = scenario
+        self.sample_period_s = sample_period_s
+        self.path: list[tuple[float, ...]] = []
+        self.driven_length_m = 0.0
+        self.max_abs_pitch = 0.0
+        self._min_clearance = math.inf
+        self._batch: list[tuple[float, float]] = []
+        self._batch_size = batch
+        self._last_xy: tuple[float, float] | None = None
+        self._last_sample = -math.inf
+
+    def add(self, rig) -> None:
+        truth = rig.truth
+        odom = rig.pose
+        xy = (truth.x, truth.y) if truth is not None else odom[:2]
+        pitch = truth.pitch if truth is not None else rig.controller.pitch
+        self.max_abs_pitch = max(self.max_abs_pitch, abs(pitch))
+        if self._last_xy is not None:
+            self.driven_length_m += math.dist(self._last_xy, xy)
+        self._last_xy = xy
+        self._batch.append(xy)
+        if len(self._batch) >= self._batch_size:
+            self._flush()
+        if rig.t - self._last_sample >= self.sample_period_s - 1e-9:
+            self._last_sample = rig.t
+            true = (truth.x, truth.y, truth.theta) if truth is not None else (math.nan,) * 3
+            self.path.append((rig.t, *odom, *true))
+
+    def _flush(self) -> None:
+        from balancebot.controller.mission.tasks import min_clearance
+
+        if self._batch:
+            points = np.asarray(self._batch, dtype=float)
+            self._min_clearance = min(self._min_clearance, min_clearance(points, self.scenario))
+            self._batch.clear()
+
+    @property
+    def min_clearance_m(self) -> float:
+        self._flush()
+        return self._min_clearance
+
+    def summary(self) -> dict:
+        """Driven length, clearance, |pitch|, odometry drift and laps of the recorded path."""
+        from balancebot.controller.mission.tasks import laps_completed
+
+        path = np.asarray(self.path, dtype=float).reshape(-1, 7)
+        has_truth = len(path) > 0 and bool(np.all(np.isfinite(path[:, 4:6])))
+        xy = path[:, 4:6] if has_truth else path[:, 1:3]
+        drift = float(np.hypot(*(path[-1, 4:6] - path[-1, 1:3]))) if has_truth else None
+        return {
+            "laps_completed": laps_completed(xy, self.scenario) if len(xy) > 1 else 0,
+            "driven_length_m": self.driven_length_m,
+            "min_clearance_m": self.min_clearance_m,
+            "max_abs_pitch": self.max_abs_pitch,
+            "odometry_drift_m": drift,
+        }

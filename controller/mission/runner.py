@@ -1,0 +1,334 @@
+"""The mission state machine of ``balancebot control``: plan in, references out, one period a step.
+
+Pure: no Zenoh, no clock of its own. The process feeds it the plan, the service's health, the
+``cmd_vel`` set-points and the estop, each with the wall time ``now`` it happened at, and calls
+:meth:`MissionRunner.step` once per control period; the runner steps the rig (any object with
+``step(v_ref, omega_ref)``, ``pose``, ``t``, ``dt``, ``fallen``, ``controller`` and ``plant``,
+like :class:`~balancebot.controller.mission.experiments.Rig`; a rig whose ``ready`` is False
+is not yet balancing, and the plan waits for it).
+
+States (:class:`MissionState`):
+
+- ``waiting_for_plan``: no plan yet; the robot balances in place.
+- ``driving``: the tracker (RTR or pursuit) follows the plan on the odometry pose.
+- ``holding``: the planning service is lost; the robot balances in place at the pose it had
+  then, and goes on driving (the tracker rebuilt from where it stands) when the service is back.
+- ``manual``: a ``cmd_vel`` set-point has arrived; set-points replace the plan for the rest of
+  the mission. Deadman: the set-point falls back to zero ``deadman_s`` after the last message.
+- ``estopped``: the estop arrived; the cascade and the plant are disarmed at once. Final.
+- ``fallen``: the robot fell. Final.
+- ``done``: the tracker reached the last waypoint; the robot balances there.
+
+Gates and laps are counted on the plan's progress: a gate is passed when the tracker reaches
+its ``exit`` waypoint, and a lap ends with the pass of the last gate in the plan's order.
+References always go through slew limiters, so a change of state never steps the cascade's
+set-points (a balancer must lean before it accelerates).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from enum import StrEnum
+
+from balancebot.controller.control.cascade import PoseLoops
+from balancebot.controller.control.pid import SlewLimiter
+from balancebot.controller.mission.tasks import TaskOptions, make_tracker
+from balancebot.planner_service.api import Waypoint
+
+
+class MissionState(StrEnum):
+    WAITING_FOR_PLAN = "waiting_for_plan"
+    DRIVING = "driving"
+    HOLDING = "holding"
+    MANUAL = "manual"
+    ESTOPPED = "estopped"
+    FALLEN = "fallen"
+    DONE = "done"
+
+
+FINAL_STATES = frozenset({MissionState.ESTOPPED, MissionState.FALLEN})
+"""States the mission never leaves (``done`` is left for ``fallen`` if the robot falls there)."""
+
+
+@dataclass(frozen=True)
+class MissionParams:
+    """Limits and timings of the mission.
+
+    deadman_s: a manual set-point falls back to zero this long after the last message, s.
+    max_linear: manual linear set-points are clamped to +-this, m/s.
+    max_angular: manual turning set-points are clamped to +-this, rad/s.
+    max_accel: slew limit of the linear reference, m/s^2.
+    max_turn_accel: slew limit of the turning reference, rad/s^2.
+    settle_s: simulated seconds the robot balances at the goal before the mission counts as
+        finished (a fall then still counts).
+    """
+
+    deadman_s: float = 0.5
+    max_linear: float = 0.8
+    max_angular: float = 3.0
+    max_accel: float = 1.0
+    max_turn_accel: float = 10.0
+    settle_s: float = 1.0
+
+
+def plan_waypoints(plan: dict) -> list[Waypoint]:
+    """The waypoints of a contract plan object (``{"waypoints": [{"x", "y", "kind", "gate"}]}``)."""
+    return [
+        Waypoint(float(w["x"]), float(w["y"]), str(w.get("kind", "turn")), w.get("gate"))
+        for w in plan["waypoints"]
+    ]
+
+
+class Deadman:
+    """The latest manual set-point, zero once ``timeout_s`` has passed without a new one."""
+
+    def __init__(self, timeout_s: float):
+        self.timeout_s = timeout_s
+        self._command = (0.0, 0.0)
+        self._at = -math.inf
+
+    def command(self, linear: float, angular: float, now: float) -> None:
+        self._command = (linear, angular)
+        self._at = now
+
+    def expired(self, now: float) -> bool:
+        return now - self._at > self.timeout_s
+
+    def setpoint(self, now: float) -> tuple[float, float]:
+        return (0.0, 0.0) if self.expired(now) else self._command
+
+
+HOLD_STOPPED_SPEED = 0.01
+"""m/s below which a braking robot counts as stopped and its pose is latched for the hold."""
+
+
+class PoseHold:
+    """Balance in place: brake to a stop, then the Position and Heading Controllers steer back
+    to the pose where the robot came to rest.
+
+    The pose is latched once stopped, not when the hold begins: a robot told to hold at speed
+    would otherwise overshoot the point where it was told and drive back to it.
+    """
+
+    def __init__(self, options: TaskOptions, pose: tuple[float, float, float]):
+        self.pose: tuple[float, float, float] | None = None
+        self._last = pose
+        self._loops = PoseLoops(options.profile)
+
+    def step(self, dt: float, pose: tuple[float, float, float]) -> tuple[float, float]:
+        if self.pose is None:
+            speed = math.dist(pose[:2], self._last[:2]) / dt
+            self._last = pose
+            if speed >= HOLD_STOPPED_SPEED:
+                return 0.0, 0.0
+            self.pose = pose
+        x, y, theta = pose
+        hx, hy, htheta = self.pose
+        along = (hx - x) * math.cos(theta) + (hy - y) * math.sin(theta)
+        return (
+            self._loops.linear_velocity(dt, along),
+            self._loops.turning_velocity(dt, theta, htheta),
+        )
+
+
+class MissionRunner:
+    """Drives ``rig`` through a plan, or by manual set-points; see the module docstring."""
+
+    def __init__(
+        self,
+        rig,
+        options: TaskOptions | None = None,
+        params: MissionParams | None = None,
+        *,
+        manual: bool = False,
+    ):
+        self.rig = rig
+        self.options = options if options is not None else TaskOptions()
+        self.params = params if params is not None else MissionParams()
+        self.deadman = Deadman(self.params.deadman_s)
+        self.state = MissionState.MANUAL if manual else MissionState.WAITING_FOR_PLAN
+        self.message = "manual driving" if manual else "waiting for the plan"
+        self.waypoints: list[Waypoint] = []
+        self.reached = 0
+        """Plan waypoints passed so far (the start counts as passed)."""
+        self.gates_passed = 0
+        self.laps = 0
+        self.lap_times: list[float] = []
+        """Rig time at the end of each lap, s."""
+        self.started_at: float | None = None
+        """Rig time when driving began (None before)."""
+        self.finished_at: float | None = None
+        self._gates_per_lap = 0
+        self._targets: list[int] = []
+        self._tracker = None
+        self._hold = PoseHold(self.options, rig.pose)
+        self._v = SlewLimiter(self.params.max_accel)
+        self._omega = SlewLimiter(self.params.max_turn_accel)
+        self._service_alive = True
+
+    # ----- inputs ------------------------------------------------------------------------------
+
+    def set_plan(self, waypoints: Sequence[Waypoint]) -> None:
+        """The plan to drive (its first waypoint is the start). Ignored once one is set."""
+        if self.waypoints or len(waypoints) < 2:
+            return
+        self.waypoints = list(waypoints)
+        self.reached = 1
+        if self.state == MissionState.WAITING_FOR_PLAN:
+            self.message = "plan received: waiting for the robot to balance"
+        gates = [w.gate for w in self.waypoints if w.kind == "exit"]
+        self._gates_per_lap = len(dict.fromkeys(gates))
+
+    def service(self, alive: bool) -> None:
+        """The planning service's health: lost -> hold in place; back -> drive on."""
+        self._service_alive = alive
+        if not alive and self.state == MissionState.DRIVING:
+            self._enter_hold("planning service lost: holding position at ({:.2f}, {:.2f})")
+        elif alive and self.state == MissionState.HOLDING:
+            self.state = MissionState.DRIVING
+            self.message = "planning service back: driving on"
+            self._tracker = None
+
+    def command(self, linear: float, angular: float, now: float) -> None:
+        """A ``cmd_vel`` set-point (m/s, rad/s) received at ``now`` (s): manual from now on."""
+        if self.state in FINAL_STATES or not (math.isfinite(linear) and math.isfinite(angular)):
+            return
+        p = self.params
+        self.deadman.command(
+            max(-p.max_linear, min(p.max_linear, linear)),
+            max(-p.max_angular, min(p.max_angular, angular)),
+            now,
+        )
+        if self.state != MissionState.MANUAL:
+            self.state = MissionState.MANUAL
+            self.message = "manual driving: cmd_vel replaces the plan"
+
+    def estop(self, reason: str = "estop") -> None:
+        """Disarm now: the cascade's duties are zero and the plant is disarmed at once."""
+        if self.state in FINAL_STATES:
+            return
+        self.rig.controller.estop(reason)
+        self.rig.plant.disarm()
+        self.state = MissionState.ESTOPPED
+        self.message = f"estopped: {reason}"
+        self.finished_at = self.rig.t
+
+    # ----- the period --------------------------------------------------------------------------
+
+    @property
+    def finished(self) -> bool:
+        """Nothing is left to do: estopped, fallen, or settled at the goal."""
+        if self.state in FINAL_STATES:
+            return True
+        return self.state == MissionState.DONE and (
+            self.rig.t - self.finished_at >= self.params.settle_s - 1e-9
+        )
+
+    def step(self, now: float) -> tuple[float, float]:
+        """One control period at wall time ``now`` (s); returns the references applied."""
+        if self.state == MissionState.ESTOPPED:
+            self.rig.step(0.0, 0.0)
+            return 0.0, 0.0
+        v, omega = self._references(now)
+        self.rig.step(v, omega)
+        if self.rig.fallen and self.state != MissionState.FALLEN:
+            self.state = MissionState.FALLEN
+            self.message = "the robot fell"
+            self.finished_at = self.rig.t
+        return v, omega
+
+    def _references(self, now: float) -> tuple[float, float]:
+        if not self._ready():
+            # Not balancing yet (the robot waits for its arming gesture): references zero, and
+            # the hold restarts wherever it is, so nothing winds up while it is carried about.
+            self._hold = PoseHold(self.options, self.rig.pose)
+            self._v.reset()
+            self._omega.reset()
+            return 0.0, 0.0
+        if self.state == MissionState.WAITING_FOR_PLAN and self.waypoints:
+            self._begin_driving()
+        dt = self.rig.dt
+        if self.state == MissionState.DRIVING:
+            v, omega = self._drive(dt)
+        elif self.state == MissionState.MANUAL:
+            v, omega = self.deadman.setpoint(now)
+        else:
+            v, omega = self._hold.step(dt, self.rig.pose)
+        return self._v.step(dt, v), self._omega.step(dt, omega)
+
+    def _ready(self) -> bool:
+        return bool(getattr(self.rig, "ready", True))
+
+    def _begin_driving(self) -> None:
+        self.started_at = self.rig.t
+        self.state = MissionState.DRIVING
+        self.message = "driving the plan"
+        if not self._service_alive:
+            self._enter_hold("planning service lost: holding position at ({:.2f}, {:.2f})")
+
+    def _enter_hold(self, template: str) -> None:
+        pose = self.rig.pose
+        self._hold = PoseHold(self.options, pose)
+        self.state = MissionState.HOLDING
+        self.message = template.format(pose[0], pose[1])
+
+    def _build_tracker(self) -> None:
+        """A tracker over the waypoints still ahead, from the current pose."""
+        pose = self.rig.pose
+        targets, points, last = [], [], pose[:2]
+        for i in range(self.reached, len(self.waypoints)):
+            xy = (self.waypoints[i].x, self.waypoints[i].y)
+            if math.dist(xy, last) <= 1e-9:
+                if targets:
+                    targets[-1] = i  # a repeated point stands for every copy of it
+                continue
+            targets.append(i)
+            points.append(xy)
+            last = xy
+        self._targets = targets
+        self._tracker = make_tracker(self.options, points, pose) if points else None
+
+    def _drive(self, dt: float) -> tuple[float, float]:
+        if self._tracker is None:
+            self._build_tracker()
+        tracker = self._tracker
+        if tracker is None or tracker.done:
+            self._advance_to(len(self.waypoints))
+            self._finish_plan()
+            return self._hold.step(dt, self.rig.pose)
+        v, omega = tracker.step(dt, self.rig.pose)
+        if tracker.reached > 0:
+            self._advance_to(self._targets[min(tracker.reached, len(self._targets)) - 1] + 1)
+        if tracker.done:
+            self._advance_to(len(self.waypoints))
+            self._finish_plan()
+        return v, omega
+
+    def _advance_to(self, reached: int) -> None:
+        """Count the gates whose exit lies among the newly passed waypoints."""
+        for w in self.waypoints[self.reached : reached]:
+            if w.kind != "exit":
+                continue
+            self.gates_passed += 1
+            if self._gates_per_lap and self.gates_passed % self._gates_per_lap == 0:
+                self.laps += 1
+                self.lap_times.append(self.rig.t)
+        self.reached = max(self.reached, reached)
+
+    def _finish_plan(self) -> None:
+        self.state = MissionState.DONE
+        self.message = "mission complete"
+        self.finished_at = self.rig.t
+        self._hold = PoseHold(self.options, self.rig.pose)
+
+    def progress(self) -> dict:
+        """The mission's progress for telemetry and summaries."""
+        return {
+            "waypoint": self.reached,
+            "waypoints": len(self.waypoints),
+            "gates_passed": self.gates_passed,
+            "laps": self.laps,
+            "message": self.message,
+        }

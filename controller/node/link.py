@@ -1,0 +1,210 @@
+"""The Zenoh side of ``balancebot control``: telemetry out, ``cmd_vel`` and estop in, the plan and
+the service's health, none of which ever blocks the control loop.
+
+- :class:`ControlLink` declares the publisher of ``NS/robot/telemetry`` and the subscribers of
+  ``NS/robot/cmd_vel`` and ``NS/robot/estop``. Their callbacks run on Zenoh's threads and only
+  leave the latest set-point (with its arrival time) and the estop flag for the loop to take.
+- :class:`PlanFetch` asks for the plan and re-asks, :data:`RETRY_S` apart, while requests end
+  without a reply (no service yet, or one that died), until its deadline; an error reply (a bad
+  scenario, no path) ends it at once.
+- :class:`HealthMonitor` queries ``NS/planner/health`` every :data:`HEALTH_PERIOD_S` on its own
+  thread; the service counts as lost when a query gets no reply within
+  :data:`HEALTH_TIMEOUT_S`.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import threading
+import time
+
+import zenoh
+
+from balancebot.errors import BalanceBotError, ErrorCode
+from balancebot.planner_service.service.client import NoReply, PlannerClient
+
+RETRY_S = 1.0
+"""Seconds between two plan requests that got no reply."""
+HEALTH_PERIOD_S = 0.5
+HEALTH_TIMEOUT_S = 1.0
+
+
+def telemetry_key(namespace: str) -> str:
+    return f"{namespace}/robot/telemetry"
+
+
+def cmd_vel_key(namespace: str) -> str:
+    return f"{namespace}/robot/cmd_vel"
+
+
+def estop_key(namespace: str) -> str:
+    return f"{namespace}/robot/estop"
+
+
+def parse_cmd_vel(payload: bytes) -> tuple[float, float] | None:
+    """(linear m/s, angular rad/s) of a ``cmd_vel`` payload, or None if it is not one."""
+    try:
+        data = json.loads(payload)
+    except (ValueError, UnicodeDecodeError):
+        return None
+    if not isinstance(data, dict) or data.get("version") != 1:
+        return None
+    values = (data.get("linear"), data.get("angular"))
+    if not all(
+        isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v) for v in values
+    ):
+        return None
+    return float(values[0]), float(values[1])
+
+
+class Inbox:
+    """What the subscribers heard: the latest set-point and whether an estop came."""
+
+    def __init__(self) -> None:
+        self._lock = threading.Lock()
+        self._command: tuple[float, float, float] | None = None
+        self.estop = threading.Event()
+        self.rejected = 0
+        """cmd_vel messages that were not valid set-points (ignored)."""
+
+    def on_cmd_vel(self, sample: zenoh.Sample) -> None:
+        command = parse_cmd_vel(sample.payload.to_bytes())
+        with self._lock:
+            if command is None:
+                self.rejected += 1
+            else:
+                self._command = (*command, time.monotonic())
+
+    def on_estop(self, _sample: zenoh.Sample) -> None:
+        # Any message on the estop key disarms: a malformed stop request is still one.
+        self.estop.set()
+
+    def take_command(self) -> tuple[float, float, float] | None:
+        """The set-point that arrived since the last call: (linear, angular, monotonic time)."""
+        with self._lock:
+            command, self._command = self._command, None
+        return command
+
+
+class ControlLink:
+    """Telemetry publisher, cmd_vel and estop subscribers, and a planner client on ``session``."""
+
+    def __init__(self, session: zenoh.Session, namespace: str) -> None:
+        self.session = session
+        self.namespace = namespace
+        self.inbox = Inbox()
+        self.published = 0
+        self._entities = []
+        try:
+            self._publisher = session.declare_publisher(
+                telemetry_key(namespace), encoding=zenoh.Encoding.APPLICATION_JSON
+            )
+            self._entities.append(self._publisher)
+            for key, handler in (
+                (cmd_vel_key(namespace), self.inbox.on_cmd_vel),
+                (estop_key(namespace), self.inbox.on_estop),
+            ):
+                self._entities.append(session.declare_subscriber(key, handler))
+        except zenoh.ZError as exc:
+            self.close()
+            raise BalanceBotError.of(
+                ErrorCode.INVALID_REQUEST, f"bad namespace {namespace!r}: {exc}", "--namespace"
+            ) from None
+        self.client: PlannerClient | None = None
+
+    def planner(self) -> PlannerClient:
+        """The planning service's client (created on first use: discovery takes a second)."""
+        if self.client is None:
+            self.client = PlannerClient(self.session, self.namespace)
+        return self.client
+
+    def publish(self, payload: bytes) -> None:
+        self._publisher.put(payload)
+        self.published += 1
+
+    def close(self) -> None:
+        if self.client is not None:
+            self.client.close()
+            self.client = None
+        for entity in reversed(self._entities):
+            entity.undeclare()
+        self._entities.clear()
+
+
+class PlanFetch:
+    """A plan request that is re-sent while it gets no reply, polled without blocking."""
+
+    def __init__(
+        self,
+        client: PlannerClient,
+        request: dict,
+        timeout_s: float,
+        now: float,
+        where: str,
+    ) -> None:
+        self.client = client
+        self.request = request
+        self.deadline = now + timeout_s
+        self.timeout_s = timeout_s
+        self.where = where
+        self.attempts = 0
+        self._handle = None
+        self._next_try = now
+
+    def poll(self, now: float) -> dict | None:
+        """The plan once it has come; None meanwhile. Raises BalanceBotError when the service
+        answered with an error, or TIMEOUT when nobody answered by the deadline."""
+        if self._handle is None:
+            if now < self._next_try:
+                return None
+            if now >= self.deadline:
+                raise self._gave_up()
+            self.attempts += 1
+            attempt_s = max(0.1, self.deadline - now)
+            self._handle = self.client.plan(self.request, timeout=attempt_s)
+            return None
+        if not self._handle.done():
+            return None
+        handle, self._handle = self._handle, None
+        try:
+            return handle.result(timeout=0.0)
+        except NoReply:
+            self._next_try = now + RETRY_S
+            return None
+
+    def _gave_up(self) -> BalanceBotError:
+        ns = self.client.namespace
+        tries = "1 request" if self.attempts == 1 else f"{self.attempts} requests"
+        return NoReply.of(
+            ErrorCode.TIMEOUT,
+            f"no planning service answered on {ns} ({self.where}) within {self.timeout_s:g} s "
+            f"({tries}); start one with `balancebot serve`",
+        )
+
+
+class HealthMonitor:
+    """Queries the service's health on a thread; ``alive`` is the last query's verdict."""
+
+    def __init__(self, client: PlannerClient) -> None:
+        self.client = client
+        self._alive = True
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, name="health", daemon=True)
+        self._thread.start()
+
+    @property
+    def alive(self) -> bool:
+        return self._alive
+
+    def _run(self) -> None:
+        while not self._stop.is_set():
+            try:
+                self._alive = bool(self.client.health(HEALTH_TIMEOUT_S))
+            except zenoh.ZError:
+                self._alive = False  # the session is closing
+            self._stop.wait(HEALTH_PERIOD_S)
+
+    def stop(self) -> None:
+        self._stop.set()
+        self._thread.join(HEALTH_TIMEOUT_S + 1.0)

@@ -1,0 +1,211 @@
+"""The loop of ``balancebot control``: one control period per pass, paced, on a Zenoh session.
+
+Each pass takes the inputs (estop first, then the latest ``cmd_vel``, the plan when it comes,
+the service's health), steps the :class:`MissionRunner`, records the metrics and publishes the
+telemetry when it is due. A simulated robot waits, unstepped, until the plan arrives (so the run
+does not depend on how long the service took), and then runs ``rate`` simulated seconds per wall
+second; the real robot is paced by its IMU. On the way out, normal or not, the last telemetry
+message is published, the log finalised and the session closed.
+"""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+from balancebot.cli.common import info
+from balancebot.controller.mission.report import telemetry_message
+from balancebot.controller.mission.runner import MissionState, plan_waypoints
+from balancebot.controller.node.link import ControlLink, HealthMonitor, PlanFetch, telemetry_key
+from balancebot.controller.node.telemetry_log import TelemetryLog, encode_message
+from balancebot.errors import BalanceBotError, ErrorCode
+from balancebot.transport import zconfig
+
+TELEMETRY_PERIOD_S = 0.04
+"""Telemetry goes out when this much wall time or robot time has passed (25 Hz in each)."""
+IDLE_WAIT_S = 0.01
+"""Seconds between passes while a simulated robot waits for its plan."""
+MAX_LAG_S = 0.25
+"""A loop this far behind its pace starts afresh from now instead of sprinting to catch up."""
+
+
+class Pace:
+    """Holds robot time to ``rate`` simulated seconds per wall second (0: never waits)."""
+
+    def __init__(self, rate: float, stop) -> None:
+        self.rate = rate
+        self.stop = stop
+        self._anchor: tuple[float, float] | None = None
+
+    def reset(self) -> None:
+        self._anchor = None
+
+    def wait(self, t: float) -> None:
+        if self.rate <= 0.0:
+            return
+        now = time.monotonic()
+        if self._anchor is None:
+            self._anchor = (now, t)
+            return
+        delay = self._anchor[0] + (t - self._anchor[1]) / self.rate - now
+        if delay > 0.0:
+            self.stop.wait(delay)
+        elif delay < -MAX_LAG_S:
+            self._anchor = (now, t)
+
+
+class ControlLoop:
+    """Runs the mission of ``runner`` on ``rig`` until it is finished or ``stop`` is set."""
+
+    def __init__(
+        self,
+        *,
+        rig,
+        runner,
+        metrics,
+        rate: float,
+        stop,
+        simulated: bool,
+        max_time_s: float | None = None,
+    ) -> None:
+        self.rig = rig
+        self.max_time_s = max_time_s
+        self.runner = runner
+        self.metrics = metrics
+        self.stop = stop
+        self.simulated = simulated
+        self.pace = Pace(rate, stop)
+        self.plan: dict | None = None
+        self.interrupted = False
+        self.timed_out = False
+        self.published = 0
+        self._monitor: HealthMonitor | None = None
+        self._last_wall = -float("inf")
+        self._last_t = -float("inf")
+        self._said = ""
+
+    def run(
+        self, *, config, listen, namespace: str, request, plan_timeout_s: float, log_path
+    ) -> None:
+        log = _open_log(log_path, namespace)
+        try:
+            session = zconfig.open_session(config, what="the controller's Zenoh session")
+        except BalanceBotError:
+            if log is not None:
+                log.close()
+            raise
+        link = ControlLink(session, namespace)
+        info(
+            f"balancebot control: telemetry on {telemetry_key(namespace)} "
+            f"(listen: {', '.join(listen) or 'Zenoh default'}; "
+            f"connect: {', '.join(zconfig.endpoints(config, 'connect')) or 'none'})"
+        )
+        try:
+            fetch = None
+            if request is not None:
+                where = ", ".join(zconfig.endpoints(config, "connect")) or "no endpoint"
+                fetch = PlanFetch(link.planner(), request, plan_timeout_s, time.monotonic(), where)
+            self._drive(link, log, fetch)
+        finally:
+            if self._monitor is not None:
+                self._monitor.stop()
+            self._publish(link, log, force=True)
+            self.published = link.published
+            if log is not None:
+                log.close()
+            link.close()
+            session.close()
+
+    def _drive(self, link: ControlLink, log, fetch: PlanFetch | None) -> None:
+        runner, rig = self.runner, self.rig
+        rig.start()
+        while not self.stop.is_set():
+            now = time.monotonic()
+            fetch = self._inputs(link, fetch, now)
+            self._say()
+            if (
+                self.simulated
+                and self.plan is None
+                and runner.state == MissionState.WAITING_FOR_PLAN
+            ):
+                self._publish(link, log)
+                self.pace.reset()
+                self.stop.wait(IDLE_WAIT_S)
+                continue
+            runner.step(now)
+            self.metrics.add(rig)
+            self._publish(link, log)
+            if runner.finished:
+                self._say()
+                return
+            if self._out_of_time():
+                self.timed_out = True
+                info(f"balancebot control: no end after {self.max_time_s:g} s of driving; stopping")
+                return
+            self.pace.wait(rig.t)
+        self.interrupted = True
+        info("balancebot control: stopping")
+
+    def _out_of_time(self) -> bool:
+        started = self.runner.started_at
+        return (
+            self.max_time_s is not None
+            and started is not None
+            and self.rig.t - started > self.max_time_s
+        )
+
+    def _inputs(self, link: ControlLink, fetch: PlanFetch | None, now: float):
+        runner = self.runner
+        if link.inbox.estop.is_set():
+            runner.estop("estop received")
+        command = link.inbox.take_command()
+        if command is not None:
+            runner.command(*command)
+        if fetch is not None and runner.state == MissionState.WAITING_FOR_PLAN:
+            plan = fetch.poll(now)
+            if plan is not None:
+                self._got_plan(link, plan, fetch.attempts)
+                fetch = None
+        elif fetch is not None:
+            fetch = None  # manual driving took over: the plan is no longer needed
+        if self._monitor is not None:
+            runner.service(self._monitor.alive)
+        return fetch
+
+    def _got_plan(self, link: ControlLink, plan: dict, attempts: int) -> None:
+        self.plan = plan
+        self.runner.set_plan(plan_waypoints(plan))
+        info(
+            f"balancebot control: plan by {plan.get('planner')}: {plan.get('length_m', 0):.2f} m, "
+            f"{len(plan['waypoints'])} waypoints (request {attempts})"
+        )
+        self._monitor = HealthMonitor(link.planner())
+
+    def _say(self) -> None:
+        message = self.runner.message
+        if message != self._said:
+            self._said = message
+            info(f"balancebot control: {message}")
+
+    def _publish(self, link: ControlLink, log, force: bool = False) -> None:
+        now, t = time.monotonic(), self.rig.t
+        period = TELEMETRY_PERIOD_S - 1e-9
+        due = now - self._last_wall >= period or t - self._last_t >= period
+        if not (due or force):
+            return
+        self._last_wall, self._last_t = now, t
+        message = telemetry_message(self.rig, self.runner)
+        link.publish(encode_message(message))
+        if log is not None:
+            log.write(message, max(0.0, t))
+
+
+def _open_log(path, namespace: str) -> TelemetryLog | None:
+    if path is None:
+        return None
+    try:
+        return TelemetryLog(Path(path), topic=telemetry_key(namespace))
+    except OSError as exc:
+        raise BalanceBotError.of(
+            ErrorCode.INVALID_REQUEST, f"cannot write the log {path}: {exc.strerror}", "--log"
+        ) from None

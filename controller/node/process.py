@@ -1,0 +1,172 @@
+"""The controller process: a rig (simulated or the real robot), the mission runner and the
+control loop on a Zenoh session, assembled from parsed options. ``balancebot control`` parses the
+command line and calls :func:`run_controller`; this module holds everything after that.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import threading
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+from balancebot.controller.mission.experiments import Rig, nominal_odometry
+from balancebot.controller.mission.report import MissionMetrics
+from balancebot.controller.mission.runner import MissionRunner, MissionState
+from balancebot.controller.mission.tasks import TaskOptions
+from balancebot.controller.node.loop import ControlLoop
+from balancebot.errors import BalanceBotError, ErrorCode
+from balancebot.scenario.model import Scenario
+
+
+@dataclass(frozen=True)
+class NodeSetup:
+    """How the controller process runs.
+
+    plant: ``dynamic``, ``kinematic`` or ``robot``.
+    rate: simulated seconds per wall second (0: as fast as possible); the robot runs at 1.
+    max_time_s: seconds of driving (robot time) before it stops if not done; None: no limit.
+    manual: no plan, ``cmd_vel`` only.
+    listen: Zenoh endpoints it listens on (for the log line).
+    namespace: the key-expression prefix.
+    plan_timeout_s: seconds to get the plan.
+    log_path: the MCAP telemetry log, or None.
+    """
+
+    plant: str
+    rate: float
+    max_time_s: float | None
+    manual: bool
+    listen: Sequence[str]
+    namespace: str
+    plan_timeout_s: float
+    log_path: str | None
+
+
+@dataclass
+class ControllerRun:
+    """A finished run of the controller process: what :meth:`summary` reports."""
+
+    scenario: Scenario
+    setup: NodeSetup
+    loop: ControlLoop
+    wall_s: float
+
+    @property
+    def failed(self) -> bool:
+        return self.loop.runner.state in (MissionState.FALLEN, MissionState.ESTOPPED)
+
+    def summary(self, *, tracker: str) -> dict:
+        return summary(self.setup, self.scenario, self.loop, self.wall_s, tracker)
+
+
+def run_controller(
+    scenario: Scenario, options: TaskOptions, setup: NodeSetup, config, request: dict | None
+) -> ControllerRun:
+    """Drive ``scenario`` until the mission ends, a signal stops it or it fails; the motors are
+    disarmed on every way out."""
+    rig = make_rig(setup.plant, scenario, options)
+    # After RobotPlant: importing rcpy installs handlers of its own.
+    stop = stop_on_signals(rig)
+    runner = MissionRunner(rig, options, manual=setup.manual)
+    loop = ControlLoop(
+        rig=rig,
+        runner=runner,
+        metrics=MissionMetrics(scenario),
+        rate=0.0 if setup.plant == "robot" else setup.rate,
+        stop=stop,
+        simulated=setup.plant != "robot",
+        max_time_s=setup.max_time_s,
+    )
+    began = time.monotonic()
+    try:
+        loop.run(
+            config=config,
+            listen=setup.listen,
+            namespace=setup.namespace,
+            request=request,
+            plan_timeout_s=setup.plan_timeout_s,
+            log_path=setup.log_path,
+        )
+    finally:
+        rig.plant.disarm()
+        if hasattr(rig.plant, "close"):
+            rig.plant.close()
+    return ControllerRun(scenario, setup, loop, time.monotonic() - began)
+
+
+def make_rig(plant_name: str, scenario: Scenario, options: TaskOptions):
+    start = (scenario.start.x, scenario.start.y, scenario.start.theta)
+    if plant_name == "robot":
+        from balancebot.controller.robot.plant import RcpyUnavailable, RobotPlant
+        from balancebot.controller.robot.rig import RobotRig
+
+        try:
+            plant = RobotPlant()
+        except RcpyUnavailable as exc:
+            raise BalanceBotError.of(ErrorCode.INVALID_REQUEST, str(exc), "--plant") from None
+        return RobotRig(plant, nominal_odometry(options.robot, options.heading), start_pose=start)
+    return Rig(
+        plant_name,
+        options.profile,
+        seed=options.seed,
+        robot=options.robot,
+        odometry=nominal_odometry(options.robot, options.heading),
+        start_pose=start,
+        record=False,
+    )
+
+
+def stop_on_signals(rig) -> threading.Event:
+    """Set by the first SIGINT or SIGTERM; a second one disarms and ends the process at once."""
+    stop = threading.Event()
+
+    def handler(signum, _frame):
+        if stop.is_set():
+            rig.plant.disarm()
+            os._exit(128 + signum)
+        stop.set()
+
+    signal.signal(signal.SIGINT, handler)
+    signal.signal(signal.SIGTERM, handler)
+    return stop
+
+
+def summary(setup: NodeSetup, scenario: Scenario, loop, wall_s: float, tracker: str) -> dict:
+    """The mission's JSON summary: outcome, laps, lengths, clearance, pitch, drift, the plan."""
+    runner, rig, plan = loop.runner, loop.rig, loop.plan
+    started = runner.started_at
+    end = runner.finished_at if runner.finished_at is not None else rig.t
+    laps, previous = [], started
+    for t in runner.lap_times:
+        laps.append(t - previous)
+        previous = t
+    result = {
+        "ok": True,
+        "scenario": scenario.name,
+        "plant": setup.plant,
+        "planner": None if plan is None else plan.get("planner"),
+        "tracker": tracker,
+        "state": str(runner.state),
+        "interrupted": loop.interrupted,
+        "timed_out": loop.timed_out,
+        "fell": runner.state == MissionState.FALLEN,
+        "estopped": runner.state == MissionState.ESTOPPED,
+        "laps_requested": scenario.laps,
+        "laps_by_plan": runner.laps,
+        "gates_passed": runner.gates_passed,
+        "lap_times_s": laps,
+        "duration_s": 0.0 if started is None else end - started,
+        "planned_length_m": None if plan is None else plan.get("length_m"),
+        **loop.metrics.summary(),
+        "realtime_factor": rig.realtime_factor,
+        "sim_rate": rig.t / wall_s if wall_s > 0 else None,
+        "telemetry_messages": loop.published,
+        "log": setup.log_path,
+        "plan": plan,
+    }
+    if setup.plant == "robot":
+        result["odometry_drift_m"] = None
+    return result

@@ -1,0 +1,163 @@
+"""The planning service on Zenoh (CONTRACT section 4): queryables in front of a worker pool.
+
+An instance declares
+
+- ``NS/planner/plan``: the shared key; a query there reaches one instance (Zenoh sends it to the
+  nearest complete queryable);
+- ``NS/planner/instance/<id>/plan``: this instance alone, for clients that spread their queries
+  over the instances themselves (:mod:`balancebot.planner_service.service.dispatch`);
+- ``NS/planner/health``;
+- the liveliness token ``NS/planner/alive/<id>``, which vanishes when the instance stops or dies.
+
+``<id>`` is the Zenoh session id. Every plan query gets exactly one reply: ``query.reply`` with
+the plan, or ``query.reply_err`` with an error object, by its time limit plus KILL_GRACE_S. The
+envelope is checked here, in the main process; the scenario and the plan are handled in a worker
+(:mod:`balancebot.planner_service.service.workers`), so health replies never wait for a planner.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+import time
+from functools import partial
+
+import zenoh
+
+from balancebot.errors import BalanceBotError, ErrorCode
+from balancebot.planner_service.service import replies, wire
+from balancebot.planner_service.service.workers import Outcome, WorkerPool
+
+KILL_GRACE_S = 0.25
+"""Seconds past a request's time limit before its worker is killed and TIMEOUT is replied."""
+DEFAULT_NAMESPACE = "balancebot"
+
+
+def check_namespace(namespace: str) -> str:
+    """``namespace`` if it is a plain key expression (no wildcards); else INVALID_REQUEST."""
+    try:
+        zenoh.KeyExpr(namespace)
+        plain = not any(c in namespace for c in "*$?#")
+    except zenoh.ZError:
+        plain = False
+    if not plain:
+        raise BalanceBotError.of(
+            ErrorCode.INVALID_REQUEST,
+            f"namespace {namespace!r} is not a plain Zenoh key (chunks separated by '/', "
+            "no wildcards)",
+            "--namespace",
+        )
+    return namespace
+
+
+def plan_key(namespace: str) -> str:
+    return f"{namespace}/planner/plan"
+
+
+def health_key(namespace: str) -> str:
+    return f"{namespace}/planner/health"
+
+
+def instance_plan_key(namespace: str, instance: str) -> str:
+    return f"{namespace}/planner/instance/{instance}/plan"
+
+
+def alive_key(namespace: str, instance: str = "*") -> str:
+    return f"{namespace}/planner/alive/{instance}"
+
+
+class PlanningService:
+    """One instance of the service on an open ``session``, planning with ``pool``.
+
+    ``start()`` declares the queryables and the liveliness token; ``stop(grace_s)`` withdraws
+    them, lets running plans finish for up to ``grace_s`` seconds and stops the pool.
+    """
+
+    def __init__(
+        self, session: zenoh.Session, pool: WorkerPool, *, namespace: str = DEFAULT_NAMESPACE
+    ) -> None:
+        self.session = session
+        self.pool = pool
+        self.namespace = check_namespace(namespace)
+        self.instance = str(session.zid())
+        self._declared: list = []
+
+    def start(self) -> None:
+        ns = self.namespace
+        for key, handler in (
+            (plan_key(ns), self._on_plan),
+            (instance_plan_key(ns, self.instance), self._on_plan),
+            (health_key(ns), self._on_health),
+        ):
+            self._declared.append(
+                self.session.declare_queryable(key, partial(handler, key), complete=True)
+            )
+        # Declared last, so a client that sees the token finds the queryables already there.
+        self._declared.append(self.session.liveliness().declare_token(alive_key(ns, self.instance)))
+
+    def stop(self, grace_s: float) -> None:
+        for entity in reversed(self._declared):
+            entity.undeclare()
+        self._declared.clear()
+        self.pool.shutdown(grace_s)
+
+    def _on_plan(self, key: str, query: zenoh.Query) -> None:
+        received = time.monotonic()
+        try:
+            request = wire.decode_request(_payload(query))
+        except BalanceBotError as exc:
+            self._answer(key, query, exc)
+            return
+        except Exception as exc:  # a bug of ours must still get its one reply
+            self._answer(key, query, _internal(exc))
+            return
+        deadline = received + request.time_limit_s + KILL_GRACE_S
+        self.pool.submit(request, deadline, partial(self._answer, key, query))
+
+    def _answer(self, key: str, query: zenoh.Query, outcome: Outcome) -> None:
+        """Send the one reply of a plan query, then close the query."""
+        with query:
+            try:
+                self._reply(key, query, outcome)
+            except zenoh.ZError as exc:  # e.g. the session closed under us: nothing to tell
+                print(f"balancebot serve: could not send a reply: {exc}", file=sys.stderr)
+
+    def _reply(self, key: str, query: zenoh.Query, outcome: Outcome) -> None:
+        if isinstance(outcome, dict):
+            try:
+                payload = replies.ok_reply(outcome, self.instance)
+            except ValueError as exc:  # a plan with NaN cannot be written as JSON
+                outcome = _internal(exc)
+            else:
+                query.reply(key, payload, encoding=zenoh.Encoding.APPLICATION_JSON)
+                return
+        query.reply_err(
+            replies.error_reply(outcome, self.instance), encoding=zenoh.Encoding.APPLICATION_JSON
+        )
+
+    def _on_health(self, key: str, query: zenoh.Query) -> None:
+        stats = self.pool.stats()
+        with query:
+            query.reply(
+                key,
+                replies.health_reply(
+                    workers=stats.size,
+                    instance=self.instance,
+                    busy=stats.busy,
+                    queued=stats.queued,
+                    ready=stats.ready,
+                    pid=os.getpid(),
+                    worker_pids=list(stats.pids),
+                ),
+                encoding=zenoh.Encoding.APPLICATION_JSON,
+            )
+
+
+def _payload(query: zenoh.Query) -> bytes | None:
+    payload = query.payload
+    return None if payload is None else payload.to_bytes()
+
+
+def _internal(exc: Exception) -> BalanceBotError:
+    print(f"balancebot serve: internal error: {type(exc).__name__}: {exc}", file=sys.stderr)
+    return BalanceBotError.of(ErrorCode.INTERNAL, f"the service failed: {type(exc).__name__}")

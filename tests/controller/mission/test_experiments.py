@@ -1,0 +1,98 @@
+"""Impulse metrics on analytic signals, each impulse experiment, tuning, and their CLI."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from balancebot.cli.main import main
+from balancebot.controller.control.gains import DEFAULT
+from balancebot.controller.control.tuning import itae, tune
+from balancebot.controller.mission.experiments import PUSHES, impulse_metrics, run_impulse
+
+CONTRACT_KEYS = {"ok", "loop", "overshoot", "settling_time_s", "peak", "fell", "plant"}
+
+
+def test_metrics_of_a_damped_cosine():
+    # y = exp(-a t) cos(w t) swings furthest past zero where tan(w t) = -a / w, that is at
+    # t = (pi - phi) / w with phi = atan(a / w), where y = -exp(-a t) cos(phi).
+    a, w = 2.0, 10.0
+    t = np.arange(0.0, 20.0, 0.001)
+    y = np.exp(-a * t) * np.cos(w * t)
+    overshoot, settling, peak = impulse_metrics(t, y)
+    assert peak == pytest.approx(1.0)
+    phi = math.atan(a / w)
+    assert overshoot == pytest.approx(math.exp(-a * (math.pi - phi) / w) * math.cos(phi), rel=1e-4)
+    # The envelope falls under 2 % at ln(50) / a; the last excursion is just before.
+    assert math.log(50) / a - 2 * math.pi / w < settling <= math.log(50) / a
+
+
+def test_metrics_of_a_first_order_decay_with_an_offset():
+    t = np.arange(0.0, 10.0, 0.001)
+    y = 0.3 - 0.5 * np.exp(-t / 0.2)
+    overshoot, settling, peak = impulse_metrics(t, y)
+    assert peak == pytest.approx(-0.5, rel=1e-3)
+    assert overshoot == 0.0
+    assert settling == pytest.approx(0.2 * math.log(50), abs=0.002)
+
+
+@pytest.mark.parametrize("loop", ["pitch", "velocity", "turn"])
+def test_each_push_is_caught_and_settles(loop):
+    result = run_impulse(loop, "dynamic", DEFAULT, seed=0)
+    assert not result.fell
+    assert math.isfinite(result.settling_time_s)
+    assert result.settling_time_s < result.spec.record_s - 0.5
+    assert 0.0 <= result.overshoot < 0.5
+    assert abs(result.peak) > 0.0
+    assert set(result.to_json()) >= CONTRACT_KEYS
+
+
+@pytest.mark.parametrize("loop", ["velocity", "turn"])
+def test_kinematic_pulses_follow_the_plant_lag(loop):
+    result = run_impulse(loop, "kinematic", DEFAULT, seed=0)
+    spec = result.spec
+    lag = 0.1  # the kinematic plant's velocity time constant
+    expected_peak = spec.amplitude * (1.0 - math.exp(-spec.width_s / lag))
+    assert result.peak == pytest.approx(expected_peak, rel=0.05)
+    assert result.overshoot < 0.01
+
+
+def test_itae_is_infinite_for_a_fall_and_positive_otherwise():
+    result = run_impulse("turn", "dynamic", DEFAULT, seed=0)
+    assert 0.0 < itae(result) < math.inf
+
+
+def test_quick_tuning_never_returns_a_worse_profile():
+    result = tune(DEFAULT, max_evaluations=4, quick=True)
+    assert result.after.cost <= result.before.cost
+    assert result.evaluations >= 4
+    assert result.profile.name == "default-tuned"
+
+
+def test_experiment_cli_json(capsys, tmp_path):
+    plot = tmp_path / "turn.png"
+    assert main(["experiment", "impulse", "turn", "--json", "--plot", str(plot)]) == 0
+    obj = json.loads(capsys.readouterr().out)
+    assert set(obj) >= CONTRACT_KEYS
+    assert obj["ok"] is True and obj["loop"] == "turn" and obj["plant"] == "dynamic"
+    assert obj["impulse"]["amplitude"] == PUSHES["turn"].amplitude
+    assert plot.stat().st_size > 0
+
+
+def test_experiment_cli_rejects_pitch_on_the_kinematic_plant(capsys):
+    assert main(["experiment", "impulse", "pitch", "--plant", "kinematic", "--json"]) == 2
+    obj = json.loads(capsys.readouterr().out)
+    assert obj["ok"] is False and obj["error"]["field"] == "plant"
+
+
+def test_tune_cli_quick_saves_a_loadable_profile(capsys, tmp_path):
+    saved = tmp_path / "tuned.json"
+    assert main(["tune", "--quick", "--json", "--save", str(saved)]) == 0
+    obj = json.loads(capsys.readouterr().out)
+    assert obj["ok"] is True
+    assert obj["after"]["cost"] <= obj["before"]["cost"]
+    assert main(["experiment", "impulse", "turn", "--gains", str(saved), "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["ok"] is True

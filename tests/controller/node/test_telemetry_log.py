@@ -1,0 +1,231 @@
+"""The MCAP telemetry log: readable after a normal close, after SIGTERM and after SIGKILL."""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import signal
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from mcap.exceptions import InvalidMagic, McapError
+from mcap.reader import make_reader
+
+from balancebot.controller.node import telemetry_log
+from balancebot.controller.node.telemetry_log import (
+    SCHEMA_NAME,
+    TELEMETRY_SCHEMA,
+    TELEMETRY_TOPIC,
+    TelemetryLog,
+    encode_message,
+    read_telemetry,
+)
+
+
+def telemetry(i: int) -> dict:
+    """A CONTRACT section 4 telemetry message that differs with ``i``."""
+    return {
+        "version": 1,
+        "t": i * 0.01,
+        "pose_odom": {"x": 0.001 * i, "y": -0.002 * i, "theta": 0.01 * i},
+        "pose_true": None if i % 2 else {"x": 0.001 * i, "y": 0.0, "theta": 0.0},
+        "pitch": 0.001 * (i % 7),
+        "v": 0.1,
+        "omega": -0.2,
+        "duty_left": 0.3,
+        "duty_right": -0.3,
+        "state": "armed",
+    }
+
+
+def write_log(path: Path, n: int, flush_every: int = 0) -> list[dict]:
+    messages = [telemetry(i) for i in range(n)]
+    with TelemetryLog(path) as log:
+        for i, message in enumerate(messages):
+            log.write(message, message["t"])
+            if flush_every and (i + 1) % flush_every == 0:
+                log.flush()
+    return messages
+
+
+def test_closed_log_has_every_message_in_order(tmp_path: Path) -> None:
+    path = tmp_path / "run.mcap"
+    messages = write_log(path, 250, flush_every=40)
+    assert read_telemetry(path) == messages
+    with path.open("rb") as stream:
+        reader = make_reader(stream)
+        summary = reader.get_summary()
+        assert summary is not None  # footer and summary written by close()
+        assert summary.statistics.message_count == 250
+        assert summary.statistics.chunk_count >= 250 // 40
+        stamps = [m.log_time for _, _, m in reader.iter_messages()]
+    assert stamps == [round(m["t"] * 1e9) for m in messages]
+
+
+def test_schema_and_encoding_fields(tmp_path: Path) -> None:
+    path = tmp_path / "run.mcap"
+    write_log(path, 3)
+    with path.open("rb") as stream:
+        summary = make_reader(stream).get_summary()
+    (channel,) = summary.channels.values()
+    schema = summary.schemas[channel.schema_id]
+    assert channel.topic == TELEMETRY_TOPIC
+    assert channel.message_encoding == "json"
+    assert schema.encoding == "jsonschema"
+    assert schema.name == SCHEMA_NAME
+    stored = json.loads(schema.data)
+    assert stored == TELEMETRY_SCHEMA
+    assert set(stored["required"]) == set(telemetry(0))
+
+
+def test_topic_is_configurable_and_filters(tmp_path: Path) -> None:
+    path = tmp_path / "ns.mcap"
+    with TelemetryLog(path, topic="lab/robot/telemetry") as log:
+        log.write(telemetry(0), 0.0)
+    assert read_telemetry(path, topic="lab/robot/telemetry") == [telemetry(0)]
+    assert read_telemetry(path, topic=TELEMETRY_TOPIC) == []
+
+
+def test_non_finite_numbers_become_null(tmp_path: Path) -> None:
+    message = telemetry(0) | {"pitch": math.nan, "v": math.inf}
+    assert json.loads(encode_message(message))["pitch"] is None
+    path = tmp_path / "nan.mcap"
+    with TelemetryLog(path) as log:
+        log.write(message, 0.0)
+    (read,) = read_telemetry(path)
+    assert read["pitch"] is None and read["v"] is None and read["omega"] == -0.2
+
+
+def test_write_after_close_and_bad_time_raise(tmp_path: Path) -> None:
+    log = TelemetryLog(tmp_path / "x.mcap")
+    with pytest.raises(ValueError, match="time"):
+        log.write(telemetry(0), -1.0)
+    log.close()
+    log.close()  # idempotent
+    assert log.closed
+    with pytest.raises(ValueError, match="closed"):
+        log.write(telemetry(0), 0.0)
+
+
+def test_not_an_mcap_file_raises(tmp_path: Path) -> None:
+    path = tmp_path / "plain.mcap"
+    path.write_bytes(b"this is not an mcap file at all")
+    with pytest.raises(InvalidMagic):
+        read_telemetry(path)
+
+
+@pytest.fixture(scope="module")
+def flushed_log_bytes(tmp_path_factory: pytest.TempPathFactory) -> tuple[bytes, list[dict]]:
+    path = tmp_path_factory.mktemp("torn") / "full.mcap"
+    messages = write_log(path, 120, flush_every=10)
+    return path.read_bytes(), messages
+
+
+@settings(max_examples=60, deadline=None)
+@given(fraction=st.floats(min_value=0.0, max_value=1.0))
+def test_any_truncation_reads_a_prefix(
+    flushed_log_bytes: tuple[bytes, list[dict]], fraction: float, tmp_path_factory
+) -> None:
+    data, messages = flushed_log_bytes
+    cut = int(fraction * len(data))
+    path = tmp_path_factory.mktemp("cut") / "cut.mcap"
+    path.write_bytes(data[:cut])
+    read = read_telemetry(path)
+    assert read == messages[: len(read)]
+    if cut == len(data):
+        assert len(read) == len(messages)
+
+
+CHILD = textwrap.dedent(
+    """
+    import signal, sys, time
+    from balancebot.controller.node.telemetry_log import TelemetryLog
+
+    log = TelemetryLog(sys.argv[1], flush_interval_s=0.5)
+
+    def on_term(signum, frame):
+        log.close()
+        sys.exit(0)
+
+    signal.signal(signal.SIGTERM, on_term)
+    start = time.monotonic()
+    marked = False
+    i = 0
+    while True:
+        t = time.monotonic() - start
+        log.write({"version": 1, "t": t, "i": i}, t)
+        i += 1
+        if t >= 1.5 and not marked:
+            print("MARK", repr(t), flush=True)
+            marked = True
+        time.sleep(0.005)
+    """
+)
+
+
+def run_child_until_mark(path: Path) -> tuple[subprocess.Popen, float]:
+    """Start the writer; return it and its time at the marker (after >= 1.5 s of writing)."""
+    child = subprocess.Popen(
+        [sys.executable, "-c", CHILD, str(path)], stdout=subprocess.PIPE, text=True
+    )
+    line = child.stdout.readline()
+    assert line.startswith("MARK"), f"child ended early: {line!r}"
+    return child, float(line.split()[1])
+
+
+def assert_contiguous(messages: list[dict]) -> None:
+    assert [m["i"] for m in messages] == list(range(len(messages)))
+
+
+def test_sigkill_leaves_everything_but_the_last_second(tmp_path: Path) -> None:
+    path = tmp_path / "killed.mcap"
+    child, t_mark = run_child_until_mark(path)
+    child.send_signal(signal.SIGKILL)
+    child.wait()
+    child.stdout.close()
+    # No footer: the seeking reader cannot find a summary.
+    with path.open("rb") as stream, pytest.raises(McapError):
+        make_reader(stream).get_summary()
+    messages = read_telemetry(path)
+    assert_contiguous(messages)
+    assert messages[-1]["t"] >= t_mark - 1.0
+    assert all(m["version"] == 1 for m in messages)
+
+
+def test_sigterm_handler_closes_the_log(tmp_path: Path) -> None:
+    path = tmp_path / "terminated.mcap"
+    child, t_mark = run_child_until_mark(path)
+    child.send_signal(signal.SIGTERM)
+    assert child.wait() == 0
+    child.stdout.close()
+    with path.open("rb") as stream:
+        summary = make_reader(stream).get_summary()
+    messages = read_telemetry(path)
+    assert summary.statistics.message_count == len(messages)
+    assert_contiguous(messages)
+    assert messages[-1]["t"] >= t_mark
+    assert os.path.getsize(path) > 0
+
+
+def test_a_failed_background_flush_is_reported_by_the_next_write(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    def disk_full(fd: int) -> None:
+        raise OSError(28, "No space left on device")
+
+    log = TelemetryLog(tmp_path / "full.mcap", flush_interval_s=0.01)
+    monkeypatch.setattr(telemetry_log.os, "fsync", disk_full)
+    log.write(telemetry(0), 0.0)
+    log._flusher.join(timeout=30.0)  # the flusher stops at its first error
+    assert not log._flusher.is_alive()
+    with pytest.raises(OSError, match="No space"):
+        log.write(telemetry(1), 0.01)
+    monkeypatch.undo()
+    log.close()
+    assert read_telemetry(tmp_path / "full.mcap") == [telemetry(0)]
