@@ -1,0 +1,203 @@
+"""The time-optimal speed along a given path under the drive limits (CONTRACT section 6).
+
+Along a path parameterised by arc length ``s`` with curvature ``κ(s)``, the unicycle's speeds are
+``v = ṡ`` and ``ω = κ v``, so the limits read
+
+- each wheel: ``v (1 + (b/2)|κ|) ≤ v_w``;
+- lateral: ``v² |κ| ≤ a_lat``; yaw rate: ``v |κ| ≤ ω_max``;
+- tangential: ``dv/dt = s̈ ∈ [-a_dec, a_acc]``.
+
+The first three cap the speed at each point (the velocity-limit curve), the last bounds
+``d(v²)/ds`` by ``2 a_acc`` and ``-2 a_dec``. For such a one-dimensional problem the classic
+forward-backward pass is exact (Bobrow et al. 1985; Shiller & Lu 1992): the fastest profile is
+the lower of the fastest forward-accelerating one from the start and the fastest braking one
+into the end. With ``w = v²`` and ``C = 2 a s`` the forward pass
+``w_{i+1} = min(L_{i+1}, w_i + 2 a Δs_i)`` unrolls to ``w = C + cummin(L - C)``: a vectorised
+numpy expression, no Python loop. TOPP-RA (Pham & Pham 2018, ``toppra``) solves the same
+problem by reachability analysis; :func:`speeds_toppra` runs it with these constraints (its
+built-in joint boxes would act on x and y separately, which is wrong for a differential drive)
+as an independent check. Curvature is taken per interval (``path.py``) and each node's speed cap
+is the lower of its two intervals', so with ``v²`` linear in ``s`` between nodes the limits hold
+between samples too.
+
+If the robot's heading differs from the path's initial tangent, the trajectory begins with a
+rotation in place; likewise at the end when a final heading is asked.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from balancebot.controller.limits import DriveLimits
+from balancebot.planner_service.trajectory.model import Trajectory, wrap
+from balancebot.planner_service.trajectory.path import PathGeometry, densify, path_geometry
+from balancebot.planner_service.trajectory.pieces import PathPiece, Piece, Rotation, sample_pieces
+
+METHODS: tuple[str, ...] = ("forward-backward", "toppra")
+DEFAULT_DT_S = 0.02
+MAX_SPACING_M = 0.03
+HEADING_SMOOTHING_M = 0.03
+"""Default arc length over which node headings are smoothed (``path.smooth_headings``), m."""
+"""Longer path segments are split before timing: a profile needs nodes to speed up between."""
+
+
+def speed_caps(geometry: PathGeometry, limits: DriveLimits) -> np.ndarray:
+    """The velocity-limit curve at the nodes, m/s (module docstring)."""
+    k = np.abs(geometry.kappa)
+    with np.errstate(divide="ignore"):
+        cap = np.minimum.reduce(
+            [
+                limits.wheel_speed_mps / (1.0 + 0.5 * limits.wheel_base_m * k),
+                np.sqrt(limits.lateral_accel_mps2 / k),
+                limits.yaw_rate_rps / k,
+            ]
+        )
+    nodes = np.empty(len(geometry.s))
+    nodes[0], nodes[-1] = cap[0], cap[-1]
+    nodes[1:-1] = np.minimum(cap[:-1], cap[1:])
+    return nodes
+
+
+def _bounded(caps: np.ndarray, v_start: float, v_end: float) -> np.ndarray:
+    if v_start > caps[0] + 1e-9 or v_end > caps[-1] + 1e-9 or min(v_start, v_end) < 0.0:
+        raise ValueError(f"boundary speeds {v_start}, {v_end} m/s exceed the path's caps")
+    w = caps**2
+    w[0], w[-1] = v_start**2, v_end**2
+    return w
+
+
+def speeds_forward_backward(
+    geometry: PathGeometry, limits: DriveLimits, v_start: float = 0.0, v_end: float = 0.0
+) -> np.ndarray:
+    """The time-optimal node speeds, m/s, by the vectorised forward-backward pass."""
+    w = _bounded(speed_caps(geometry, limits), v_start, v_end)
+    s = geometry.s
+    up = 2.0 * limits.accel_mps2 * s
+    down = 2.0 * limits.decel_mps2 * (s[-1] - s)
+    forward = up + np.minimum.accumulate(w - up)
+    backward = down + np.minimum.accumulate((w - down)[::-1])[::-1]
+    best = np.minimum(forward, backward)
+    if best[0] < v_start**2 - 1e-9:
+        raise ValueError(f"cannot brake from {v_start} m/s in time on this path")
+    return np.sqrt(np.maximum(best, 0.0))
+
+
+def speeds_toppra(
+    geometry: PathGeometry, limits: DriveLimits, v_start: float = 0.0, v_end: float = 0.0
+) -> np.ndarray:
+    """The same node speeds by TOPP-RA (``toppra``, imported here: it imports matplotlib)."""
+    import toppra
+    from toppra.constraint import DiscretizationType, LinearConstraint
+
+    caps = np.sqrt(_bounded(speed_caps(geometry, limits), v_start, v_end))
+
+    class UnicycleConstraint(LinearConstraint):
+        """``s̈`` within [-a_dec, a_acc] (arc-length path: |p'| = 1) and ``ṡ² ≤ cap²``."""
+
+        def __init__(self) -> None:
+            super().__init__()
+            self.identical = True
+            self.discretization_type = DiscretizationType.Collocation
+
+        def compute_constraint_params(self, path, gridpoints, *args, **kwargs):
+            n = len(gridpoints)
+            ones, zeros = np.ones((n, 1)), np.zeros((n, 1))
+            f = np.array([[1.0], [-1.0]])
+            g = np.array([limits.accel_mps2, limits.decel_mps2])
+            xbound = np.column_stack([np.zeros(n), np.interp(gridpoints, geometry.s, caps) ** 2])
+            return ones, zeros, zeros, f, g, None, xbound
+
+    path = toppra.SplineInterpolator(geometry.s, geometry.xy)
+    solver = toppra.algorithm.TOPPRA(
+        [UnicycleConstraint()], path, gridpoints=geometry.s, solver_wrapper="seidel"
+    )
+    _, sd, _ = solver.compute_parameterization(v_start, v_end)
+    if sd is None or not np.all(np.isfinite(sd)):
+        raise ValueError("TOPP-RA found no parameterisation of the path")
+    return np.minimum(np.maximum(sd, 0.0), caps)
+
+
+def path_piece(
+    geometry: PathGeometry,
+    limits: DriveLimits,
+    v_start: float = 0.0,
+    v_end: float = 0.0,
+    method: str = "forward-backward",
+) -> PathPiece:
+    """The path driven at its time-optimal speeds, found by ``method`` (one of :data:`METHODS`)."""
+    if method == "forward-backward":
+        v = speeds_forward_backward(geometry, limits, v_start, v_end)
+    elif method == "toppra":
+        v = speeds_toppra(geometry, limits, v_start, v_end)
+    else:
+        raise ValueError(f"unknown timing method {method!r}: use one of {METHODS}")
+    return PathPiece.of(geometry, v)
+
+
+def turn_to(x: float, y: float, heading: float, target: float, limits: DriveLimits) -> Rotation:
+    """The rotation in place from ``heading`` to ``target`` the short way round."""
+    return Rotation(x, y, heading, float(wrap(target - heading)), limits)
+
+
+def drive_pieces(
+    geometry: PathGeometry,
+    limits: DriveLimits,
+    start_heading: float | None = None,
+    end_heading: float | None = None,
+    method: str = "forward-backward",
+    drive: PathPiece | None = None,
+) -> list[Piece]:
+    """Rotation to the path's tangent (if needed), the path, and the final rotation (if asked)."""
+    drive = drive if drive is not None else path_piece(geometry, limits, method=method)
+    (x0, y0), (x1, y1) = geometry.xy[0], geometry.xy[-1]
+    pieces: list[Piece] = []
+    if start_heading is not None:
+        pieces.append(turn_to(x0, y0, start_heading, geometry.theta[0], limits))
+    pieces.append(drive)
+    if end_heading is not None:
+        pieces.append(turn_to(x1, y1, geometry.theta[-1], end_heading, limits))
+    return pieces
+
+
+def time_path(
+    xy: np.ndarray,
+    limits: DriveLimits,
+    start_heading: float | None = None,
+    end_heading: float | None = None,
+    dt_s: float = DEFAULT_DT_S,
+    method: str = "forward-backward",
+    smoothing_m: float = HEADING_SMOOTHING_M,
+) -> Trajectory:
+    """The fastest rest-to-rest trajectory along the path ``xy`` (N x 2, m).
+
+    The path should be dense and curvature-continuous (a corner is turned at nearly a stop);
+    segments longer than :data:`MAX_SPACING_M` are split.
+
+    ``start_heading`` (rad): the robot's heading at the start; if it is not the path's initial
+    tangent the trajectory starts with a rotation in place. ``end_heading``: a heading to turn to
+    at the end, or None. ``method``: "forward-backward" (the default, exact and fast) or
+    "toppra". ``smoothing_m``: the headings' smoothing (against resampling noise, which would
+    make ``omega`` jitter), m. Raises ValueError for a path of fewer than two distinct points.
+    """
+    if not 0.0 < dt_s <= 0.05:
+        raise ValueError(f"dt_s must be in (0, 0.05] s, got {dt_s}")
+    geometry = path_geometry(densify(xy, MAX_SPACING_M), smoothing_m)
+    pieces = drive_pieces(geometry, limits, start_heading, end_heading, method)
+    return sample_pieces(pieces, dt_s, limits)
+
+
+def turn_in_place(
+    x: float, y: float, heading: float, target: float, limits: DriveLimits, dt_s: float
+) -> Trajectory:
+    """A trajectory that only turns from ``heading`` to ``target`` at ``(x, y)``."""
+    return sample_pieces([turn_to(x, y, heading, target, limits)], dt_s, limits)
+
+
+def lower_bound_s(length_m: float, limits: DriveLimits) -> float:
+    """Floor of any rest-to-rest time over ``length_m``: a straight line's trapezoid, s."""
+    v, a, d = limits.wheel_speed_mps, limits.accel_mps2, limits.decel_mps2
+    if length_m * 2.0 * a * d / (a + d) <= v * v:
+        return math.sqrt(2.0 * length_m * (a + d) / (a * d))
+    return length_m / v + v / (2.0 * a) + v / (2.0 * d)
