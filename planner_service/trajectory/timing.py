@@ -7,6 +7,9 @@ Along a path parameterised by arc length ``s`` with curvature ``κ(s)``, the uni
 - lateral: ``v² |κ| ≤ a_lat``; yaw rate: ``v |κ| ≤ ω_max``;
 - tangential: ``dv/dt = s̈ ∈ [-a_dec, a_acc]``.
 
+The yaw acceleration ``dω/dt = κ' v² + κ s̈`` is not bounded: where the curvature changes
+within a few centimetres (a tight hairpin just after a gate) the turn rate must change fast.
+
 The first three cap the speed at each point (the velocity-limit curve), the last bounds
 ``d(v²)/ds`` by ``2 a_acc`` and ``-2 a_dec``. For such a one-dimensional problem the classic
 forward-backward pass is exact (Bobrow et al. 1985; Shiller & Lu 1992): the fastest profile is
