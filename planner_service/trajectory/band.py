@@ -138,8 +138,7 @@ class Band:
         rhs = self.p.copy()
         # Points move along the path's normals only: sliding along it would bunch them where
         # that makes a sharp turn look cheap to the index-parameterised energy.
-        every = np.arange(n)
-        _rank_one(blocks, rhs, every, self.tangents(), TANGENT_WEIGHT * scale, self.p)
+        _rank_one(blocks, rhs, slice(None), self.tangents(), TANGENT_WEIGHT * scale, self.p)
         # Normal-only penalties: a contact or a gate crossing slides along its surface.
         i = np.flatnonzero(self.contact)
         _rank_one(blocks, rhs, i, self.normal[i], 1e3 * scale, self.target[i])
@@ -154,7 +153,7 @@ class Band:
             _isotropic(blocks, rhs, j[~inside], 1e4 * scale, end)
         on = self.sides[self.side_on]
         k = on[:, 0].astype(int)
-        _rank_one(blocks, rhs, k, on[:, 1:3], 1e3 * scale, on[:, 3:4] * on[:, 1:3])
+        _rank_one(blocks, rhs, k, on[:, 1:3], 1e3 * scale, on[:, 3:4] * on[:, 1:3], repeats=True)
         f = np.flatnonzero(self.fixed)
         _isotropic(blocks, rhs, f, 1e6 * scale, self.p0[f])
         return blocks, rhs
@@ -262,19 +261,20 @@ def polyline_margin(p: np.ndarray, which: np.ndarray, sets, radius: float) -> fl
     return float(np.min(d)) - radius - 0.5 * step
 
 
-def _rank_one(blocks, rhs, idx, normal, weight: float, target) -> None:
-    """Add ``weight (n·(p - target))²`` for points ``idx`` (normals ``normal``), in place."""
-    if not len(idx):
+def _rank_one(blocks, rhs, idx, normal, weight: float, target, repeats: bool = False) -> None:
+    """Add ``weight (n·(p - target))²`` for points ``idx`` (normals ``normal``), in place;
+    ``repeats``: ``idx`` may name a point twice (then slower, unbuffered addition)."""
+    if len(normal) == 0:
         return
     nx, ny = normal[:, 0], normal[:, 1]
     terms = weight * np.column_stack([nx * nx, nx * ny, ny * ny])
     along = (weight * np.einsum("ij,ij->i", normal, target))[:, None] * normal
-    if len(np.unique(idx)) == len(idx):
-        blocks[idx] += terms
-        rhs[idx] += along
-    else:
+    if repeats:
         np.add.at(blocks, idx, terms)
         np.add.at(rhs, idx, along)
+    else:
+        blocks[idx] += terms
+        rhs[idx] += along
 
 
 def _isotropic(blocks, rhs, idx, weight: float, target) -> None:

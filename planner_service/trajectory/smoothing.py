@@ -99,7 +99,7 @@ class SmoothingOptions:
     """r*, the radius free turns settle at: the smoothing strength, m."""
     spacing_m: float = 0.02
     """Spacing of the dense path, m."""
-    iterations: int = 40
+    iterations: int = 30
     """Elastic-band iterations."""
     step: float = 0.2
     """τ / r*⁴: how far each implicit step smooths (dimensionless)."""
