@@ -104,12 +104,20 @@ class SmoothingOptions:
     step: float = 0.2
     """τ / r*⁴: how far each implicit step smooths (dimensionless)."""
     margin_m: float = 0.004
-    """Clearance kept beyond ``R`` while smoothing, m (the check needs ``spacing/8``)."""
+    """Clearance kept beyond ``R`` while smoothing, m (the final check needs ``spacing/16``:
+    half the gap of its samples on the refined path)."""
     resample_every: int = 5
     """Iterations between the even resamplings of each stretch between anchors."""
     pass_m: float = 0.10
     """Arc length, m, before and after a crossing over which the path must get half of it
     clear of the gate line on the correct side: a real pass, at 30° to the line or steeper."""
+
+    def __post_init__(self) -> None:
+        for name in ("turn_radius_m", "spacing_m", "step", "pass_m"):
+            if not getattr(self, name) > 0.0:
+                raise ValueError(f"{name} must be positive, got {getattr(self, name)!r}")
+        if self.iterations < 0 or self.resample_every < 1 or self.margin_m < 0.0:
+            raise ValueError("iterations >= 0, resample_every >= 1 and margin_m >= 0 please")
 
 
 @dataclass(frozen=True, eq=False)
@@ -119,7 +127,8 @@ class SmoothResult:
     ok: bool
     message: str
     xy: np.ndarray | None
-    """(n, 2) dense smooth path, m (None when not ok); closed paths repeat their first point."""
+    """(n, 2) smooth path at half ``spacing_m``, m (None when not ok); a closed path repeats
+    its first point at the end."""
     anchors: dict[int, int] = field(default_factory=dict)
     """Route vertex -> index in ``xy`` of each fixed and crossing vertex."""
     min_clearance_m: float = -math.inf
