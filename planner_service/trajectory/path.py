@@ -33,15 +33,6 @@ class PathGeometry:
         """Arc length of the whole path, m."""
         return float(self.s[-1])
 
-    def at(self, s: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """(x, y, theta, kappa) at arc lengths ``s`` (linear between nodes)."""
-        s = np.clip(s, 0.0, self.length)
-        x = np.interp(s, self.s, self.xy[:, 0])
-        y = np.interp(s, self.s, self.xy[:, 1])
-        theta = np.interp(s, self.s, self.theta)
-        i = np.clip(np.searchsorted(self.s, s, side="right") - 1, 0, len(self.kappa) - 1)
-        return x, y, theta, self.kappa[i]
-
 
 def drop_repeats(xy: np.ndarray, eps: float = 1e-9) -> np.ndarray:
     """``xy`` without consecutive points closer than ``eps`` metres."""
