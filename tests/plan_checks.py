@@ -8,7 +8,10 @@ A polyline passes when:
 - the footprint (a disk of the robot's radius) stays clear of every post, obstacle and wall, and
   of every gate bar that is closed at that moment;
 - each gate segment it crosses is crossed along the gate's normal, and only on the gate's own
-  pass (the next gate of the lap) or after the gate has opened in the current lap;
+  pass (the next gate of the lap) or after the gate has opened in the current lap; a pass spans
+  the segments whose footprint touches the gate's bar right before and after its crossing (on a
+  densely sampled path, several: the enter and exit points of a polyline are clear of it), so
+  the lap's last pass closes the gates again only once the robot is clear of that gate;
 - every gate is passed in order in every lap.
 
 ``plan_problems`` returns the violations as sentences (empty when the path is good), so a failing
@@ -64,11 +67,15 @@ def _static_shapes(scenario: Scenario) -> list[tuple[str, shapely.Geometry, floa
     return shapes
 
 
-def plan_problems(scenario: Scenario, points: list[tuple[float, float]]) -> list[str]:
-    """Every way the polyline ``points`` (metres) breaks the scenario's rules; empty if none."""
+def plan_problems(
+    scenario: Scenario, points: list[tuple[float, float]], visit_tolerance: float = TOLERANCE_M
+) -> list[str]:
+    """Every way the polyline ``points`` (metres) breaks the scenario's rules; empty if none.
+    ``visit_tolerance``: how near a vertex must come to each scenario waypoint, m (a sampled
+    trajectory passes it between two samples)."""
     if len(points) < 2:
         return [f"a path needs at least 2 points, got {len(points)}"]
-    problems = _end_problems(scenario, points)
+    problems = _end_problems(scenario, points, visit_tolerance)
     problems += _wall_problems(scenario, points)
     problems += _static_problems(scenario, points)
     problems += _gate_problems(scenario, points)
@@ -79,7 +86,7 @@ def _close(p, q) -> bool:
     return math.hypot(p[0] - q[0], p[1] - q[1]) <= TOLERANCE_M
 
 
-def _end_problems(scenario: Scenario, points) -> list[str]:
+def _end_problems(scenario: Scenario, points, visit_tolerance: float = TOLERANCE_M) -> list[str]:
     problems = []
     if not _close(points[0], scenario.start.xy):
         problems.append(f"path starts at {points[0]}, not at the start {scenario.start.xy}")
@@ -88,7 +95,7 @@ def _end_problems(scenario: Scenario, points) -> list[str]:
     expected = list(scenario.waypoints) * scenario.laps
     k = 0
     for p in points:
-        if k < len(expected) and _close(p, expected[k]):
+        if k < len(expected) and math.dist(p, expected[k]) <= visit_tolerance:
             k += 1
     if k < len(expected):
         problems.append(f"waypoint {expected[k]} (visit {k + 1}) is not on the path in order")
@@ -132,18 +139,24 @@ def _gate_problems(scenario: Scenario, points) -> list[str]:
     r = scenario.robot.radius
     problems: list[str] = []
     is_open: set[str] = set()
+    passing: set[str] = set()
+    approaching = _approaches(gates, points, r)
     next_gate, laps_done = 0, 0
     for i in range(len(points) - 1):
         p, q = points[i], points[i + 1]
         seg = _segment(p, q)
         d = (q[0] - p[0], q[1] - p[1])
-        opened_here: set[str] = set()
+        passing = {g.name for g in gates if g.name in passing and _touches(g, seg, r)}
+        opened_here: set[str] = set(passing)
+        if next_gate < len(gates) and gates[next_gate].name in approaching[i]:
+            opened_here.add(gates[next_gate].name)
         for k in _crossings_in_order(gates, p, seg):
             gate = gates[k]
             forward = d[0] * gate.normal[0] + d[1] * gate.normal[1] > 0.0
             if k == next_gate and forward and laps_done < scenario.laps:
                 is_open.add(gate.name)
                 opened_here.add(gate.name)
+                passing.add(gate.name)
                 next_gate += 1
                 if next_gate == len(gates):
                     laps_done += 1
@@ -156,6 +169,28 @@ def _gate_problems(scenario: Scenario, points) -> list[str]:
     if laps_done < scenario.laps:
         problems.append(f"only {laps_done} of {scenario.laps} laps through all gates were driven")
     return problems
+
+
+def _approaches(gates: list[_GateLine], points, r: float) -> list[set[str]]:
+    """Per segment, the gates it approaches: its footprint touches the gate's bar, and so does
+    every segment after it up to one that crosses that gate along its normal."""
+    segs = [_segment(points[i], points[i + 1]) for i in range(len(points) - 1)]
+    found: list[set[str]] = [set() for _ in segs]
+    for gate in gates:
+        for i, seg in enumerate(segs):
+            d = (points[i + 1][0] - points[i][0], points[i + 1][1] - points[i][1])
+            forward = d[0] * gate.normal[0] + d[1] * gate.normal[1] > 0.0
+            if forward and not seg.intersection(gate.line).is_empty:
+                k = i - 1
+                while k >= 0 and _touches(gate, segs[k], r):
+                    found[k].add(gate.name)
+                    k -= 1
+    return found
+
+
+def _touches(gate: _GateLine, seg, r: float) -> bool:
+    """The footprint swept along ``seg`` still reaches the gate's bar."""
+    return shapely.distance(gate.line, seg) - BAR_HALF_THICKNESS - r < TOLERANCE_M
 
 
 def _crossings_in_order(gates: list[_GateLine], p, seg) -> list[int]:
@@ -208,6 +243,6 @@ def assert_plan_ok(scenario: Scenario, plan) -> None:
     problems += [
         f"waypoint {i} has unknown kind {k!r}"
         for i, k in enumerate(kinds)
-        if k not in ("start", "enter", "exit", "turn", "goal")
+        if k not in ("start", "enter", "exit", "turn", "goal", "cross")
     ]
     assert not problems, f"{plan.planner} on {scenario.name}:\n  " + "\n  ".join(problems)

@@ -89,6 +89,18 @@ def register(sub) -> None:
         help="also drive each plan in the kinematic simulator (lap time)",
     )
     parser.add_argument(
+        "--drive",
+        choices=("kinematic", "dynamic"),
+        help="also drive each run's time plan with the trajectory tracker on this simulator "
+        "(driven_time_s, driven_contact)%(default).0s",
+    )
+    parser.add_argument(
+        "--no-timed",
+        dest="timed",
+        action="store_false",
+        help="skip the time-objective plan of each run (time_planned_time_s)",
+    )
+    parser.add_argument(
         "--results",
         metavar="FILE.jsonl",
         help="write each finished run to this JSON Lines file (started afresh unless "
@@ -239,6 +251,8 @@ def _config(args: argparse.Namespace) -> BenchConfig:
         runs=args.runs,
         time_limit_s=args.time_limit,
         kinematic_lap=args.kinematic_lap,
+        timed=args.timed or args.drive is not None,
+        drive=args.drive,
     )
 
 

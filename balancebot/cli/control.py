@@ -24,7 +24,7 @@ from balancebot.controller.mission.tasks import TRACKERS, TaskOptions, task_robo
 from balancebot.controller.node.process import NodeSetup, run_controller
 from balancebot.controller.params import default_robot
 from balancebot.errors import BalanceBotError, ErrorCode
-from balancebot.planner_service.api import PLANNER_IDS
+from balancebot.planner_service.api import OBJECTIVES, PLANNER_IDS
 from balancebot.planner_service.service import wire
 from balancebot.planner_service.service.node import DEFAULT_NAMESPACE
 from balancebot.scenario import catalog
@@ -80,7 +80,18 @@ def register(sub) -> None:
     parser.add_argument(
         "--laps", type=int, metavar="N", help="laps to drive (default: the scenario's)%(default).0s"
     )
-    parser.add_argument("--tracker", choices=TRACKERS, default="rtr", help="path tracker")
+    parser.add_argument(
+        "--objective",
+        choices=OBJECTIVES,
+        default="time",
+        help="what the plan minimises: time (a trajectory driven at speed) or length",
+    )
+    parser.add_argument(
+        "--tracker",
+        choices=TRACKERS,
+        default=None,
+        help="path tracker; when omitted trajectory for objective time, else rtr%(default).0s",
+    )
     parser.add_argument("--speed", type=float, default=0.6, metavar="V", help="cruise speed, m/s")
     parser.add_argument(
         "--heading",
@@ -149,7 +160,14 @@ def plan_request(args, scenario) -> dict:
         time_limit_s=args.time_limit,
         seed=args.seed,
         clearance_m=args.margin or None,
+        objective=args.objective,
     )
+
+
+def _tracker(args) -> str:
+    if args.tracker is not None:
+        return args.tracker
+    return "trajectory" if args.objective == "time" and not args.manual else "rtr"
 
 
 def _zenoh_config(args):
@@ -170,7 +188,7 @@ def run(args) -> int:
     robot = task_robot() if args.plant != "robot" else default_robot()
     options = TaskOptions(
         plant=args.plant if args.plant != "robot" else "dynamic",
-        tracker=args.tracker,
+        tracker=_tracker(args),
         heading=args.heading,
         seed=args.seed,
         speed=args.speed,
@@ -187,7 +205,7 @@ def run(args) -> int:
         log_path=args.log,
     )
     run_ = run_controller(scenario, options, setup, _zenoh_config(args), request)
-    result = run_.summary(tracker=args.tracker)
+    result = run_.summary(tracker=options.tracker)
     if args.json:
         emit_json(result)
     else:

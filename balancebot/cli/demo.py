@@ -35,6 +35,7 @@ from rich.text import Text
 from balancebot.cli import demo_report
 from balancebot.cli.common import add_json_flag, emit_json, formatter
 from balancebot.errors import BalanceBotError, ErrorCode
+from balancebot.planner_service.api import OBJECTIVES
 from balancebot.planner_service.service.client import PlannerClient
 from balancebot.scenario.loader import load_scenario
 from balancebot.transport import zconfig
@@ -76,6 +77,13 @@ def register(sub) -> None:
         help="simulated seconds per wall second (0: as fast as possible)",
     )
     parser.add_argument("--seed", type=int, default=0, metavar="N", help="simulator seed")
+    parser.add_argument(
+        "--objective",
+        choices=OBJECTIVES,
+        default="time",
+        help="time: the fastest trajectory, driven by the trajectory tracker; length: the "
+        "shortest path, driven by RTR",
+    )
     parser.add_argument(
         "--max-time", type=float, default=600.0, metavar="S", help="mission budget, robot time"
     )
@@ -284,6 +292,8 @@ def _control_args(args, connect: list[str], control_ep: str, log_path: Path) -> 
         str(args.seed),
         "--max-time",
         str(args.max_time),
+        "--objective",
+        args.objective,
         "--log",
         str(log_path),
         "--json",

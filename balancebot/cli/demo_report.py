@@ -25,8 +25,13 @@ from balancebot.scenario.model import Scenario
 SUMMARY_KEYS = (
     "laps_completed",
     "fell",
+    "contact",
+    "objective",
+    "tracker",
     "lap_times_s",
     "duration_s",
+    "mission_time_s",
+    "planned_time_s",
     "planned_length_m",
     "driven_length_m",
     "min_clearance_m",
@@ -93,9 +98,11 @@ def write_trajectory_png(scenario: Scenario, plan: dict | None, log: Path, out: 
 def demo_summary(control: dict, *, laps: int, wall_time_s: float, rate: float, files: dict) -> dict:
     """summary.json: the controller's results that the demo reports, and whether it succeeded."""
     result = {key: control.get(key) for key in SUMMARY_KEYS}
-    success = (control.get("laps_completed") or 0) >= laps and not control.get("fell")
+    # The controller's own verdict (laps by plan and by the true path, at the goal, no fall,
+    # no contact), and the demo's laps on top of it.
+    success = bool(control.get("ok")) and (control.get("laps_completed") or 0) >= laps
     return {
-        "ok": bool(success and control.get("state") == "done"),
+        "ok": success and not control.get("contact"),
         "scenario": control.get("scenario"),
         "laps_requested": laps,
         **result,
@@ -122,7 +129,8 @@ def summary_table(summary: dict) -> Table:
     rows = [
         ("laps", f"{summary.get('laps_completed')} / {summary['laps_requested']}"),
         ("time per lap", ", ".join(f"{t:.1f} s" for t in laps) or "-"),
-        ("mission time", _number(summary.get("duration_s"), "s", 1)),
+        ("mission time", _number(summary.get("mission_time_s"), "s", 1)),
+        ("planned time", _number(summary.get("planned_time_s"), "s", 1)),
         ("planned length", _number(summary.get("planned_length_m"), "m", 2)),
         ("driven length", _number(summary.get("driven_length_m"), "m", 2)),
         ("minimum clearance", _number(summary.get("min_clearance_m"), "m")),
@@ -132,6 +140,7 @@ def summary_table(summary: dict) -> Table:
         ),
         ("odometry drift", _number(summary.get("odometry_drift_m"), "m")),
         ("fell", "yes" if summary.get("fell") else "no"),
+        ("contact", "yes" if summary.get("contact") else "no"),
         ("wall time", _number(summary.get("wall_time_s"), "s", 1)),
     ]
     for name, value in rows:

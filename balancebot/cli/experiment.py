@@ -62,4 +62,4 @@ def run(args: argparse.Namespace) -> int:
             f"peak {result.peak:+.4f}, overshoot {result.overshoot:.1%}, settling "
             f"{result.settling_time_s:.2f} s, fell={result.fell}"
         )
-    return 0
+    return 3 if result.fell else 0

@@ -11,7 +11,7 @@ from pathlib import Path
 
 from balancebot.cli.common import add_json_flag, emit_json, formatter, info
 from balancebot.errors import BalanceBotError, ErrorCode
-from balancebot.planner_service.api import PLANNER_IDS, Plan, PlanOptions
+from balancebot.planner_service.api import OBJECTIVES, PLANNER_IDS, Plan, PlanOptions
 from balancebot.planner_service.mission.planner import plan_mission, warm_up
 from balancebot.scenario.loader import load_scenario
 
@@ -64,6 +64,13 @@ def register(sub) -> None:
         help="extra room in metres to keep from obstacles where it fits (0: shortest path)",
     )
     parser.add_argument(
+        "--objective",
+        choices=OBJECTIVES,
+        default=_DEFAULTS.objective,
+        help="length: the shortest path (its trajectory stops at every corner); time: the "
+        "fastest trajectory the robot can drive through the gates without stopping",
+    )
+    parser.add_argument(
         "--plot",
         metavar="FILE.png",
         help="also draw the C-space, path, waypoints and gates to this PNG",
@@ -80,6 +87,7 @@ def run(args: argparse.Namespace) -> int:
         seed=args.seed,
         resolution_m=args.resolution,
         clearance_m=args.clearance,
+        objective=args.objective,
     )
     # Load the planner's code and compiled kernels first, so planning_time_s measures planning.
     warm_up(options.planner)
@@ -112,7 +120,7 @@ def _print_summary(plan: Plan) -> None:
     print(
         f"{plan.planner} on {plan.scenario}: {plan.length_m:.3f} m in {len(plan.legs)} legs, "
         f"{len(plan.waypoints)} waypoints ({turns} turns), planned in "
-        f"{plan.planning_time_s:.3f} s"
+        f"{plan.planning_time_s:.3f} s{_driven(plan)}"
     )
     if plan.optimal_length_m is not None:
         print(f"optimal length with arcs: {plan.optimal_length_m:.3f} m")
@@ -120,3 +128,10 @@ def _print_summary(plan: Plan) -> None:
     for leg in plan.legs:
         name = f"{leg.start} -> {leg.goal}"
         print(f"  {name:<{width}}  {leg.length_m:7.3f} m  {leg.planning_time_s:7.4f} s")
+
+
+def _driven(plan: Plan) -> str:
+    traj = plan.extra.get("trajectory")
+    if traj is None:
+        return ""
+    return f"; objective {plan.extra.get('objective')}: driven in {traj['duration_s']:.2f} s"

@@ -10,7 +10,7 @@ from __future__ import annotations
 from balancebot.cli.common import add_json_flag, emit_json, formatter
 from balancebot.cli.zenoh_args import add_zenoh_arguments
 from balancebot.errors import BalanceBotError, ErrorCode
-from balancebot.planner_service.api import PLANNER_IDS
+from balancebot.planner_service.api import OBJECTIVES, PLANNER_IDS
 from balancebot.planner_service.service import wire
 from balancebot.planner_service.service.client import NoReply, PlannerClient
 from balancebot.planner_service.service.node import DEFAULT_NAMESPACE
@@ -30,6 +30,12 @@ def register(sub) -> None:
         "scenario", metavar="SCENARIO", help="a shipped scenario's name or a YAML file"
     )
     parser.add_argument("--planner", default="astar", choices=PLANNER_IDS, help="planner id")
+    parser.add_argument(
+        "--objective",
+        choices=OBJECTIVES,
+        default="length",
+        help="length: the shortest path; time: the fastest trajectory through the gates",
+    )
     parser.add_argument(
         "--time-limit",
         type=float,
@@ -76,6 +82,7 @@ def run(args) -> int:
         time_limit_s=args.time_limit,
         seed=args.seed,
         resolution_m=args.resolution,
+        objective=args.objective,
     )
     if args.timeout is not None and args.timeout <= 0:
         raise BalanceBotError.of(
@@ -124,7 +131,8 @@ def summary(plan: dict, instance: str | None = None) -> str:
     lines = [
         f"plan for {plan['scenario']} by {plan['planner']}{by}: {plan['length_m']:.3f} m, "
         f"{len(plan['waypoints'])} waypoints, {len(plan['legs'])} legs, planned in "
-        f"{plan['planning_time_s'] * 1000:.1f} ms",
+        f"{plan['planning_time_s'] * 1000:.1f} ms"
+        + (f"; driven in {plan['trajectory']['duration_s']:.2f} s" if "trajectory" in plan else ""),
         f"{'#':>4}  {'kind':<6} {'gate':<8} {'x [m]':>8} {'y [m]':>8}",
     ]
     for i, w in enumerate(plan["waypoints"]):

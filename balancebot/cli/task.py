@@ -12,21 +12,22 @@ from balancebot.cli.common import add_json_flag, emit_json, formatter, info
 from balancebot.controller.control.gains import load_profile
 from balancebot.controller.control.odometry import HEADING_SOURCES
 from balancebot.controller.mission.experiments import PLANTS, plot_trajectory
+from balancebot.controller.mission.gates_task import PLAN_MARGIN, plan_gates, run_gates
 from balancebot.controller.mission.tasks import (
     LINE_OPTIONS,
-    PLAN_MARGIN,
     TRACKERS,
     TaskOptions,
-    plan_gates,
     post_disks,
-    run_gates,
     run_line,
     run_square,
     run_umbmark,
 )
 from balancebot.errors import BalanceBotError, ErrorCode
+from balancebot.planner_service.api import OBJECTIVES
 
 TASKS = ("square", "line", "gates", "umbmark")
+MISSION_FAILED = 3
+"""Exit status of a task that did not succeed (a fall, a contact, laps left undone)."""
 
 
 def register(sub) -> None:
@@ -46,7 +47,8 @@ def register(sub) -> None:
         "--tracker",
         choices=TRACKERS,
         default=None,
-        help="waypoint follower; when omitted rtr, or pursuit for line",
+        help="path follower; when omitted: trajectory for gates with objective time, "
+        "pursuit for line, rtr otherwise",
     )
     parser.add_argument(
         "--heading", choices=HEADING_SOURCES, default="gyrodometry", help="odometry heading source"
@@ -81,6 +83,13 @@ def register(sub) -> None:
     )
     parser.add_argument("--planner", default="astar", metavar="P", help="gates: planner id")
     parser.add_argument(
+        "--objective",
+        choices=OBJECTIVES,
+        default="time",
+        help="gates: time (the fastest trajectory, driven by the trajectory tracker) or length "
+        "(the shortest path)",
+    )
+    parser.add_argument(
         "--margin",
         type=float,
         default=PLAN_MARGIN,
@@ -109,6 +118,14 @@ def _options(args: argparse.Namespace) -> TaskOptions:
     if args.laps is not None and args.laps < 1:
         raise BalanceBotError.of(ErrorCode.INVALID_REQUEST, "--laps must be at least 1", "laps")
     defaults = LINE_OPTIONS if args.task == "line" else {"tracker": "rtr", "speed": 0.6}
+    if args.task == "gates" and args.objective == "time":
+        defaults = {**defaults, "tracker": "trajectory"}
+    if args.task != "gates" and args.tracker == "trajectory":
+        raise BalanceBotError.of(
+            ErrorCode.INVALID_REQUEST,
+            "--tracker trajectory follows a planned trajectory: task gates only",
+            "tracker",
+        )
     return TaskOptions(
         plant=args.plant,
         tracker=args.tracker or defaults["tracker"],
@@ -172,7 +189,9 @@ def _gates(args, options: TaskOptions) -> dict:
         scenario = replace(scenario, laps=args.laps)
     if args.margin < 0.0:
         raise BalanceBotError.of(ErrorCode.INVALID_REQUEST, "--margin must be >= 0", "margin")
-    plan, margin = plan_gates(scenario, args.planner, margin=args.margin, seed=args.seed)
+    plan, margin = plan_gates(
+        scenario, args.planner, margin=args.margin, seed=args.seed, objective=args.objective
+    )
     info(
         f"planned {plan.length_m:.2f} m, {len(plan.waypoints)} waypoints with {plan.planner}, "
         f"{100 * margin:.1f} cm tracking margin"
@@ -188,8 +207,9 @@ def _gates(args, options: TaskOptions) -> dict:
     if not args.json:
         print(
             f"gates: {result.laps_completed}/{scenario.laps} laps in {result.duration_s:.1f} "
-            f"s, min clearance {100 * result.min_clearance_m:.1f} cm, fell={result.fell}, "
-            f"{result.realtime_factor:.0f}x real time"
+            f"s (planned {result.planned_time_s or 0:.1f} s), min clearance "
+            f"{100 * result.min_clearance_m:.1f} cm, contact={result.contact}, "
+            f"fell={result.fell}, {result.realtime_factor:.0f}x real time"
         )
     return result.to_json()
 
@@ -222,4 +242,4 @@ def run(args: argparse.Namespace) -> int:
     obj = tasks[args.task](args, options)
     if args.json:
         emit_json(obj)
-    return 0
+    return 0 if obj["ok"] else MISSION_FAILED

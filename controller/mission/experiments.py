@@ -250,7 +250,7 @@ class ImpulseResult:
 
     def to_json(self) -> dict:
         return {
-            "ok": True,
+            "ok": not self.fell,
             "loop": self.loop,
             "overshoot": self.overshoot,
             "settling_time_s": self.settling_time_s,

@@ -97,7 +97,7 @@ class MissionMetrics:
 
     def summary(self) -> dict:
         """Driven length, clearance, |pitch|, odometry drift and laps of the recorded path."""
-        from balancebot.controller.mission.tasks import laps_completed
+        from balancebot.controller.mission.gates_task import laps_completed
 
         path = np.asarray(self.path, dtype=float).reshape(-1, 7)
         has_truth = len(path) > 0 and bool(np.all(np.isfinite(path[:, 4:6])))

@@ -29,12 +29,15 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from enum import StrEnum
+
+import numpy as np
 
 from balancebot.controller.control.cascade import PoseLoops
 from balancebot.controller.control.pid import SlewLimiter
 from balancebot.controller.mission.tasks import TaskOptions, make_tracker
+from balancebot.controller.tracking.trajectory import TrajectoryTracker, waypoint_times
 from balancebot.planner_service.api import Waypoint
 
 
@@ -79,6 +82,16 @@ def plan_waypoints(plan: dict) -> list[Waypoint]:
         Waypoint(float(w["x"]), float(w["y"]), str(w.get("kind", "turn")), w.get("gate"))
         for w in plan["waypoints"]
     ]
+
+
+def plan_trajectory(plan: dict) -> np.ndarray | None:
+    """The rows (t, x, y, theta, v, omega) of a plan's ``trajectory``, expanded; None when the
+    plan has none (a service older than CONTRACT section 6)."""
+    if "trajectory" not in plan:
+        return None
+    from balancebot.planner_service.trajectory.model import from_wire
+
+    return from_wire(plan["trajectory"]).rows()
 
 
 class Deadman:
@@ -163,6 +176,9 @@ class MissionRunner:
         self._gates_per_lap = 0
         self._targets: list[int] = []
         self._tracker = None
+        self.trajectory: np.ndarray | None = None
+        """The plan's timed trajectory (rows t, x, y, theta, v, omega), if it has one."""
+        self._tau = 0.0
         self._hold = PoseHold(self.options, rig.pose)
         self._v = SlewLimiter(self.params.max_accel)
         self._omega = SlewLimiter(self.params.max_turn_accel)
@@ -170,15 +186,17 @@ class MissionRunner:
 
     # ----- inputs ------------------------------------------------------------------------------
 
-    def set_plan(self, waypoints: Sequence[Waypoint]) -> None:
-        """The plan to drive (its first waypoint is the start). Ignored once one is set."""
+    def set_plan(self, waypoints: Sequence[Waypoint], trajectory: np.ndarray | None = None) -> None:
+        """The plan to drive (its first waypoint is the start), with its timed trajectory when
+        it has one (the trajectory tracker needs it). Ignored once one is set."""
         if self.waypoints or len(waypoints) < 2:
             return
         self.waypoints = list(waypoints)
+        self.trajectory = trajectory
         self.reached = 1
         if self.state == MissionState.WAITING_FOR_PLAN:
             self.message = "plan received: waiting for the robot to balance"
-        gates = [w.gate for w in self.waypoints if w.kind == "exit"]
+        gates = [w.gate for w in self.waypoints if w.kind == self._gate_kind]
         self._gates_per_lap = len(dict.fromkeys(gates))
 
     def service(self, alive: bool) -> None:
@@ -226,13 +244,19 @@ class MissionRunner:
             self.rig.t - self.finished_at >= self.params.settle_s - 1e-9
         )
 
+    @property
+    def _gate_kind(self) -> str:
+        """A timed plan marks its gates by their crossing (``cross``), a length plan by the
+        exit point."""
+        return "cross" if any(w.kind == "cross" for w in self.waypoints) else "exit"
+
     def step(self, now: float) -> tuple[float, float]:
         """One control period at wall time ``now`` (s); returns the references applied."""
         if self.state == MissionState.ESTOPPED:
             self.rig.step(0.0, 0.0)
             return 0.0, 0.0
         v, omega = self._references(now)
-        self.rig.step(v, omega)
+        self.rig.step(v, omega, self._lean())
         if self.rig.fallen and self.state != MissionState.FALLEN:
             self.state = MissionState.FALLEN
             self.message = "the robot fell"
@@ -252,6 +276,11 @@ class MissionRunner:
         dt = self.rig.dt
         if self.state == MissionState.DRIVING:
             v, omega = self._drive(dt)
+            if self._timed:
+                # The trajectory is within the robot's limits already, and its tracker ramps
+                # its own rate up on a resume: slew limiting would only make it lag.
+                self._v.value, self._omega.value = v, omega
+                return v, omega
         elif self.state == MissionState.MANUAL:
             v, omega = self.deadman.setpoint(now)
         else:
@@ -274,9 +303,26 @@ class MissionRunner:
         self.state = MissionState.HOLDING
         self.message = template.format(pose[0], pose[1])
 
+    @property
+    def _timed(self) -> bool:
+        return isinstance(self._tracker, TrajectoryTracker)
+
+    def _lean(self) -> float:
+        """The trajectory tracker's lean feed-forward while it drives, else 0."""
+        if self.state == MissionState.DRIVING and self._timed:
+            return self._tracker.pitch_offset
+        return 0.0
+
     def _build_tracker(self) -> None:
         """A tracker over the waypoints still ahead, from the current pose."""
         pose = self.rig.pose
+        if self.options.tracker == "trajectory":
+            if self.trajectory is not None:
+                self._build_trajectory_tracker(pose)
+                return
+            # A plan without timing (an older service): follow its waypoints smoothly instead.
+            self.options = replace(self.options, tracker="pursuit")
+            self.message = "the plan has no trajectory: driving its waypoints by pure pursuit"
         targets, points, last = [], [], pose[:2]
         for i in range(self.reached, len(self.waypoints)):
             xy = (self.waypoints[i].x, self.waypoints[i].y)
@@ -290,6 +336,22 @@ class MissionRunner:
         self._targets = targets
         self._tracker = make_tracker(self.options, points, pose) if points else None
 
+    def _build_trajectory_tracker(self, pose: tuple[float, float, float]) -> None:
+        """The trajectory tracker: from its start the first time, else resumed where the robot
+        stands (after a hold), from rest."""
+        ahead = list(range(self.reached, len(self.waypoints)))
+        times = waypoint_times(
+            self.trajectory, [(self.waypoints[i].x, self.waypoints[i].y) for i in ahead]
+        )
+        if self._tau == 0.0:
+            tracker = TrajectoryTracker(self.trajectory, waypoint_times=times)
+        else:
+            tracker = TrajectoryTracker.resumed_at(
+                self.trajectory, pose, self._tau, waypoint_times=times
+            )
+        self._targets = ahead
+        self._tracker = tracker
+
     def _drive(self, dt: float) -> tuple[float, float]:
         if self._tracker is None:
             self._build_tracker()
@@ -299,6 +361,8 @@ class MissionRunner:
             self._finish_plan()
             return self._hold.step(dt, self.rig.pose)
         v, omega = tracker.step(dt, self.rig.pose)
+        if self._timed:
+            self._tau = max(self._tau, tracker.tau, 1e-9)
         if tracker.reached > 0:
             self._advance_to(self._targets[min(tracker.reached, len(self._targets)) - 1] + 1)
         if tracker.done:
@@ -308,8 +372,9 @@ class MissionRunner:
 
     def _advance_to(self, reached: int) -> None:
         """Count the gates whose exit lies among the newly passed waypoints."""
+        kind = self._gate_kind
         for w in self.waypoints[self.reached : reached]:
-            if w.kind != "exit":
+            if w.kind != kind:
                 continue
             self.gates_passed += 1
             if self._gates_per_lap and self.gates_passed % self._gates_per_lap == 0:

@@ -15,7 +15,6 @@ turns by 1 % (scrub on the spot turns, the report's explanation of its Fig. 8).
 
 from __future__ import annotations
 
-import itertools
 import math
 from dataclasses import dataclass, field, replace
 
@@ -29,11 +28,15 @@ from balancebot.controller.mission.experiments import Rig, nominal_odometry
 from balancebot.controller.params import RobotParams, default_robot
 from balancebot.controller.tracking.pursuit import PurePursuitTracker, PursuitParams
 from balancebot.controller.tracking.rtr import RtrParams, RtrTracker
+from balancebot.controller.tracking.trajectory import (
+    TrajectoryParams,
+    TrajectoryTracker,
+    waypoint_times,
+)
 from balancebot.errors import BalanceBotError, ErrorCode
-from balancebot.geometry.gates import make_gate
 from balancebot.scenario.model import CircleObstacle, PolygonObstacle, Scenario
 
-TRACKERS: tuple[str, ...] = ("rtr", "pursuit")
+TRACKERS: tuple[str, ...] = ("rtr", "pursuit", "trajectory")
 HOLD_S = 1.0
 """Seconds the robot keeps balancing after the last waypoint (a fall then still counts)."""
 
@@ -70,8 +73,21 @@ def make_tracker(
     start,
     final_heading: float | None = None,
     max_accel: float = 1.0,
+    trajectory: np.ndarray | None = None,
 ):
-    """An RTR or pursuit tracker over ``waypoints`` (the pursuit path starts at ``start``)."""
+    """An RTR, pursuit or trajectory tracker over ``waypoints`` (the pursuit path starts at
+    ``start``; the trajectory tracker follows ``trajectory``'s rows t, x, y, theta, v, omega and
+    reports the waypoints passed on it)."""
+    if options.tracker == "trajectory":
+        if trajectory is None:
+            raise BalanceBotError.of(
+                ErrorCode.INVALID_REQUEST,
+                "the trajectory tracker needs a plan with a trajectory (objective time, or any "
+                "plan of a current service)",
+                "tracker",
+            )
+        times = waypoint_times(trajectory, waypoints)
+        return TrajectoryTracker(trajectory, TrajectoryParams(), waypoint_times=times)
     if options.tracker == "rtr":
         params = RtrParams(
             max_speed=options.speed, final_heading=final_heading, max_accel=max_accel
@@ -102,10 +118,12 @@ class Drive:
         return self.rig.fallen
 
 
-def _references(rig: Rig, tracker) -> tuple[float, float]:
+def _references(rig: Rig, tracker) -> tuple[float, float, float]:
+    """``v_ref, omega_ref`` and the pitch offset (the trajectory tracker's lean feed-forward)."""
     if isinstance(tracker, PurePursuitTracker):
-        return tracker.step(rig.dt, rig.pose, rig.speed)
-    return tracker.step(rig.dt, rig.pose)
+        return (*tracker.step(rig.dt, rig.pose, rig.speed), 0.0)
+    v, omega = tracker.step(rig.dt, rig.pose)
+    return v, omega, getattr(tracker, "pitch_offset", 0.0)
 
 
 def drive(rig: Rig, tracker, timeout_s: float) -> Drive:
@@ -123,7 +141,7 @@ def drive(rig: Rig, tracker, timeout_s: float) -> Drive:
     return Drive(rig, duration, completed)
 
 
-def _rig(options: TaskOptions, start=(0.0, 0.0, 0.0), odometry=None) -> Rig:
+def task_rig(options: TaskOptions, start=(0.0, 0.0, 0.0), odometry=None) -> Rig:
     if odometry is None:
         odometry = nominal_odometry(options.robot, options.heading)
     return Rig(
@@ -145,6 +163,7 @@ def square_waypoints(side: float, laps: int, direction: str = "ccw") -> list[tup
 @dataclass(frozen=True)
 class SquareResult:
     laps: int
+    laps_requested: int
     fell: bool
     duration_s: float
     realtime_factor: float
@@ -155,7 +174,7 @@ class SquareResult:
     def to_json(self) -> dict:
         keys = ("x", "y", "theta")
         return {
-            "ok": True,
+            "ok": self.laps >= self.laps_requested and not self.fell,
             "task": "square",
             "laps": self.laps,
             "fell": self.fell,
@@ -188,10 +207,11 @@ def run_square(
     waypoints = square_waypoints(side, laps, direction)
     tracker = make_tracker(options, waypoints, (0.0, 0.0, 0.0), final_heading=0.0)
     timeout = options.timeout_s or laps * 4 * (side / options.speed + 6.0)
-    result = drive(_rig(options, odometry=odometry), tracker, timeout)
+    result = drive(task_rig(options, odometry=odometry), tracker, timeout)
     diff = truth_minus_odometry(result.rig)
     return SquareResult(
         laps=tracker.reached // 4,
+        laps_requested=laps,
         fell=result.fell,
         duration_s=result.duration_s,
         realtime_factor=result.rig.realtime_factor,
@@ -214,7 +234,7 @@ class LineResult:
 
     def to_json(self) -> dict:
         return {
-            "ok": True,
+            "ok": self.completed and not self.fell,
             "task": "line",
             "distance_m": self.distance_m,
             "duration_s": self.duration_s,
@@ -234,7 +254,7 @@ def run_line(options: TaskOptions, length: float = 11.0) -> LineResult:
     """Task 2: drive ``length`` metres straight ahead on odometry and stop."""
     tracker = make_tracker(options, [(length, 0.0)], (0.0, 0.0, 0.0), max_accel=2.0)
     timeout = options.timeout_s or 3.0 * length / options.speed + 5.0
-    result = drive(_rig(options), tracker, timeout)
+    result = drive(task_rig(options), tracker, timeout)
     truth = result.rig.trace.array("truth")
     return LineResult(
         distance_m=float(truth[-1, 0]),
@@ -268,115 +288,6 @@ def min_clearance(xy: np.ndarray, scenario: Scenario) -> float:
         if isinstance(ob, PolygonObstacle):
             best = min(best, float(np.min(shapely.distance(shapely.Polygon(ob.vertices), points))))
     return best - radius
-
-
-def _crosses(p0: np.ndarray, p1: np.ndarray, gate) -> bool:
-    """Whether the step p0 -> p1 crosses the segment between the gate's posts along its normal."""
-    a, b = np.asarray(gate.right), np.asarray(gate.left)
-    n = np.asarray(gate.normal)
-    s0, s1 = float(np.dot(p0 - a, n)), float(np.dot(p1 - a, n))
-    if not (s0 < 0.0 <= s1):
-        return False
-    hit = p0 + (p1 - p0) * (s0 / (s0 - s1))
-    along = float(np.dot(hit - a, b - a)) / float(np.dot(b - a, b - a))
-    return 0.0 <= along <= 1.0
-
-
-def laps_completed(xy: np.ndarray, scenario: Scenario) -> int:
-    """Laps of the true path: every gate crossed between its posts, in its direction, in order."""
-    gates = [make_gate(g, scenario.robot.radius) for g in scenario.gates]
-    if not gates:
-        return 0
-    laps, nxt = 0, 0
-    for p0, p1 in itertools.pairwise(xy):
-        if _crosses(p0, p1, gates[nxt]):
-            nxt += 1
-            if nxt == len(gates):
-                laps, nxt = laps + 1, 0
-    return laps
-
-
-@dataclass(frozen=True)
-class GatesResult:
-    scenario: str
-    planner: str
-    laps_completed: int
-    fell: bool
-    min_clearance_m: float
-    duration_s: float
-    realtime_factor: float
-    plan_length_m: float
-    plan_margin_m: float
-    drive: Drive = field(repr=False, compare=False)
-
-    def to_json(self) -> dict:
-        return {
-            "ok": True,
-            "task": "gates",
-            "scenario": self.scenario,
-            "planner": self.planner,
-            "laps_completed": self.laps_completed,
-            "fell": self.fell,
-            "min_clearance_m": self.min_clearance_m,
-            "duration_s": self.duration_s,
-            "realtime_factor": self.realtime_factor,
-            "plan_length_m": self.plan_length_m,
-            "plan_margin_m": self.plan_margin_m,
-        }
-
-
-PLAN_MARGIN = 0.05
-"""Metres of tracking margin: gates are planned for a footprint this much wider on each side.
-
-Shortest paths run tangent to the inflated posts, so a tracker that deviates by a centimetre
-would touch them; the plan keeps this margin and the score uses the true footprint. Narrow
-gates lower it (``planner_service/clearance.py``)."""
-
-
-def plan_gates(
-    scenario: Scenario,
-    planner: str = "astar",
-    margin: float = PLAN_MARGIN,
-    seed: int = 0,
-    time_limit_s: float = 1.0,
-):
-    """Plan the mission in-process keeping ``margin`` metres of clearance where it fits.
-
-    Returns ``(plan, margin_used)``: the planner lowers the margin to fit narrow gates and plans
-    for the true footprint (margin 0) where the wider one cannot plan
-    (``planner_service/clearance.py``).
-    """
-    # Imported here: only the gates task needs the planners.
-    from balancebot.planner_service.api import PlanOptions
-    from balancebot.planner_service.mission.planner import plan_mission
-
-    options = PlanOptions(planner=planner, time_limit_s=time_limit_s, seed=seed, clearance_m=margin)
-    plan = plan_mission(scenario, options)
-    return plan, plan.extra.get("clearance_m", 0.0)
-
-
-def run_gates(
-    options: TaskOptions, scenario: Scenario, plan, plan_margin: float = 0.0
-) -> GatesResult:
-    """Task 4: drive ``plan`` (of ``scenario``, planned with ``plan_margin``) and score it."""
-    start = (scenario.start.x, scenario.start.y, scenario.start.theta)
-    waypoints = [(w.x, w.y) for w in plan.waypoints[1:]]
-    tracker = make_tracker(options, waypoints, start)
-    timeout = options.timeout_s or 30.0 + 4.0 * plan.length_m / options.speed
-    result = drive(_rig(options, start), tracker, timeout + 3.0 * len(waypoints))
-    xy = result.rig.trace.array("truth")[:, :2]
-    return GatesResult(
-        scenario=scenario.name,
-        planner=plan.planner,
-        laps_completed=laps_completed(np.vstack([start[:2], xy]), scenario),
-        fell=result.fell,
-        min_clearance_m=min_clearance(xy, scenario),
-        duration_s=result.duration_s,
-        realtime_factor=result.rig.realtime_factor,
-        plan_length_m=plan.length_m,
-        plan_margin_m=plan_margin,
-        drive=result,
-    )
 
 
 def run_umbmark(

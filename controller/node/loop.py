@@ -15,7 +15,7 @@ from pathlib import Path
 
 from balancebot.cli.common import info
 from balancebot.controller.mission.report import telemetry_message
-from balancebot.controller.mission.runner import MissionState, plan_waypoints
+from balancebot.controller.mission.runner import MissionState, plan_trajectory, plan_waypoints
 from balancebot.controller.node.link import ControlLink, HealthMonitor, PlanFetch, telemetry_key
 from balancebot.controller.node.telemetry_log import TelemetryLog, encode_message
 from balancebot.errors import BalanceBotError, ErrorCode
@@ -174,7 +174,7 @@ class ControlLoop:
 
     def _got_plan(self, link: ControlLink, plan: dict, attempts: int) -> None:
         self.plan = plan
-        self.runner.set_plan(plan_waypoints(plan))
+        self.runner.set_plan(plan_waypoints(plan), plan_trajectory(plan))
         info(
             f"balancebot control: plan by {plan.get('planner')}: {plan.get('length_m', 0):.2f} m, "
             f"{len(plan['waypoints'])} waypoints (request {attempts})"

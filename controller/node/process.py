@@ -56,7 +56,8 @@ class ControllerRun:
 
     @property
     def failed(self) -> bool:
-        return self.loop.runner.state in (MissionState.FALLEN, MissionState.ESTOPPED)
+        """The mission did not succeed (a stop by signal is the user's, not a failure)."""
+        return not self.loop.interrupted and not self.summary(tracker="")["ok"]
 
     def summary(self, *, tracker: str) -> dict:
         return summary(self.setup, self.scenario, self.loop, self.wall_s, tracker)
@@ -143,8 +144,10 @@ def summary(setup: NodeSetup, scenario: Scenario, loop, wall_s: float, tracker: 
     for t in runner.lap_times:
         laps.append(t - previous)
         previous = t
+    metrics = loop.metrics.summary()
+    traj = None if plan is None else plan.get("trajectory")
     result = {
-        "ok": True,
+        "ok": False,
         "scenario": scenario.name,
         "plant": setup.plant,
         "planner": None if plan is None else plan.get("planner"),
@@ -159,8 +162,12 @@ def summary(setup: NodeSetup, scenario: Scenario, loop, wall_s: float, tracker: 
         "gates_passed": runner.gates_passed,
         "lap_times_s": laps,
         "duration_s": 0.0 if started is None else end - started,
+        "mission_time_s": _mission_time(runner),
+        "planned_time_s": None if traj is None else traj.get("duration_s"),
+        "objective": None if plan is None else plan.get("objective", "length"),
         "planned_length_m": None if plan is None else plan.get("length_m"),
-        **loop.metrics.summary(),
+        **metrics,
+        "contact": metrics["min_clearance_m"] is not None and metrics["min_clearance_m"] < 0.0,
         "realtime_factor": rig.realtime_factor,
         "sim_rate": rig.t / wall_s if wall_s > 0 else None,
         "telemetry_messages": loop.published,
@@ -169,4 +176,28 @@ def summary(setup: NodeSetup, scenario: Scenario, loop, wall_s: float, tracker: 
     }
     if setup.plant == "robot":
         result["odometry_drift_m"] = None
+    result["ok"] = _succeeded(result, setup.manual, bool(scenario.gates))
     return result
+
+
+def _mission_time(runner: MissionRunner) -> float | None:
+    """Start of driving to the stop at the goal, s (None unless the mission got there)."""
+    if runner.state != MissionState.DONE or runner.started_at is None:
+        return None
+    return runner.finished_at - runner.started_at
+
+
+def _succeeded(result: dict, manual: bool, gates: bool) -> bool:
+    """Every lap driven (by the plan and by the true path where there is one; laps are counted
+    at the gates), at the goal, with no fall, estop, contact, time-out or interruption; by
+    hand: no fall, estop or contact."""
+    failed = result["fell"] or result["estopped"] or result["contact"]
+    if manual:
+        return not failed
+    laps = result["laps_requested"] if gates else 0
+    laps_done = result["laps_by_plan"] >= laps and (
+        result["odometry_drift_m"] is None or result["laps_completed"] >= laps
+    )
+    done = result["state"] == str(MissionState.DONE)
+    stopped = result["timed_out"] or result["interrupted"]
+    return laps_done and done and not failed and not stopped

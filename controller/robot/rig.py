@@ -92,8 +92,8 @@ class RobotRig:
         self._was_armed = False
         self._began = time.monotonic()
 
-    def step(self, v_ref: float, omega_ref: float) -> None:
-        """One DMP period with these references (m/s, rad/s)."""
+    def step(self, v_ref: float, omega_ref: float, pitch_offset: float = 0.0) -> None:
+        """One DMP period with these references (m/s, rad/s; the lean feed-forward in rad)."""
         if self._sensors is None:
             raise RuntimeError("RobotRig.start() first")
         armed = self.plant.armed
@@ -104,7 +104,7 @@ class RobotRig:
         self._was_armed = armed
         duty = ZERO_DUTY
         if armed:
-            duty = self.controller.step(self._sensors, v_ref, omega_ref)
+            duty = self.controller.step(self._sensors, v_ref, omega_ref, pitch_offset)
             if not self.controller.active:
                 self.plant.disarm(self.controller.reason or "controller stopped")
         s = self.plant.step(duty.left, duty.right, self.dt)

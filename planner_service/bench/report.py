@@ -78,6 +78,10 @@ SUMMARY_HEADERS = (
     ("median_min_clearance_m", "clearance m"),
     ("median_waypoints", "waypoints"),
     ("median_lap_time_s", "lap time s"),
+    ("median_planned_time_s", "length plan s"),
+    ("median_time_planned_time_s", "time plan s"),
+    ("median_driven_time_s", "driven s"),
+    ("contacts", "contacts"),
 )
 """Summary keys and their short table headings (the table's caption says they are medians)."""
 
@@ -106,6 +110,12 @@ def summarize(records: Sequence[RunRecord], planners: Sequence[str]) -> list[dic
                 "median_min_clearance_m": _median([r.min_clearance_m for r in solved]),
                 "median_waypoints": _median([r.waypoints for r in solved]),
                 "median_lap_time_s": _median([r.lap_time_s for r in solved]),
+                "median_planned_time_s": _median([r.planned_time_s for r in solved]),
+                "median_time_planned_time_s": _median([r.time_planned_time_s for r in solved]),
+                "median_driven_time_s": _median([r.driven_time_s for r in solved]),
+                "contacts": sum(bool(r.driven_contact) for r in solved)
+                if any(r.driven_contact is not None for r in solved)
+                else None,
             }
         )
     return rows
@@ -136,11 +146,13 @@ def summary_table(summary: Sequence[dict], config: BenchConfig):
     title = f"planners, {config.runs} runs each, {config.time_limit_s:g} s per leg"
     caption = "medians over solved runs; length ratio = driven length / exact optimum"
     table = Table(title=title, caption=caption)
-    keep = [
-        i
-        for i, (key, _) in enumerate(SUMMARY_HEADERS)
-        if key != "median_lap_time_s" or config.kinematic_lap
-    ]
+    optional = {
+        "median_lap_time_s": config.kinematic_lap,
+        "median_time_planned_time_s": config.timed,
+        "median_driven_time_s": config.drive is not None,
+        "contacts": config.drive is not None,
+    }
+    keep = [i for i, (key, _) in enumerate(SUMMARY_HEADERS) if optional.get(key, True)]
     for i in keep:
         table.add_column(
             SUMMARY_HEADERS[i][1], justify="left" if i == 0 else "right", no_wrap=i == 0

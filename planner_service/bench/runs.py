@@ -9,7 +9,13 @@ Zenoh client) and measures the plan independently of the planner that made it:
   polyline to any post, obstacle or wall, every gate open (gate bars are not physical);
 - ``waypoints``: the plan's waypoint count after pruning;
 - ``lap_time_s`` (optional): the time the kinematic plant under pure pursuit takes to drive the
-  plan, divided by the number of laps.
+  plan, divided by the number of laps;
+- ``planned_time_s``: the duration of the plan's trajectory (objective ``length``: its polyline
+  with a stop at every corner, as RTR drives it), and ``time_planned_time_s`` the duration of
+  the same planner's ``time`` plan of the case (its route shaped and timed for speed);
+- ``driven_time_s``, ``driven_contact`` (with ``drive``): the ``time`` plan driven by the
+  trajectory tracker on that simulator (``kinematic`` or ``dynamic``): the mission's time and
+  whether the true footprint touched anything.
 
 A failed run is a record too (``solved`` false, its error code, the time it took).
 """
@@ -21,7 +27,7 @@ import threading
 import time
 from collections.abc import Callable, Iterable, Iterator
 from concurrent.futures import FIRST_COMPLETED, Future, ThreadPoolExecutor, wait
-from dataclasses import asdict, dataclass, fields
+from dataclasses import asdict, dataclass, fields, replace
 
 from balancebot.errors import BalanceBotError
 from balancebot.geometry.cspace import ConfigurationSpace
@@ -32,6 +38,9 @@ from balancebot.planner_service.bench.store import RunKey
 PlanFn = Callable[[BenchCase, PlanOptions], Plan]
 
 OPTIMUM_PLANNER = "exact"
+DRIVE_MARGIN_M = 0.05
+"""The ``time`` plans keep this tracking margin from the posts where it fits (as ``task gates``
+does), so that the driven ones can be driven without contact."""
 WARM_UP_TIME_LIMIT_S = 2.0
 
 
@@ -49,6 +58,8 @@ class BenchConfig:
     runs: int = 3
     time_limit_s: float = 0.5
     kinematic_lap: bool = False
+    timed: bool = False
+    drive: str | None = None
 
     @property
     def seeds(self) -> range:
@@ -73,6 +84,10 @@ class RunRecord:
     error: str | None = None
     message: str | None = None
     lap_time_s: float | None = None
+    planned_time_s: float | None = None
+    time_planned_time_s: float | None = None
+    driven_time_s: float | None = None
+    driven_contact: bool | None = None
 
     @property
     def key(self) -> RunKey:
@@ -157,7 +172,10 @@ class BenchRunner:
         optimum = self.optimum(case)
         drive = [(w.x, w.y) for w in plan.waypoints]
         lap = kinematic_lap_time(case, plan) if self.config.kinematic_lap else None
+        timing = self._timing(case, options) if self.config.timed else {}
         return RunRecord(
+            planned_time_s=_duration(plan),
+            **timing,
             scenario=case.name,
             planner=planner,
             seed=seed,
@@ -171,6 +189,19 @@ class BenchRunner:
             time_limit_s=self.config.time_limit_s,
             lap_time_s=lap,
         )
+
+    def _timing(self, case: BenchCase, options: PlanOptions) -> dict:
+        """The ``time`` plan's duration, and what driving it took (``config.drive``)."""
+        try:
+            plan = self._plan(case, replace(options, objective="time", clearance_m=DRIVE_MARGIN_M))
+        except BenchAbort:
+            raise
+        except BalanceBotError:
+            return {}
+        found = {"time_planned_time_s": _duration(plan)}
+        if self.config.drive is not None:
+            found.update(driven_time(case, plan, self.config.drive))
+        return found
 
     def optimum(self, case: BenchCase) -> float | None:
         """The exact optimum of the case's whole mission, planned once; None if it has none."""
@@ -271,3 +302,23 @@ def kinematic_lap_time(case: BenchCase, plan: Plan, dt: float = 0.02) -> float |
     if not tracker.done:
         return None
     return plant.t / case.scenario.laps
+
+
+def _duration(plan: Plan) -> float | None:
+    traj = plan.extra.get("trajectory")
+    return None if traj is None else float(traj["duration_s"])
+
+
+def driven_time(case: BenchCase, plan: Plan, plant: str) -> dict:
+    """The ``time`` plan of ``case`` driven by the trajectory tracker on the simulator ``plant``
+    (the tasks' robot, odometry feedback): its mission time and whether it touched anything."""
+    from balancebot.controller.mission.gates_task import run_gates
+    from balancebot.controller.mission.tasks import TaskOptions
+
+    options = TaskOptions(plant=plant, tracker="trajectory")
+    result = run_gates(options, case.scenario, plan, plan.extra.get("clearance_m", 0.0))
+    arrived = result.drive.completed
+    return {
+        "driven_time_s": result.duration_s if arrived else None,
+        "driven_contact": result.contact,
+    }

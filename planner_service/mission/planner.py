@@ -28,6 +28,7 @@ from balancebot.errors import BalanceBotError, ErrorCode, Problem
 from balancebot.geometry.cspace import ConfigurationSpace
 from balancebot.planner_service.api import (
     PLANNER_IDS,
+    LapBlock,
     LegResult,
     Plan,
     PlanOptions,
@@ -85,20 +86,38 @@ def plan_mission(
     """
     _check_options(options)
     if options.clearance_m == 0.0:
-        return _plan(scenario, options, leg_planner)
+        return _timed(_plan(scenario, options, leg_planner), options)
     kept = usable_clearance(scenario, options.clearance_m)
     if kept > 0.0:
         try:
-            plan = _plan(widened(scenario, kept), options, leg_planner)
+            plan = _timed(_plan(widened(scenario, kept), options, leg_planner), options)
             return replace(plan, extra={**plan.extra, "clearance_m": kept})
         except BalanceBotError as exc:
             if exc.code not in _CLEARANCE_FALLBACK:
                 raise
-    plan = _plan(scenario, options, leg_planner)
+    plan = _timed(_plan(scenario, options, leg_planner), options)
     return replace(plan, extra={**plan.extra, "clearance_m": 0.0})
 
 
-def _plan(scenario: Scenario, options: PlanOptions, leg_planner: LegPlanner | None) -> Plan:
+def _timed(route: Route, options: PlanOptions) -> Plan:
+    """The plan of ``route`` under the options' objective, with its trajectory."""
+    from balancebot.planner_service.mission import timed
+
+    return timed.with_trajectory(route, options)
+
+
+@dataclass(frozen=True)
+class Route:
+    """A planned mission before timing: the plan, each leg with its path, and the spaces the
+    legs were verified in (one per set of closed gates)."""
+
+    scenario: Scenario
+    plan: Plan
+    legs: tuple[tuple[LegSpec, tuple[Point, ...]], ...]
+    spaces: _Spaces
+
+
+def _plan(scenario: Scenario, options: PlanOptions, leg_planner: LegPlanner | None) -> Route:
     planner = leg_planner if leg_planner is not None else make_leg_planner(scenario, options)
     began = time.perf_counter()
     spaces = _Spaces(scenario)
@@ -107,11 +126,13 @@ def _plan(scenario: Scenario, options: PlanOptions, leg_planner: LegPlanner | No
     taut = options.planner == "exact"
     waypoints = [Waypoint(*scenario.start.xy, kind="start")]
     results: list[LegResult] = []
+    routed: list[tuple[LegSpec, tuple[Point, ...]]] = []
     reused: dict[tuple, LegPath] = {}
     for leg in legs:
         leg_began = time.perf_counter()
         path = _leg_path(scenario, leg, planner, spaces, reused, options.time_limit_s, taut)
         points = path.points
+        routed.append((leg, tuple(points)))
         waypoints += [Waypoint(float(x), float(y)) for x, y in points[1:-1]]
         waypoints.append(Waypoint(*leg.goal, kind=leg.goal_kind, gate=leg.goal_gate))
         results.append(
@@ -125,7 +146,8 @@ def _plan(scenario: Scenario, options: PlanOptions, leg_planner: LegPlanner | No
             )
         )
     drive = [(w.x, w.y) for w in waypoints]
-    return Plan(
+    plan = Plan(
+        lap_block=_lap_block(legs, routed),
         planner=options.planner,
         scenario=scenario.name,
         length_m=postprocess.polyline_length(drive),
@@ -134,6 +156,7 @@ def _plan(scenario: Scenario, options: PlanOptions, leg_planner: LegPlanner | No
         legs=tuple(results),
         optimal_length_m=_optimal_length(results),
     )
+    return Route(scenario, plan, tuple(routed), spaces)
 
 
 WARM_UP_SCENARIO = Scenario(
@@ -332,6 +355,22 @@ def _gate_pass(scenario: Scenario, leg: LegSpec, space: ConfigurationSpace, taut
     # The straight pass is the shortest way through; report it as optimal where optima are.
     optimum = math.dist(leg.start, leg.goal) if taut else None
     return LegPath((leg.start, leg.goal), optimal_length_m=optimum)
+
+
+def _lap_block(legs: tuple[LegSpec, ...], routed) -> LapBlock | None:
+    """Laps 2 to the last repeat exactly (their legs are reused): lap 2 once, then ``laps - 2``
+    copies. Each leg adds its path's points after the first to the waypoints."""
+    laps = max(leg.lap for leg in legs)
+    if laps < 3:
+        return None
+    w, spans = 1, {}
+    for k, (spec, points) in enumerate(routed):
+        if spec.goal_kind != "goal":
+            a, _, la, _ = spans.get(spec.lap, (w, w, k, k))
+            spans[spec.lap] = (a, w + len(points) - 1, la, k + 1)
+        w += len(points) - 1
+    (wa, wb, la, lb) = spans[2]
+    return LapBlock((wa, wb), (la, lb), laps - 2)
 
 
 def _optimal_length(results: list[LegResult]) -> float | None:

@@ -6,7 +6,7 @@ from __future__ import annotations
 import json
 
 from balancebot.errors import BalanceBotError, ErrorCode, Problem
-from balancebot.planner_service.api import PLANNER_IDS
+from balancebot.planner_service.api import PLANNER_IDS, expand_plan
 from balancebot.planner_service.service import strict_json
 from balancebot.planner_service.service.wire import MAX_DEPTH, MAX_PAYLOAD_BYTES, WIRE_VERSION
 
@@ -65,6 +65,13 @@ def decode_reply(payload: bytes | None, *, is_error: bool) -> dict:
         raise _error_from(data.get("error"))
     if not isinstance(data.get("plan", {}), dict):
         raise BalanceBotError.of(ErrorCode.INTERNAL, "the service sent a malformed plan")
+    if "plan" in data:
+        try:
+            data["plan"] = expand_plan(data["plan"])
+        except (ValueError, TypeError, KeyError) as exc:
+            raise BalanceBotError.of(
+                ErrorCode.INTERNAL, f"the service sent a malformed plan: {exc}"
+            ) from None
     return data
 
 

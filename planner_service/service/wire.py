@@ -21,7 +21,7 @@ from functools import lru_cache
 from typing import Any
 
 from balancebot.errors import BalanceBotError, ErrorCode, Problem
-from balancebot.planner_service.api import PLANNER_IDS, PlanOptions
+from balancebot.planner_service.api import OBJECTIVES, PLANNER_IDS, PlanOptions
 from balancebot.planner_service.mission.clearance import MAX_CLEARANCE_M
 from balancebot.planner_service.service import strict_json
 from balancebot.scenario import catalog
@@ -46,9 +46,10 @@ REQUEST_KEYS = (
     "planner",
     "time_limit_s",
     "seed",
+    "objective",
     "options",
 )
-OPTION_KEYS = ("resolution_m", "clearance_m")
+OPTION_KEYS = ("resolution_m", "clearance_m", "objective")
 
 
 @dataclass(frozen=True)
@@ -66,6 +67,7 @@ class PlanRequest:
     seed: int = 0
     resolution_m: float = PlanOptions.resolution_m
     clearance_m: float = PlanOptions.clearance_m
+    objective: str = PlanOptions.objective
     scenario_name: str | None = None
     scenario: dict | None = field(default=None, hash=False)
 
@@ -83,6 +85,7 @@ class PlanRequest:
             seed=self.seed,
             resolution_m=self.resolution_m,
             clearance_m=self.clearance_m,
+            objective=self.objective,
         )
         if options.planner == "astar":
             check_grid(scenario, options.resolution_m)
@@ -163,14 +166,19 @@ def build_request(
     seed: int = 0,
     resolution_m: float | None = None,
     clearance_m: float | None = None,
+    objective: str | None = None,
 ) -> dict:
-    """A request object: ``scenario`` is a shipped scenario's name or a scenario mapping."""
+    """A request object: ``scenario`` is a shipped scenario's name or a scenario mapping;
+    ``objective`` (``length`` or ``time``) is sent only when given (the service's default is
+    ``length``)."""
     request: dict[str, Any] = {
         "version": WIRE_VERSION,
         "planner": planner,
         "time_limit_s": time_limit_s,
         "seed": seed,
     }
+    if objective is not None:
+        request["objective"] = objective
     if isinstance(scenario, str):
         request["scenario_name"] = scenario
     else:
@@ -277,7 +285,30 @@ def _read_options(data: dict) -> dict:
     return read
 
 
-_READERS = (_read_scenario, _read_planner, _read_time_limit, _read_seed, _read_options)
+def _read_objective(data: dict) -> dict:
+    """``objective`` at the top (the contract's place) or in ``options``; both must agree."""
+    found = {}
+    for where, holder in (("objective", data), ("options.objective", data.get("options"))):
+        if isinstance(holder, dict) and "objective" in holder:
+            value = holder["objective"]
+            if value not in OBJECTIVES:
+                raise _invalid(
+                    f"{where} must be one of {', '.join(OBJECTIVES)}, got {_shown(value)}", where
+                )
+            found[where] = value
+    if len(set(found.values())) > 1:
+        raise _invalid("objective and options.objective disagree", "objective")
+    return {"objective": next(iter(found.values()))} if found else {}
+
+
+_READERS = (
+    _read_scenario,
+    _read_planner,
+    _read_time_limit,
+    _read_seed,
+    _read_options,
+    _read_objective,
+)
 
 
 @lru_cache(maxsize=64)

@@ -10,13 +10,15 @@ import numpy as np
 import pytest
 
 from balancebot.cli.main import main
-from balancebot.controller.mission.tasks import (
+from balancebot.controller.mission.gates_task import (
     PLAN_MARGIN,
-    TaskOptions,
     laps_completed,
-    min_clearance,
     plan_gates,
     run_gates,
+)
+from balancebot.controller.mission.tasks import (
+    TaskOptions,
+    min_clearance,
     run_line,
     run_square,
     run_umbmark,

@@ -356,7 +356,13 @@ def test_the_robot_plant_on_the_fake_rcpy_publishes_no_truth(procs, listeners):
 def test_a_shipped_scenario_goes_by_name_only_as_shipped():
     scenario = load_scenario(SCENARIO)
     args = Namespace(
-        scenario=SCENARIO, laps=None, margin=0.0, planner="astar", time_limit=1.0, seed=0
+        scenario=SCENARIO,
+        laps=None,
+        margin=0.0,
+        planner="astar",
+        time_limit=1.0,
+        seed=0,
+        objective="length",
     )
     assert plan_request(args, scenario)["scenario_name"] == SCENARIO
     assert "clearance_m" not in plan_request(args, scenario)["options"]

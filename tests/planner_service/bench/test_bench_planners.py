@@ -454,3 +454,14 @@ def test_the_results_file_is_the_runs_reported(tmp_path, capsys):
         {**r, "lap_time_s": None} for r in out["runs"]
     ]
     assert results.read_text().count("\n") == 2
+
+
+def test_a_timed_bench_records_both_objectives_and_the_driven_time():
+    case = resolve_case("seed-gates-x10")
+    config = BenchConfig(("astar",), runs=1, timed=True, drive="kinematic")
+    record = BenchRunner(config).run(case, "astar", 0)
+    assert record.solved
+    # The length plan stops at every corner; the time plan drives through without stopping.
+    assert record.planned_time_s > record.time_planned_time_s > 0.0
+    assert record.driven_contact is False
+    assert record.driven_time_s == pytest.approx(record.time_planned_time_s, rel=0.1)

@@ -220,6 +220,7 @@ LIKELY = {
     "seed": st.integers(-5, 2**33),
     "options": st.just({}),
     "scenario": st.just({}),
+    "objective": st.sampled_from(["length", "time", "fast"]),
 }
 TOP = st.fixed_dictionaries(
     {"version": st.just(1)},

@@ -1,0 +1,376 @@
+"""Shape a planned route for speed: smooth it inside its free corridor, gates crossed anywhere
+between their posts, and verify the result exactly (the time objective, CONTRACT section 6).
+
+The route's parts (:class:`~.timed.RouteParts`) are smoothed by the elastic band of
+:mod:`balancebot.planner_service.trajectory.smoothing` against the posts, the obstacles and the
+walls; each gate's pass gets a middle vertex that may slide along the gate's clear width. The lap
+is smoothed as a closed loop; the first part is smoothed into the lap's first centimetres and the
+last part out of its last ones, held fixed, so the path is smooth at the junctions too. Smoothing
+strengths are tried in turn (:data:`TURN_RADII_M`).
+
+Every segment of the shaped path is then checked with the exact swept-disk test of the
+configuration space (FCL, as every planned leg is) with the gates closed by the gate rule at
+each point, and the path must cross each gate's segment only at its own crossing and in its
+direction: a shape that folds back through a gate, or cuts through one not yet due, is
+rejected. If no
+strength passes, the route itself is used (verified when it was planned).
+"""
+
+from __future__ import annotations
+
+import itertools
+from dataclasses import dataclass
+
+import numpy as np
+import shapely
+
+from balancebot.controller.limits import DriveLimits
+from balancebot.geometry.gates import make_gate
+from balancebot.planner_service.api import Waypoint
+from balancebot.planner_service.trajectory.obstacles import Obstacles
+from balancebot.planner_service.trajectory.path import densify
+from balancebot.planner_service.trajectory.smoothing import (
+    SmoothingOptions,
+    gate_crossing,
+    smooth_route,
+)
+from balancebot.planner_service.trajectory.timing import time_path
+from balancebot.scenario.model import CircleObstacle, PolygonObstacle, Scenario
+
+TURN_RADII_M = (0.15, 0.3, 0.5)
+"""Smoothing strengths tried in turn (the radius free turns settle at), m: the first whose
+shape passes the checks is kept. 0.15 m gave the fastest lap on every shipped scenario, by up
+to 6 % over 0.5 m (the corridors between the posts are narrow); the others are fallbacks."""
+SPACING_M = 0.01
+"""Spacing of the smoother's refined points, m."""
+WINDOW_SCALE = 2.0
+"""A gate opens this many footprint radii (along the path) before its crossing: where its pass
+begins, however obliquely the shaped path comes to it."""
+MARGIN_M = 0.004
+"""The smoother's own clearance margin beyond the footprint, m (for the gate windows' reach)."""
+JOIN_POINTS = 25
+"""Shaped-lap points (1 cm apart) held fixed on each side of a junction: a smooth join."""
+WAYPOINT_TOLERANCE_M = 0.01
+"""The time plan's waypoints follow its shaped path within this, m (for RTR and pursuit)."""
+
+
+@dataclass(frozen=True)
+class Shaped:
+    """The shaped parts (dense (n, 2) paths, m) and the gate crossings on each part: lists of
+    ``(index in the part, gate name)``."""
+
+    first: np.ndarray
+    lap: np.ndarray | None
+    last: np.ndarray
+    crossings: tuple[tuple[tuple[int, str], ...], ...]
+
+    def length_m(self, count: int) -> float:
+        length = _length(self.first) + _length(self.last)
+        return length + (count * _length(self.lap) if self.lap is not None else 0.0)
+
+
+def _length(xy: np.ndarray | None) -> float:
+    return 0.0 if xy is None or len(xy) < 2 else float(np.sum(np.hypot(*np.diff(xy, axis=0).T)))
+
+
+class _Sets:
+    """The sets of closed gates the shaped points are checked against, each by its index."""
+
+    def __init__(self, scenario: Scenario) -> None:
+        self.scenario = scenario
+        self.closed: list[frozenset[str]] = []
+
+    def index(self, closed: frozenset[str]) -> int:
+        if closed not in self.closed:
+            self.closed.append(closed)
+        return self.closed.index(closed)
+
+
+def _obstacles(scenario: Scenario) -> Obstacles:
+    """What the smoother keeps clear of: posts, obstacles, walls (the closed gates' bars are
+    left to the exact check, which rejects a shape that cuts through one)."""
+    a = scenario.arena
+    posts = [(*p, g.post_radius) for g in scenario.gates for p in (g.left, g.right)]
+    circles = [(*o.center, o.radius) for o in scenario.obstacles if isinstance(o, CircleObstacle)]
+    polygons = [o.vertices for o in scenario.obstacles if isinstance(o, PolygonObstacle)]
+    return Obstacles.build(posts + circles, (), polygons, (a.xmin, a.xmax, a.ymin, a.ymax))
+
+
+def shape_route(scenario: Scenario, parts, spaces, limits: DriveLimits) -> Shaped:
+    """The first verified shape of ``parts`` over :data:`TURN_RADII_M` (the lap's, or the whole
+    one-lap mission's), or the route itself when none passes or the route is faster."""
+    sets, obstacles = _Sets(scenario), _obstacles(scenario)
+    closed = parts.lap is not None
+    main = parts.lap if closed else _concat(parts.first, parts.last)
+    unshaped = _unshaped(parts)
+    for radius in TURN_RADII_M:
+        done = _run(scenario, sets, obstacles, _band(main), radius, closed)
+        if done is None or not _verified(done, sets, spaces):
+            continue
+        shaped = _whole(scenario, sets, obstacles, parts, spaces, done, radius)
+        if shaped is not None and _lap_time(shaped, limits) < _lap_time(unshaped, limits):
+            return shaped
+    return unshaped
+
+
+def _lap_time(shaped: Shaped, limits: DriveLimits) -> float:
+    """A lap's time (the whole mission's for one lap): what the choice of shape minimises."""
+    xy = shaped.lap if shaped.lap is not None else np.vstack([shaped.first, shaped.last[1:]])
+    return time_path(xy, limits).duration_s
+
+
+def _whole(scenario, sets, obstacles, parts, spaces, done, radius) -> Shaped | None:
+    """The shaped mission around the shaped main part (the lap, or the one-lap mission)."""
+    if parts.lap is None:
+        return Shaped(done[0], None, done[0][-1:], (done[2], (), ()))
+    first = _smooth_into(scenario, sets, obstacles, parts.first, done, radius)
+    last = _smooth_out_of(scenario, sets, obstacles, parts.last, done, radius)
+    if first is None or last is None:
+        return None
+    if not (_verified(first, sets, spaces) and _verified(last, sets, spaces)):
+        return None
+    return Shaped(first[0], done[0], last[0], (first[2], done[2], last[2]))
+
+
+@dataclass
+class _Band:
+    """A route to smooth: its vertices, the gate each segment passes (a gate's own pass) or
+    None, and the vertices held fixed."""
+
+    points: list[tuple[float, float]]
+    gates: list[str | None]
+    fixed: list[int]
+
+
+def _band(part) -> _Band:
+    """The band of a route part: its scenario waypoints are held fixed (visited exactly)."""
+    return _Band(
+        list(part.points), list(part.gates[1:]), [i for i, v in enumerate(part.visits) if v]
+    )
+
+
+def _concat(a, b):
+    """Two parts joined where one ends and the next begins."""
+    from balancebot.planner_service.mission.timed import Part
+
+    return Part(
+        a.points + b.points[1:],
+        a.closed + b.closed[1:],
+        a.gates + b.gates[1:],
+        a.visits + b.visits[1:],
+    )
+
+
+def _run(
+    scenario: Scenario,
+    sets: _Sets,
+    obstacles,
+    band: _Band,
+    radius: float,
+    closed: bool,
+    opened: frozenset[str] = frozenset(),
+):
+    """Smooth ``band``: ``(xy, which, crossings, anchors)``: the dense points, each one's set
+    of closed gates, ``(index, gate)`` of each crossing, route vertex -> dense index (for the
+    fixed vertices); None if the smoother finds no clear path."""
+    gates = {g.name: g for g in scenario.gates}
+    r = scenario.robot.radius
+    points, crossings, vertex_of = [band.points[0]], [], {0: 0}
+    for j, (p, q) in enumerate(itertools.pairwise(band.points)):
+        if band.gates[j] is not None:
+            # A gate's pass gets a middle vertex that may slide along the gate's clear width.
+            points.append(((p[0] + q[0]) / 2.0, (p[1] + q[1]) / 2.0))
+            g = gates[band.gates[j]]
+            crossing = gate_crossing(len(points) - 1, g.left, g.right, g.post_radius, r)
+            crossings.append((crossing, g.name))
+        points.append(q)
+        vertex_of[j + 1] = len(points) - 1
+    fixed = [vertex_of[j] for j in band.fixed]
+    if not closed:
+        fixed = sorted({0, len(points) - 1, *fixed})
+    try:
+        result = smooth_route(
+            np.asarray(points),
+            obstacles,
+            r,
+            crossings=[c for c, _ in crossings],
+            fixed=fixed,
+            closed=closed,
+            options=SmoothingOptions(turn_radius_m=radius),
+        )
+    except ValueError:
+        return None
+    if not result.ok:
+        return None
+    cross = tuple((result.anchors[c.vertex], gate) for c, gate in crossings)
+    if not _crossings_ok(scenario, result.xy, cross):
+        return None
+    which = _gate_sets(sets, len(result.xy), cross, r, opened, closed)
+    anchors = {j: result.anchors[v] for j, v in vertex_of.items() if v in result.anchors}
+    return result.xy, which, cross, anchors
+
+
+def _gate_sets(
+    sets: _Sets, n: int, crossings, r: float, opened: frozenset[str], closed: bool
+) -> np.ndarray:
+    """Each shaped point's closed gates, by the gate rule: a gate is closed until its own pass
+    (from :data:`WINDOW_SCALE` footprint radii before its crossing) and open after it; the
+    gates in ``opened`` are open throughout (the way to the goal, after the last lap). On a
+    closed lap the last gate passed stays open as far again into the next lap: the shaped lap
+    ends just past that crossing, where the route's lap ended at the gate's exit point."""
+    every = frozenset(g.name for g in sets.scenario.gates)
+    reach = int(np.ceil(WINDOW_SCALE * (r + MARGIN_M) / SPACING_M))
+    carried: list[set[str]] = [set() for _ in range(n)]
+    if closed:
+        for i, gate in crossings:
+            for k in range(i, i + reach + 1):
+                if k >= n - 1:
+                    carried[k - (n - 1)].add(gate)
+    opens = sorted((max(0, i - reach), gate) for i, gate in crossings)
+    which = np.empty(n, dtype=int)
+    done, j = set(opened), 0
+    for i in range(n):
+        while j < len(opens) and opens[j][0] <= i:
+            done.add(opens[j][1])
+            j += 1
+        which[i] = sets.index(every - done - carried[i])
+    if closed:
+        which[-1] = which[0]
+    return which
+
+
+def _crossings_ok(scenario: Scenario, xy: np.ndarray, crossings) -> bool:
+    """At each gate's crossing the path goes through the gate's segment (between its posts) in
+    the gate's direction. (Elsewhere the exact check keeps it off the gates still closed; an
+    open gate may be crossed again, as the gate rule allows.)"""
+    gates = {g.name: make_gate(g, scenario.robot.radius) for g in scenario.gates}
+    for i, name in crossings:
+        gate = gates[name]
+        a, b, n = np.asarray(gate.right), np.asarray(gate.left), np.asarray(gate.normal)
+        lo, hi = max(0, i - 3), min(len(xy) - 1, i + 3)
+        s = (xy[lo : hi + 1] - a) @ n
+        steps = np.flatnonzero((s[:-1] < 0.0) & (s[1:] >= 0.0))
+        if len(steps) == 0:
+            return False
+        h = lo + int(steps[0])
+        p, q = xy[h], xy[h + 1]
+        f = s[h - lo] / (s[h - lo] - s[h - lo + 1])
+        along = float(np.dot(p + f * (q - p) - a, b - a) / np.dot(b - a, b - a))
+        if not 0.0 <= along <= 1.0:
+            return False
+    return True
+
+
+def _smooth_into(scenario, sets, obstacles, part, lap, radius):
+    """The first part smoothed into the shaped lap's first points (held fixed); cut where the
+    lap begins."""
+    xy = lap[0]
+    band = _band(part)
+    k = len(part.points) - 1
+    band.points = band.points[:-1] + [tuple(p) for p in xy[: JOIN_POINTS + 1]]
+    band.gates += [None] * JOIN_POINTS
+    band.fixed = [0, *band.fixed, *range(k, k + JOIN_POINTS + 1)]
+    done = _run(scenario, sets, obstacles, band, radius, closed=False)
+    if done is None or k not in done[3]:
+        return None
+    cut = done[3][k]
+    cross = tuple(c for c in done[2] if c[0] <= cut)
+    return done[0][: cut + 1], done[1][: cut + 1], cross
+
+
+def _smooth_out_of(scenario, sets, obstacles, part, lap, radius):
+    """The last part smoothed out of the shaped lap's last points (held fixed); cut where the
+    lap ends."""
+    xy = lap[0]
+    band = _band(part)
+    band.points = [tuple(p) for p in xy[-(JOIN_POINTS + 1) :]] + band.points[1:]
+    band.gates = [None] * JOIN_POINTS + band.gates
+    visits = [i + JOIN_POINTS for i in band.fixed if i > 0]
+    band.fixed = [*range(JOIN_POINTS + 1), *visits, len(band.points) - 1]
+    every = frozenset(g.name for g in scenario.gates)
+    done = _run(scenario, sets, obstacles, band, radius, closed=False, opened=every)
+    if done is None or JOIN_POINTS not in done[3]:
+        return None
+    cut = done[3][JOIN_POINTS]
+    cross = tuple((i - cut, g) for i, g in done[2] if i >= cut)
+    return done[0][cut:], done[1][cut:], cross
+
+
+def _verified(done, sets: _Sets, spaces) -> bool:
+    """Every segment of the shaped path passes the exact swept-disk check of the space of its
+    end point's closed gates. A segment whose ends both clear the obstacles by more than half
+    its length is clear all along (the clearance is 1-Lipschitz); only the others, the ones
+    close to a post, need the exact segment test."""
+    xy, which = done[0], done[1]
+    ends = which[1:]
+    half = 0.5 * np.hypot(*np.diff(xy, axis=0).T)
+    for k in np.unique(ends):
+        space = spaces(sets.closed[int(k)])
+        seg = np.flatnonzero(ends == k)
+        clear = np.minimum(space.clearances(xy[seg]), space.clearances(xy[seg + 1]))
+        for i in seg[clear <= half[seg]]:
+            if not space.segment_free(tuple(xy[i]), tuple(xy[i + 1])):
+                return False
+    return True
+
+
+def _unshaped(parts) -> Shaped:
+    """The route as planned (verified when it was planned), its crossings at the gates' centres."""
+
+    def dense(part):
+        if part is None:
+            return None, ()
+        xy, cross = [np.asarray(part.points[:1], dtype=float)], []
+        for j in range(1, len(part.points)):
+            seg = densify(np.asarray(part.points[j - 1 : j + 1], dtype=float), 0.02)
+            if part.gates[j] is not None:
+                cross.append((sum(len(x) for x in xy) - 1 + len(seg) // 2, part.gates[j]))
+            xy.append(seg[1:])
+        return np.vstack(xy), tuple(cross)
+
+    first, c1 = dense(parts.first)
+    lap, c2 = dense(parts.lap)
+    last, c3 = dense(parts.last)
+    if lap is None:
+        whole = np.vstack([first, last[1:]])
+        shift = len(first) - 1
+        return Shaped(whole, None, whole[-1:], (c1 + tuple((i + shift, g) for i, g in c3), (), ()))
+    return Shaped(first, lap, last, (c1, c2, c3))
+
+
+def waypoints_of(
+    scenario: Scenario, shaped: Shaped, parts
+) -> tuple[list[Waypoint], tuple[int, int] | None]:
+    """The time plan's waypoints: its shaped path simplified within
+    :data:`WAYPOINT_TOLERANCE_M`, each gate crossing a ``cross`` waypoint, start and goal; and
+    the ``[start, stop)`` range of the first of the lap's ``count`` copies (None: one lap)."""
+    out = [Waypoint(*map(float, shaped.first[0]), kind="start")]
+    out += _part_waypoints(shaped.first, shaped.crossings[0])
+    block = None
+    if shaped.lap is not None:
+        lap = _part_waypoints(shaped.lap, shaped.crossings[1])
+        block = (len(out), len(out) + len(lap))
+        out += lap * parts.count
+
+    out += _part_waypoints(shaped.last, shaped.crossings[2])
+    goal = out.pop() if len(out) > 1 and out[-1].kind == "turn" else None
+    end = shaped.last[-1] if goal is None else (goal.x, goal.y)
+    out.append(Waypoint(float(end[0]), float(end[1]), kind="goal"))
+    return out, block
+
+
+def _part_waypoints(xy: np.ndarray, cross) -> list[Waypoint]:
+    """``xy``'s simplified vertices after its first, with the crossings as ``cross``."""
+    if len(xy) < 2:
+        return []
+    marks = {i: g for i, g in cross}
+    cuts = sorted({0, len(xy) - 1, *marks})
+    out: list[Waypoint] = []
+    for a, b in itertools.pairwise(cuts):
+        line = shapely.simplify(shapely.LineString(xy[a : b + 1]), WAYPOINT_TOLERANCE_M)
+        for x, y in list(line.coords)[1:-1]:
+            out.append(Waypoint(float(x), float(y)))
+        x, y = xy[b]
+        gate = marks.get(b)
+        out.append(Waypoint(float(x), float(y), "cross" if gate else "turn", gate))
+    return out

@@ -1,0 +1,121 @@
+"""The trajectory tracker: follows a timed trajectory on time, slows the reference when the
+robot falls behind, leans before it accelerates, resumes where the robot stands."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from balancebot.controller.limits import default_limits
+from balancebot.controller.mission.experiments import Rig
+from balancebot.controller.tracking.trajectory import (
+    TrajectoryParams,
+    TrajectoryTracker,
+    waypoint_times,
+)
+from balancebot.planner_service.trajectory.timing import time_path
+
+
+def circle_path(radius: float = 0.6, turns: float = 1.0, n: int = 400) -> np.ndarray:
+    """A circle entered on a tangent straight: (0, 0) facing +x, then counter-clockwise."""
+    a = np.linspace(0.0, 2.0 * math.pi * turns, n)
+    arc = np.column_stack([1.0 + radius * np.sin(a), radius * (1.0 - np.cos(a))])
+    lead = np.column_stack([np.linspace(0.0, 1.0, 50, endpoint=False), np.zeros(50)])
+    return np.vstack([lead, arc])
+
+
+def rows_of(xy: np.ndarray) -> np.ndarray:
+    return time_path(xy, default_limits(), start_heading=0.0).rows()
+
+
+def drive(rig: Rig, tracker: TrajectoryTracker, limit_s: float) -> np.ndarray:
+    rig.start()
+    poses = []
+    while not tracker.done and rig.t < limit_s and not rig.fallen:
+        v, w = tracker.step(rig.dt, rig.pose)
+        rig.step(v, w, tracker.pitch_offset)
+        truth = rig.truth
+        poses.append((rig.t, truth.x, truth.y, truth.theta))
+    return np.asarray(poses)
+
+
+def path_deviation(poses: np.ndarray, rows: np.ndarray) -> np.ndarray:
+    """Each pose's distance to the trajectory's path (dense samples)."""
+    d = np.hypot(poses[:, None, 1] - rows[None, :, 1], poses[:, None, 2] - rows[None, :, 2])
+    return d.min(axis=1)
+
+
+@pytest.fixture(scope="module")
+def circle_rows() -> np.ndarray:
+    return rows_of(circle_path())
+
+
+def test_the_kinematic_robot_follows_a_circle_on_time(circle_rows):
+    rig = Rig("kinematic", seed=1, start_pose=(0.0, 0.0, 0.0))
+    tracker = TrajectoryTracker(circle_rows)
+    poses = drive(rig, tracker, 30.0)
+    assert tracker.done
+    duration = circle_rows[-1, 0]
+    assert poses[-1, 0] - poses[0, 0] <= duration * 1.05 + 0.5
+    assert path_deviation(poses, circle_rows).max() < 0.02
+
+
+def test_the_balancing_robot_follows_a_circle_at_speed(circle_rows):
+    rig = Rig("dynamic", seed=1, start_pose=(0.0, 0.0, 0.0))
+    tracker = TrajectoryTracker(circle_rows)
+    poses = drive(rig, tracker, 30.0)
+    assert tracker.done and not rig.fallen
+    assert circle_rows[:, 4].max() > 0.9  # it was asked to drive fast
+    assert poses[-1, 0] - poses[0, 0] <= circle_rows[-1, 0] * 1.15
+    assert path_deviation(poses, circle_rows).max() < 0.05
+
+
+def test_the_lean_comes_before_the_speed(circle_rows):
+    tracker = TrajectoryTracker(circle_rows)
+    accelerating = next(i for i, v in enumerate(circle_rows[:, 4]) if v > 0.05)
+    t_accel = circle_rows[accelerating, 0]
+    tracker.tau = max(0.0, t_accel - 0.1)
+    tracker.step(0.01, tuple(circle_rows[accelerating, 1:4]))
+    assert tracker.pitch_offset > 0.02  # forward lean ahead of the speed-up
+    tracker = TrajectoryTracker(circle_rows)
+    tracker.tau = circle_rows[-1, 0] - 0.3  # braking into the goal: lean back
+    tracker.step(0.01, tuple(circle_rows[-20, 1:4]))
+    assert tracker.pitch_offset < 0.0
+
+
+def test_a_robot_held_back_slows_the_reference_instead_of_cutting_across(circle_rows):
+    tracker = TrajectoryTracker(circle_rows, TrajectoryParams())
+    stuck = (0.0, 0.0, 0.0)
+    for _ in range(300):
+        tracker.step(0.01, stuck)
+    # Held at the start for 3 s, the reference has gone no farther than the slack allows.
+    x, y, *_ = tracker.reference(tracker.tau)
+    assert math.hypot(x, y) < TrajectoryParams().slack_m + 0.15
+    assert tracker.rate < 0.2
+
+
+def test_a_resumed_tracker_starts_where_the_robot_stands_and_at_rest(circle_rows):
+    mid = len(circle_rows) // 2
+    pose = tuple(circle_rows[mid, 1:4])
+    tracker = TrajectoryTracker.resumed_at(circle_rows, pose, after_tau=circle_rows[mid - 50, 0])
+    assert tracker.tau == pytest.approx(circle_rows[mid, 0], abs=0.03)
+    v, _ = tracker.step(0.01, pose)
+    assert abs(v) < 0.05  # ramps up from rest, not at the planned speed
+
+
+def test_waypoint_times_follow_the_driving_order_over_repeated_laps(circle_rows):
+    loop = circle_path(turns=2.0)
+    rows = rows_of(loop)
+    top, bottom = (1.0, 1.2), (1.0, 0.0)  # passed once per turn each
+    first, _, second = waypoint_times(rows, [top, bottom, top])
+    assert first < second
+    assert second - first > 1.0  # a whole turn apart
+    (later,) = waypoint_times(rows, [top], after_s=first + 0.5)
+    assert later == pytest.approx(second)
+
+
+def test_too_few_rows_are_refused():
+    with pytest.raises(ValueError, match="two rows"):
+        TrajectoryTracker(np.zeros((1, 6)))
