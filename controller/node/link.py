@@ -67,6 +67,8 @@ class Inbox:
         self.estop = threading.Event()
         self.rejected = 0
         """cmd_vel messages that were not valid set-points (ignored)."""
+        self.last_command_at: float | None = None
+        """time.monotonic() when the last valid set-point arrived (None: none yet)."""
 
     def on_cmd_vel(self, sample: zenoh.Sample) -> None:
         command = parse_cmd_vel(sample.payload.to_bytes())
@@ -74,7 +76,8 @@ class Inbox:
             if command is None:
                 self.rejected += 1
             else:
-                self._command = (*command, time.monotonic())
+                self.last_command_at = time.monotonic()
+                self._command = (*command, self.last_command_at)
 
     def on_estop(self, _sample: zenoh.Sample) -> None:
         # Any message on the estop key disarms: a malformed stop request is still one.

@@ -83,6 +83,8 @@ class ControlLoop:
         self._last_wall = -float("inf")
         self._last_t = -float("inf")
         self._said = ""
+        self._references = (0.0, 0.0)
+        self._published_state = None
 
     def run(
         self, *, config, listen, namespace: str, request, plan_timeout_s: float, log_path
@@ -107,9 +109,10 @@ class ControlLoop:
                 fetch = PlanFetch(link.planner(), request, plan_timeout_s, time.monotonic(), where)
             self._drive(link, log, fetch)
         finally:
+            # The last message first: stopping the health thread may wait for its query.
+            self._publish(link, log, force=True)
             if self._monitor is not None:
                 self._monitor.stop()
-            self._publish(link, log, force=True)
             self.published = link.published
             if log is not None:
                 log.close()
@@ -132,7 +135,7 @@ class ControlLoop:
                 self.pace.reset()
                 self.stop.wait(IDLE_WAIT_S)
                 continue
-            runner.step(now)
+            self._references = runner.step(now)
             self.metrics.add(rig)
             self._publish(link, log)
             if runner.finished:
@@ -188,16 +191,34 @@ class ControlLoop:
             info(f"balancebot control: {message}")
 
     def _publish(self, link: ControlLink, log, force: bool = False) -> None:
+        """The telemetry, when it is due or the mission's state has changed (an estop or a
+        hold is told at once, not up to a period later)."""
         now, t = time.monotonic(), self.rig.t
         period = TELEMETRY_PERIOD_S - 1e-9
         due = now - self._last_wall >= period or t - self._last_t >= period
-        if not (due or force):
+        if not (due or force or self.runner.state != self._published_state):
             return
         self._last_wall, self._last_t = now, t
+        self._published_state = self.runner.state
         message = telemetry_message(self.rig, self.runner)
+        message.update(link_fields(link, self._references, now))
         link.publish(encode_message(message))
         if log is not None:
             log.write(message, max(0.0, t))
+
+
+def link_fields(link: ControlLink, references: tuple[float, float], now: float) -> dict:
+    """What the process adds to the mission's telemetry: when the message was made (``stamp``,
+    Unix time, s), how old the last ``cmd_vel`` is (``cmd_vel_age_s``, s; None before the
+    first), and the references the last period applied (``v_ref`` m/s, ``omega_ref`` rad/s),
+    so a viewer sees what the link delivers and what the deadman did."""
+    arrived = link.inbox.last_command_at
+    return {
+        "stamp": time.time(),
+        "cmd_vel_age_s": None if arrived is None else now - arrived,
+        "v_ref": references[0],
+        "omega_ref": references[1],
+    }
 
 
 def _open_log(path, namespace: str) -> TelemetryLog | None:
