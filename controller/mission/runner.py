@@ -112,16 +112,18 @@ class PoseHold:
     would otherwise overshoot the point where it was told and drive back to it.
     """
 
-    def __init__(self, options: TaskOptions, pose: tuple[float, float, float]):
+    def __init__(self, options: TaskOptions):
         self.pose: tuple[float, float, float] | None = None
-        self._last = pose
+        self._last: tuple[float, float, float] | None = None
         self._loops = PoseLoops(options.profile)
 
     def step(self, dt: float, pose: tuple[float, float, float]) -> tuple[float, float]:
         if self.pose is None:
-            speed = math.dist(pose[:2], self._last[:2]) / dt
-            self._last = pose
-            if speed >= HOLD_STOPPED_SPEED:
+            # The speed is measured between two steps, one period apart: the pose the hold was
+            # made at may be the same pose as the first step's (no period in between), which
+            # would read as standing still and latch the point the robot was told at.
+            last, self._last = self._last, pose
+            if last is None or math.dist(pose[:2], last[:2]) / dt >= HOLD_STOPPED_SPEED:
                 return 0.0, 0.0
             self.pose = pose
         x, y, theta = pose
@@ -163,7 +165,7 @@ class MissionRunner:
         self._gates_per_lap = 0
         self._targets: list[int] = []
         self._tracker = None
-        self._hold = PoseHold(self.options, rig.pose)
+        self._hold = PoseHold(self.options)
         self._v = SlewLimiter(self.params.max_accel)
         self._omega = SlewLimiter(self.params.max_turn_accel)
         self._service_alive = True
@@ -243,7 +245,7 @@ class MissionRunner:
         if not self._ready():
             # Not balancing yet (the robot waits for its arming gesture): references zero, and
             # the hold restarts wherever it is, so nothing winds up while it is carried about.
-            self._hold = PoseHold(self.options, self.rig.pose)
+            self._hold = PoseHold(self.options)
             self._v.reset()
             self._omega.reset()
             return 0.0, 0.0
@@ -270,7 +272,7 @@ class MissionRunner:
 
     def _enter_hold(self, template: str) -> None:
         pose = self.rig.pose
-        self._hold = PoseHold(self.options, pose)
+        self._hold = PoseHold(self.options)
         self.state = MissionState.HOLDING
         self.message = template.format(pose[0], pose[1])
 
@@ -321,7 +323,7 @@ class MissionRunner:
         self.state = MissionState.DONE
         self.message = "mission complete"
         self.finished_at = self.rig.t
-        self._hold = PoseHold(self.options, self.rig.pose)
+        self._hold = PoseHold(self.options)
 
     def progress(self) -> dict:
         """The mission's progress for telemetry and summaries."""

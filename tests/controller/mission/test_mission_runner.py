@@ -109,7 +109,14 @@ def test_losing_the_service_holds_in_place_and_driving_resumes():
         runner.step(runner.rig.t)
         assert math.dist(runner.rig.pose[:2], held[:2]) < 0.25  # braking from 0.4 m/s at 1 m/s²
     assert abs(runner.rig.truth.v) < 0.02
-    assert math.dist(runner.rig.pose[:2], held[:2]) < 0.02
+    # It holds where it came to rest, past the point it was told at: no driving back to it.
+    stopped = runner.rig.pose
+    for _ in range(100):
+        runner.step(runner.rig.t)
+    assert (
+        math.dist(stopped[:2], held[:2]) > 0.05
+        and math.dist(runner.rig.pose[:2], stopped[:2]) < 0.005
+    )
     gates = runner.gates_passed
     runner.service(True)
     assert runner.state == MissionState.DRIVING
