@@ -25,6 +25,7 @@ COMMANDS: dict[str, str] = {
     "serve": "run the planning service on Zenoh",
     "query": "ask a running planning service for a plan",
     "router": "run a Zenoh router in-process",
+    "certs": "create the certificates of a network secured with mutual TLS",
     "control": "the controller process: fetch the plan and drive it",
     "teleop": "drive the robot from the keyboard (task 3)",
     "task": "the report's tasks 1, 2 and 4 in simulation, scored",
