@@ -1,4 +1,4 @@
-"""teleop --zenoh-config: the identity file's mode and credentials survive our endpoints."""
+"""teleop --zenoh-config: the identity file's mode and certificate survive our endpoints."""
 
 from __future__ import annotations
 
@@ -13,11 +13,12 @@ from balancebot.errors import BalanceBotError
 SECURE = REPO / "configs" / "zenoh-secure" / "teleop.json5"
 
 
-def test_the_identity_file_keeps_its_mode_and_credentials():
-    config = _file_config(str(SECURE), ["tcp/127.0.0.1:9999"], None)
+def test_the_identity_file_keeps_its_mode_and_certificate():
+    config = _file_config(str(SECURE), ["tls/127.0.0.1:9999"], None)
     assert json.loads(config.get_json("mode")) == "client"
-    assert json.loads(config.get_json("connect/endpoints")) == ["tcp/127.0.0.1:9999"]
-    assert json.loads(config.get_json("transport/auth/usrpwd/user")) == "teleop"
+    assert json.loads(config.get_json("connect/endpoints")) == ["tls/127.0.0.1:9999"]
+    tls = json.loads(config.get_json("transport/link/tls"))
+    assert (tls["connect_certificate"], tls["enable_mtls"]) == ("certs/teleop.pem", True)
 
 
 def test_without_endpoints_the_files_own_are_used():
