@@ -10,10 +10,10 @@ import yaml
 
 from balancebot.cli.common import Parser, add_json_flag, emit_json, formatter, info
 from balancebot.errors import BalanceBotError
-from balancebot.geometry.gates import make_gate
 from balancebot.scenario import catalog
 from balancebot.scenario.generate import LayoutOptions, generate_layout
 from balancebot.scenario.loader import load_scenario
+from balancebot.scenario.resolved import resolved
 
 
 def register(sub) -> None:
@@ -99,15 +99,6 @@ def run_validate(args: argparse.Namespace) -> int:
     else:
         print(f"{scenario.name}: valid ({len(scenario.gates)} gates, {scenario.laps} laps)")
     return 0
-
-
-def resolved(scenario) -> dict:
-    """The contract's ``scenario show`` object."""
-    data = scenario.to_mapping()
-    data["robot"] = {"max_width": scenario.robot.max_width, "radius": scenario.robot.radius}
-    data["start"] = {"x": scenario.start.x, "y": scenario.start.y, "theta": scenario.start.theta}
-    data["gates"] = [make_gate(g, scenario.robot.radius).to_json() for g in scenario.gates]
-    return data
 
 
 def run_show(args: argparse.Namespace) -> int:
