@@ -13,7 +13,7 @@ from pathlib import Path
 import pytest
 from repo_paths import REPO
 
-PACKAGES = ("balancebot", "planner_service", "controller", "geometry")
+PACKAGES = ("balancebot", "planner_service", "controller", "geometry", "viz")
 PURE_CORES = (
     "geometry",
     "planner_service/planners",

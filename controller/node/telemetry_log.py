@@ -1,10 +1,16 @@
 """Telemetry log: the controller's ``NS/robot/telemetry`` messages in an MCAP file.
 
-Encoding: one channel with ``message_encoding="json"`` and a JSON Schema (schema encoding
-``"jsonschema"``, the MCAP registry's well-known names), so the ``mcap`` library, the ``mcap``
-CLI and Foxglove all read it with no plug-in. Each message is the UTF-8 JSON of one telemetry
-object of CONTRACT section 4; its log and publish times are the message's ``t`` in nanoseconds.
-Non-finite numbers are written as ``null`` (JSON has no NaN), and the schema allows that.
+Topics and schemas are the live view's (CONTRACT section 7, :mod:`balancebot.viz.topics`), so
+one Foxglove layout draws a live run and its log: ``/robot/state`` holds each telemetry object
+of CONTRACT section 4 (schema ``balancebot.Telemetry``, a full JSON Schema); ``/tf``
+(``foxglove.FrameTransforms``), ``/robot/pose_odom`` (``foxglove.PoseInFrame``) and ``/log``
+(``foxglove.Log``, the controller's state and message changes) are derived from it; ``/arena``
+and ``/plan`` (``foxglove.SceneUpdate``) come from :meth:`TelemetryLog.write_plan`, and
+``/arena`` again when a gate opens. Every channel has ``message_encoding="json"`` and schema
+encoding ``"jsonschema"`` (the MCAP registry's well-known names), so the ``mcap`` library, the
+``mcap`` CLI and Foxglove all read it with no plug-in. Log and publish times are the
+message's ``t`` (robot time) in nanoseconds. Non-finite numbers are written as ``null`` (JSON
+has no NaN), and the schema allows that.
 
 Surviving a kill: the mcap Writer keeps the chunk being built in memory. A background thread
 calls the documented ``Writer.flush()`` every ``flush_interval_s`` (it closes the chunk in
@@ -31,9 +37,12 @@ from mcap.reader import NonSeekingReader
 from mcap.well_known import MessageEncoding, SchemaEncoding
 from mcap.writer import Writer
 
-TELEMETRY_TOPIC = "balancebot/robot/telemetry"
-"""Default channel topic: the Zenoh key expression of the default namespace."""
-SCHEMA_NAME = "balancebot.Telemetry"
+from balancebot.viz import topics
+from balancebot.viz.stream import FoxgloveStream
+
+TELEMETRY_TOPIC = topics.STATE
+"""The telemetry objects' channel."""
+SCHEMA_NAME = topics.STATE_SCHEMA
 DEFAULT_FLUSH_INTERVAL_S = 0.5
 """Seconds between flushes (a new chunk and an fsync); at most this much is lost on a kill."""
 
@@ -108,15 +117,17 @@ class TelemetryLog:
     """An MCAP writer for telemetry, flushed to disk every ``flush_interval_s`` seconds.
 
     ``TelemetryLog(path)`` creates (or truncates) ``path``; ``write(message, t)`` appends one
-    telemetry dict at time ``t`` (s, ≥ 0); ``close()`` finalises the file. Use it as a context
-    manager. Thread-safe.
+    telemetry dict at time ``t`` (s, ≥ 0) with its transform, pose and log lines;
+    ``write_plan(message, t)`` the scenes of an ``NS/robot/plan`` message; ``close()``
+    finalises the file. ``namespace`` is recorded in the file's ``balancebot`` metadata. Use it
+    as a context manager. Thread-safe.
     """
 
     def __init__(
         self,
         path: str | os.PathLike,
         *,
-        topic: str = TELEMETRY_TOPIC,
+        namespace: str | None = None,
         flush_interval_s: float = DEFAULT_FLUSH_INTERVAL_S,
     ) -> None:
         if not flush_interval_s > 0.0:
@@ -126,16 +137,13 @@ class TelemetryLog:
         self._file = open(self.path, "wb")  # noqa: SIM115 - closed in close()
         self._writer = Writer(self._file)
         self._writer.start(profile="", library="balancebot")
-        schema_id = self._writer.register_schema(
-            name=SCHEMA_NAME,
-            encoding=SchemaEncoding.JSONSchema,
-            data=json.dumps(TELEMETRY_SCHEMA).encode(),
-        )
-        self._channel = self._writer.register_channel(
-            topic=topic, message_encoding=MessageEncoding.JSON, schema_id=schema_id
-        )
+        self._channels = _register_channels(self._writer)
+        if namespace is not None:
+            self._writer.add_metadata("balancebot", {"namespace": namespace})
+        self._stream = FoxgloveStream()
         self._lock = threading.RLock()
         self._sequence = 0
+        self._count = 0
         self._dirty = True
         self._busy = False
         self._close_pending = False
@@ -151,8 +159,8 @@ class TelemetryLog:
 
     @property
     def count(self) -> int:
-        """Messages written so far."""
-        return self._sequence
+        """Telemetry messages written so far."""
+        return self._count
 
     def write(self, message: dict, t: float) -> None:
         """Append one telemetry ``message`` logged at time ``t`` seconds.
@@ -160,28 +168,44 @@ class TelemetryLog:
         Raises ValueError after :meth:`close` or for a negative or non-finite ``t``, and the
         OSError of a failed background flush (the log stops flushing after one).
         """
-        data = encode_message(message)
         stamp = _nanoseconds(t)
         with self._lock:
-            if self._closed:
-                raise ValueError(f"telemetry log {self.path} is closed")
-            if self._flush_error is not None:
-                raise self._flush_error
-            self._busy = True
-            try:
+            self._check_open()
+            records = self._stream.on_telemetry(message, stamp) or [(TELEMETRY_TOPIC, message)]
+            self._add(records, stamp)
+            self._count += 1
+
+    def write_plan(self, message: dict, t: float) -> None:
+        """Append the ``/arena`` and ``/plan`` scenes of an ``NS/robot/plan`` ``message``
+        (``{"version", "plan", "scenario"}``) at time ``t`` seconds; raises like :meth:`write`."""
+        stamp = _nanoseconds(t)
+        with self._lock:
+            self._check_open()
+            self._add(self._stream.on_plan(message, stamp), stamp)
+
+    def _check_open(self) -> None:
+        if self._closed:
+            raise ValueError(f"telemetry log {self.path} is closed")
+        if self._flush_error is not None:
+            raise self._flush_error
+
+    def _add(self, records: list[tuple[str, dict]], stamp: int) -> None:
+        self._busy = True
+        try:
+            for topic, record in records:
                 self._writer.add_message(
-                    channel_id=self._channel,
+                    channel_id=self._channels[topic],
                     log_time=stamp,
                     publish_time=stamp,
-                    data=data,
+                    data=encode_message(record),
                     sequence=self._sequence,
                 )
                 self._sequence += 1
-                self._dirty = True
-            finally:
-                self._busy = False
-                if self._close_pending:
-                    self._finish()
+            self._dirty = True
+        finally:
+            self._busy = False
+            if self._close_pending:
+                self._finish()
 
     def flush(self) -> None:
         """Write the chunk in progress to disk now (the background thread does this too)."""
@@ -244,13 +268,31 @@ class TelemetryLog:
         self.close()
 
 
-def read_telemetry(path: str | os.PathLike, topic: str | None = None) -> list[dict]:
+def _register_channels(writer: Writer) -> dict[str, int]:
+    """One JSON channel per live-view topic; topic -> channel id."""
+    schema_ids: dict[str, int] = {}
+    for name in dict.fromkeys(topics.SCHEMAS.values()):
+        full = name == SCHEMA_NAME
+        data = json.dumps(TELEMETRY_SCHEMA).encode() if full else topics.schema_bytes(name)
+        schema_ids[name] = writer.register_schema(
+            name=name, encoding=SchemaEncoding.JSONSchema, data=data
+        )
+    return {
+        topic: writer.register_channel(
+            topic=topic, message_encoding=MessageEncoding.JSON, schema_id=schema_ids[name]
+        )
+        for topic, name in topics.SCHEMAS.items()
+    }
+
+
+def read_telemetry(path: str | os.PathLike, topic: str | None = TELEMETRY_TOPIC) -> list[dict]:
     """Every telemetry message in the MCAP file at ``path``, in file order.
 
     Works on a finalised file and on one cut short by a kill: records are read in sequence
     (no summary needed) and reading stops at the first torn record. ``topic`` selects a
-    channel (default: every channel with JSON messages). A file that does not start with the
-    MCAP magic raises :class:`mcap.exceptions.InvalidMagic`.
+    channel (default: the telemetry objects of ``/robot/state``; None: every channel with
+    JSON messages). A file that does not start with the MCAP magic raises
+    :class:`mcap.exceptions.InvalidMagic`.
     """
     messages: list[dict] = []
     with open(path, "rb") as stream:

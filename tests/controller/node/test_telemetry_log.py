@@ -62,9 +62,10 @@ def test_closed_log_has_every_message_in_order(tmp_path: Path) -> None:
         reader = make_reader(stream)
         summary = reader.get_summary()
         assert summary is not None  # footer and summary written by close()
-        assert summary.statistics.message_count == 250
+        state = next(c.id for c in summary.channels.values() if c.topic == TELEMETRY_TOPIC)
+        assert summary.statistics.channel_message_counts[state] == 250
         assert summary.statistics.chunk_count >= 250 // 40
-        stamps = [m.log_time for _, _, m in reader.iter_messages()]
+        stamps = [m.log_time for _, _, m in reader.iter_messages(topics=[TELEMETRY_TOPIC])]
     assert stamps == [round(m["t"] * 1e9) for m in messages]
 
 
@@ -73,7 +74,7 @@ def test_schema_and_encoding_fields(tmp_path: Path) -> None:
     write_log(path, 3)
     with path.open("rb") as stream:
         summary = make_reader(stream).get_summary()
-    (channel,) = summary.channels.values()
+    (channel,) = (c for c in summary.channels.values() if c.topic == TELEMETRY_TOPIC)
     schema = summary.schemas[channel.schema_id]
     assert channel.topic == TELEMETRY_TOPIC
     assert channel.message_encoding == "json"
@@ -84,12 +85,16 @@ def test_schema_and_encoding_fields(tmp_path: Path) -> None:
     assert set(stored["required"]) == set(telemetry(0))
 
 
-def test_topic_is_configurable_and_filters(tmp_path: Path) -> None:
+def test_the_namespace_is_metadata_and_topic_filters(tmp_path: Path) -> None:
     path = tmp_path / "ns.mcap"
-    with TelemetryLog(path, topic="lab/robot/telemetry") as log:
+    with TelemetryLog(path, namespace="lab") as log:
         log.write(telemetry(0), 0.0)
-    assert read_telemetry(path, topic="lab/robot/telemetry") == [telemetry(0)]
-    assert read_telemetry(path, topic=TELEMETRY_TOPIC) == []
+    assert read_telemetry(path) == [telemetry(0)]
+    assert read_telemetry(path, topic="/tf")[0]["transforms"][0]["child_frame_id"] == "base_link"
+    assert read_telemetry(path, topic="balancebot/robot/telemetry") == []
+    with path.open("rb") as stream:
+        (record,) = make_reader(stream).iter_metadata()
+    assert (record.name, record.metadata) == ("balancebot", {"namespace": "lab"})
 
 
 def test_non_finite_numbers_become_null(tmp_path: Path) -> None:
