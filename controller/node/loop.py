@@ -17,6 +17,7 @@ from balancebot.cli.common import info
 from balancebot.controller.mission.report import telemetry_message
 from balancebot.controller.mission.runner import MissionState, plan_waypoints
 from balancebot.controller.node.link import ControlLink, HealthMonitor, PlanFetch, telemetry_key
+from balancebot.controller.node.plan_share import PlanShare
 from balancebot.controller.node.telemetry_log import TelemetryLog, encode_message
 from balancebot.errors import BalanceBotError, ErrorCode
 from balancebot.transport import zconfig
@@ -67,8 +68,12 @@ class ControlLoop:
         stop,
         simulated: bool,
         max_time_s: float | None = None,
+        scenario=None,
     ) -> None:
         self.rig = rig
+        self.scenario = scenario
+        """The Scenario driven, shared with viewers on NS/robot/plan (None: not shared)."""
+        self._share: PlanShare | None = None
         self.max_time_s = max_time_s
         self.runner = runner
         self.metrics = metrics
@@ -95,6 +100,8 @@ class ControlLoop:
                 log.close()
             raise
         link = ControlLink(session, namespace)
+        if self.scenario is not None:
+            self._share = PlanShare(session, namespace, self.scenario, log)
         info(
             f"balancebot control: telemetry on {telemetry_key(namespace)} "
             f"(listen: {', '.join(listen) or 'Zenoh default'}; "
@@ -113,6 +120,8 @@ class ControlLoop:
             self.published = link.published
             if log is not None:
                 log.close()
+            if self._share is not None:
+                self._share.close()
             link.close()
             session.close()
 
@@ -175,6 +184,8 @@ class ControlLoop:
     def _got_plan(self, link: ControlLink, plan: dict, attempts: int) -> None:
         self.plan = plan
         self.runner.set_plan(plan_waypoints(plan))
+        if self._share is not None:
+            self._share.publish(plan, self.rig.t)
         info(
             f"balancebot control: plan by {plan.get('planner')}: {plan.get('length_m', 0):.2f} m, "
             f"{len(plan['waypoints'])} waypoints (request {attempts})"
@@ -204,7 +215,7 @@ def _open_log(path, namespace: str) -> TelemetryLog | None:
     if path is None:
         return None
     try:
-        return TelemetryLog(Path(path), topic=telemetry_key(namespace))
+        return TelemetryLog(Path(path), namespace=namespace)
     except OSError as exc:
         raise BalanceBotError.of(
             ErrorCode.INVALID_REQUEST, f"cannot write the log {path}: {exc.strerror}", "--log"

@@ -79,6 +79,7 @@ def run_controller(
         stop=stop,
         simulated=setup.plant != "robot",
         max_time_s=setup.max_time_s,
+        scenario=scenario,
     )
     began = time.monotonic()
     try:
