@@ -30,7 +30,7 @@ def plan_summary(message: dict) -> str:
     plan, scenario = message.get("plan"), message.get("scenario") or {}
     name = scenario.get("name", "?")
     if not isinstance(plan, dict):
-        return f"scenario {name}: no plan (manual driving)"
+        return f"scenario {name}: no plan yet (none in manual mode)"
     length = plan.get("length_m")
     size = f"{length:.2f} m" if isinstance(length, int | float) else "? m"
     timed = plan.get("trajectory")

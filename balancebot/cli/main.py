@@ -32,6 +32,7 @@ COMMANDS: dict[str, str] = {
     "tune": "tune the cascade's gains on the simulator",
     "bench": "benchmarks that compare against peers",
     "demo": "the whole mission end to end on the embedded default",
+    "viz": "live view: Foxglove WebSocket server and web console with E-STOP",
 }
 
 

@@ -1,0 +1,259 @@
+"""The web console's HTTP server: the page, a Server-Sent Events feed, and two commands.
+
+- ``GET /`` (and ``/console.js``, ``/console.css``): the page, plain HTML and JavaScript shipped
+  in the package (no CDN: it works offline).
+- ``GET /api/events``: ``text/event-stream`` of ``plan``, ``telemetry``, ``log`` and
+  ``status`` events, each one JSON object; the latest plan message is sent first.
+- ``POST /api/estop``: the estop, through the viewer's Zenoh session (its identity).
+- ``POST /api/cmd_vel`` with ``{"linear": m/s, "angular": rad/s}``: one driving set-point,
+  clamped to :class:`DriveLimits`; the page sends them at 10 Hz while a key is held.
+
+Every ``/api`` request must carry the token when one is set (see :mod:`.access`). Against
+other web pages driving the robot through the browser: a POST must be ``application/json``
+(which a cross-site form cannot send without a preflight the server never grants), and a
+request whose ``Origin`` is not this server is refused.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import math
+import queue
+import threading
+import time
+from collections import deque
+from dataclasses import dataclass
+from http import HTTPStatus
+from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
+from importlib import resources
+from urllib.parse import urlsplit
+
+from balancebot.errors import BalanceBotError, ErrorCode
+from balancebot.viz.access import is_loopback, query_token, token_matches
+
+STATIC = {
+    "/": ("index.html", "text/html; charset=utf-8"),
+    "/console.js": ("console.js", "text/javascript; charset=utf-8"),
+    "/console.css": ("console.css", "text/css; charset=utf-8"),
+}
+QUEUE_LENGTH = 256
+"""Events buffered per browser; a slower one loses the oldest."""
+LOG_REPLAY = 50
+"""Log lines a browser gets when it connects (the latest ones)."""
+KEEPALIVE_S = 1.0
+MAX_BODY = 4096
+
+
+@dataclass(frozen=True)
+class DriveLimits:
+    """Caps on the console's set-points: linear m/s, angular rad/s."""
+
+    linear: float = 0.5
+    angular: float = 2.0
+
+
+class Broadcast:
+    """Events fanned out to every connected browser, the latest plan kept for newcomers."""
+
+    def __init__(self) -> None:
+        self._lock = threading.Lock()
+        self._queues: list[queue.Queue] = []
+        self.plan: dict | None = None
+        self._logs: deque[bytes] = deque(maxlen=LOG_REPLAY)
+        self.sent = 0
+
+    def publish(self, event: str, data: dict) -> None:
+        text = f"event: {event}\ndata: {json.dumps(data, allow_nan=False)}\n\n".encode()
+        with self._lock:
+            if event == "plan":
+                self.plan = data
+            elif event == "log":
+                self._logs.append(text)
+            targets = list(self._queues)
+        for q in targets:
+            while True:
+                try:
+                    q.put_nowait(text)
+                    break
+                except queue.Full:
+                    with contextlib.suppress(queue.Empty):
+                        q.get_nowait()
+        self.sent += 1
+
+    def subscribe(self) -> queue.Queue:
+        q: queue.Queue = queue.Queue(QUEUE_LENGTH)
+        with self._lock:
+            self._queues.append(q)
+            if self.plan is not None:
+                q.put_nowait(f"event: plan\ndata: {json.dumps(self.plan)}\n\n".encode())
+            for text in self._logs:
+                q.put_nowait(text)
+        return q
+
+    def unsubscribe(self, q: queue.Queue) -> None:
+        with self._lock:
+            self._queues.remove(q)
+
+    @property
+    def browsers(self) -> int:
+        with self._lock:
+            return len(self._queues)
+
+
+def parse_set_point(body: bytes, limits: DriveLimits) -> tuple[float, float]:
+    """(linear, angular) from a ``cmd_vel`` request body, clamped to ``limits``; ValueError
+    naming the field if it is not one."""
+    try:
+        data = json.loads(body)
+    except (ValueError, UnicodeDecodeError):
+        raise ValueError("body: expected a JSON object") from None
+    if not isinstance(data, dict):
+        raise ValueError("body: expected a JSON object")
+    out = []
+    for name, cap in (("linear", limits.linear), ("angular", limits.angular)):
+        value = data.get(name)
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            raise ValueError(f"{name}: expected a number")
+        if not math.isfinite(value):
+            raise ValueError(f"{name}: expected a finite number")
+        out.append(max(-cap, min(cap, float(value))))
+    return out[0], out[1]
+
+
+class ConsoleServer(ThreadingHTTPServer):
+    """The console on ``(host, port)``; ``commands`` has ``estop()`` and ``cmd_vel(l, a)``."""
+
+    daemon_threads = True
+
+    def __init__(self, host, port, *, bus, commands, token, status, limits=DriveLimits()):
+        self.bus, self.commands, self.token, self.status = bus, commands, token, status
+        self.limits = limits
+        self.stopping = threading.Event()
+        self.estops = 0
+        self.set_points = 0
+        try:
+            super().__init__((host, port), ConsoleHandler)
+        except OSError as exc:
+            raise BalanceBotError.of(
+                ErrorCode.INVALID_REQUEST,
+                f"cannot serve the console on {host}:{port}: {exc.strerror}",
+                "--http-port",
+            ) from None
+        self.port = self.server_address[1]
+        self._thread = threading.Thread(target=self.serve_forever, name="console", daemon=True)
+        self._thread.start()
+
+    def close(self) -> None:
+        self.stopping.set()
+        self.shutdown()
+        self.server_close()
+
+
+class ConsoleHandler(BaseHTTPRequestHandler):
+    server: ConsoleServer
+    protocol_version = "HTTP/1.1"
+
+    def log_message(self, format, *args) -> None:
+        pass  # one line per request would drown the viewer's own output
+
+    def do_GET(self) -> None:
+        path = urlsplit(self.path).path
+        if path in STATIC:
+            self._static(*STATIC[path])
+        elif path == "/api/events" and self._allowed():
+            self._events()
+        elif path == "/api/status" and self._allowed():
+            self._json(HTTPStatus.OK, self.server.status())
+        elif not path.startswith("/api/"):
+            self._json(HTTPStatus.NOT_FOUND, {"ok": False, "error": f"no page {path}"})
+
+    def do_POST(self) -> None:
+        path = urlsplit(self.path).path
+        if not self._allowed():
+            return
+        if self.headers.get("Content-Type", "").split(";")[0].strip() != "application/json":
+            self._json(HTTPStatus.UNSUPPORTED_MEDIA_TYPE, {"ok": False, "error": "send JSON"})
+            return
+        length = int(self.headers.get("Content-Length") or 0)
+        if length > MAX_BODY:
+            self._json(HTTPStatus.REQUEST_ENTITY_TOO_LARGE, {"ok": False, "error": "too big"})
+            return
+        body = self.rfile.read(length)
+        if path == "/api/estop":
+            self._command(self.server.commands.estop)
+            self.server.estops += 1
+        elif path == "/api/cmd_vel":
+            try:
+                linear, angular = parse_set_point(body, self.server.limits)
+            except ValueError as exc:
+                self._json(HTTPStatus.BAD_REQUEST, {"ok": False, "error": str(exc)})
+                return
+            self._command(self.server.commands.cmd_vel, linear, angular)
+            self.server.set_points += 1
+        else:
+            self._json(HTTPStatus.NOT_FOUND, {"ok": False, "error": f"no endpoint {path}"})
+
+    def _command(self, send, *args) -> None:
+        """Send a command; the browser hears whether it left (a closing session refuses)."""
+        try:
+            send(*args)
+        except Exception as exc:  # the Zenoh session is closing: say so, keep serving
+            self._json(HTTPStatus.SERVICE_UNAVAILABLE, {"ok": False, "error": str(exc)})
+            return
+        self._json(HTTPStatus.OK, {"ok": True, "sent": list(args)})
+
+    def _allowed(self) -> bool:
+        """The token (when one is set) and, for a browser, an Origin that is this server."""
+        origin, host = self.headers.get("Origin"), self.headers.get("Host") or ""
+        if self.server.token is None and not is_loopback(urlsplit(f"//{host}").hostname or ""):
+            # No token means loopback only: a page on another name (DNS rebinding) is refused.
+            self._json(HTTPStatus.FORBIDDEN, {"ok": False, "error": "not a loopback host"})
+            return False
+        if origin is not None and origin not in (f"http://{host}", f"https://{host}"):
+            self._json(HTTPStatus.FORBIDDEN, {"ok": False, "error": "foreign origin"})
+            return False
+        offered = self.headers.get("X-Balancebot-Token") or query_token(self.path)
+        if not token_matches(self.server.token, offered):
+            self._json(HTTPStatus.UNAUTHORIZED, {"ok": False, "error": "token required"})
+            return False
+        return True
+
+    def _static(self, name: str, content_type: str) -> None:
+        data = resources.files("balancebot.viz").joinpath("static", name).read_bytes()
+        self.send_response(HTTPStatus.OK)
+        self.send_header("Content-Type", content_type)
+        self.send_header("Content-Length", str(len(data)))
+        self.send_header("Cache-Control", "no-store")
+        self.end_headers()
+        self.wfile.write(data)
+
+    def _json(self, status: HTTPStatus, obj: dict) -> None:
+        data = json.dumps(obj).encode()
+        self.send_response(status)
+        self.send_header("Content-Type", "application/json")
+        self.send_header("Content-Length", str(len(data)))
+        self.end_headers()
+        self.wfile.write(data)
+
+    def _events(self) -> None:
+        self.send_response(HTTPStatus.OK)
+        self.send_header("Content-Type", "text/event-stream")
+        self.send_header("Cache-Control", "no-store")
+        self.end_headers()
+        self.close_connection = True
+        q = self.server.bus.subscribe()
+        try:
+            next_status = 0.0
+            while not self.server.stopping.is_set():
+                if time.monotonic() >= next_status:  # also the keep-alive
+                    next_status = time.monotonic() + KEEPALIVE_S
+                    status = json.dumps(self.server.status())
+                    self.wfile.write(f"event: status\ndata: {status}\n\n".encode())
+                with contextlib.suppress(queue.Empty):
+                    self.wfile.write(q.get(timeout=max(0.0, next_status - time.monotonic())))
+                self.wfile.flush()
+        except OSError:
+            pass  # the browser went away
+        finally:
+            self.server.bus.unsubscribe(q)
