@@ -4,7 +4,10 @@ Starts the planning service (``balancebot serve``) and the controller (``balance
 as two processes that find each other over Zenoh on loopback (peer mode, explicit
 tcp/127.0.0.1 endpoints on free ports, multicast scouting off), drives seed-gates-x10 on the
 dynamic simulator, shows the progress from the telemetry, prints a summary table and writes
-plan.png, trajectory.png, telemetry.mcap and summary.json under --out.
+plan.png, trajectory.png, telemetry.mcap and summary.json under --out. It also starts the live
+viewer (``balancebot viz``, unless --no-viz) and prints its two addresses before the run: the
+Foxglove WebSocket and the web console (--rate 1 lets a person watch in real time). A default
+port already in use is replaced by a free one.
 
 No process is left behind: the children run in their own process groups, get SIGTERM when the
 demo ends (normally, by Ctrl-C, SIGTERM or SIGHUP, or an error; the kernel sends it too if the
@@ -34,6 +37,7 @@ from rich.text import Text
 
 from balancebot.cli import demo_report
 from balancebot.cli.common import add_json_flag, emit_json, formatter
+from balancebot.cli.demo_viewer import viz_args, wait_for_viewer
 from balancebot.errors import BalanceBotError, ErrorCode
 from balancebot.planner_service.service.client import PlannerClient
 from balancebot.scenario.loader import load_scenario
@@ -79,6 +83,13 @@ def register(sub) -> None:
     parser.add_argument(
         "--max-time", type=float, default=600.0, metavar="S", help="mission budget, robot time"
     )
+    parser.add_argument("--no-viz", action="store_true", help="do not start the live viewer")
+    parser.add_argument(
+        "--foxglove-port", type=int, default=8765, metavar="P", help="the viewer's Foxglove port"
+    )
+    parser.add_argument(
+        "--http-port", type=int, default=8080, metavar="P", help="the viewer's console port"
+    )
     add_json_flag(parser)
     parser.set_defaults(func=run)
 
@@ -120,7 +131,7 @@ class Children:
         _signal_group(proc, signal.SIGKILL)
 
     def stop_all(self) -> None:
-        for name in ("control", "serve"):  # the controller first: it finalises the log
+        for name in ("control", "viz", "serve"):  # the controller first: it finalises the log
             self.stop(name)
 
     def kill_all(self) -> None:
@@ -234,12 +245,14 @@ def _install_handlers(children: Children) -> dict:
 def _demo(args, out: Path, children: Children) -> int:
     console = Console(stderr=True)
     began = time.monotonic()
-    service_ep, control_ep, demo_ep = (f"tcp/127.0.0.1:{free_port()}" for _ in range(3))
+    service_ep, control_ep, demo_ep, viz_ep = (f"tcp/127.0.0.1:{free_port()}" for _ in range(4))
     log_path = out / "telemetry.mcap"
     children.start(
         "serve",
         ["serve", "--listen", service_ep, "--namespace", NAMESPACE, "--workers", "1"],
     )
+    if not args.no_viz:
+        children.start("viz", viz_args(args, viz_ep, NAMESPACE))
     progress = Progress(args.laps)
     # The demo listens and the controller connects to it, so no telemetry is missed.
     session = zconfig.open_session(zconfig.peer_config([service_ep], [demo_ep]), what="the demo")
@@ -248,7 +261,13 @@ def _demo(args, out: Path, children: Children) -> int:
         with console.status("starting the planning service…"):
             _wait_for_service(session, children)
         console.print(f"planning service up on {service_ep}", style="green")
-        control_args = _control_args(args, [service_ep, demo_ep], control_ep, log_path)
+        connect = [service_ep, demo_ep]
+        if not args.no_viz:
+            urls = wait_for_viewer(children, _check_alive)
+            console.print(f"live view: Foxglove {urls['foxglove']}", style="green")
+            console.print(f"live view: console  {urls['console']}", style="green")
+            connect.append(viz_ep)
+        control_args = _control_args(args, connect, control_ep, log_path)
         control = children.start("control", control_args)
         with Live(progress.render("starting the controller"), console=console) as live:
             while control.poll() is None:
