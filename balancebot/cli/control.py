@@ -8,8 +8,12 @@ every 0.5 s: when the service is lost it balances in place and says so, and driv
 service is back. The simulators start when the plan arrives, so a run is reproducible.
 SIGINT or SIGTERM stops it: motors zeroed, the --log file finalised, exit status 0.
 
+Every command, by hand or from the tracker, goes through a collision monitor on its way to the
+cascade (--guard); gates are scored from the pose in every mode (gates_passed, laps,
+lap_times_s, next_gate, wrong_way in the telemetry and the summary).
+
 Exit status: 0 mission complete or stopped by a signal; 2 bad input, no service or no plan;
-3 the robot fell or was estopped.
+3 the robot fell, was estopped or touched a post or obstacle (contact).
 """
 
 from __future__ import annotations
@@ -18,6 +22,7 @@ import math
 from dataclasses import replace
 
 from balancebot.cli.common import add_json_flag, emit_json, formatter
+from balancebot.cli.guard_args import add_guard_argument, guard_modes
 from balancebot.cli.zenoh_args import add_zenoh_arguments
 from balancebot.controller.control.odometry import HEADING_SOURCES
 from balancebot.controller.mission.tasks import TRACKERS, TaskOptions, task_robot
@@ -111,6 +116,7 @@ def register(sub) -> None:
     parser.add_argument(
         "--log", metavar="FILE.mcap", help="write the telemetry to an MCAP file%(default).0s"
     )
+    add_guard_argument(parser)
     add_json_flag(parser)
     parser.set_defaults(func=run)
 
@@ -185,6 +191,7 @@ def run(args) -> int:
         namespace=args.namespace,
         plan_timeout_s=args.plan_timeout,
         log_path=args.log,
+        guard=guard_modes(args),
     )
     run_ = run_controller(scenario, options, setup, _zenoh_config(args), request)
     result = run_.summary(tracker=args.tracker)
@@ -198,6 +205,12 @@ def run(args) -> int:
 def text_summary(result: dict) -> str:
     keys = (
         "state",
+        "gates_passed",
+        "laps",
+        "next_gate",
+        "wrong_way",
+        "contact",
+        "mission_time_s",
         "laps_completed",
         "laps_requested",
         "lap_times_s",

@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from balancebot.cli.common import add_json_flag, emit_json, formatter, info
+from balancebot.cli.guard_args import add_guard_argument, guard_modes
 from balancebot.controller.control.gains import load_profile
 from balancebot.controller.control.odometry import HEADING_SOURCES
 from balancebot.controller.mission.experiments import PLANTS, plot_trajectory
@@ -87,6 +88,7 @@ def register(sub) -> None:
         metavar="M",
         help="gates: tracking margin the plan keeps from the posts",
     )
+    add_guard_argument(parser)
     parser.add_argument(
         "--passes",
         type=int,
@@ -177,7 +179,7 @@ def _gates(args, options: TaskOptions) -> dict:
         f"planned {plan.length_m:.2f} m, {len(plan.waypoints)} waypoints with {plan.planner}, "
         f"{100 * margin:.1f} cm tracking margin"
     )
-    result = run_gates(options, scenario, plan, margin)
+    result = run_gates(options, scenario, plan, margin, guard_modes(args))
     _plot(
         args,
         result,

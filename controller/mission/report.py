@@ -14,8 +14,9 @@ import numpy as np
 from balancebot.controller.mission.runner import MissionRunner
 
 
-def telemetry_message(rig, runner: MissionRunner) -> dict:
-    """The ``NS/robot/telemetry`` payload (CONTRACT section 4) plus the mission's progress.
+def telemetry_message(rig, runner: MissionRunner, metrics: MissionMetrics | None = None) -> dict:
+    """The ``NS/robot/telemetry`` payload (CONTRACT section 4) plus the mission's progress
+    (and, given the run's ``metrics``, whether the footprint has touched anything: ``contact``).
 
     ``pitch``, ``v`` and ``omega`` are the controller's estimates; the kinematic plant has no
     cascade, so there they are its true speeds, and the duties are null.
@@ -42,6 +43,8 @@ def telemetry_message(rig, runner: MissionRunner) -> dict:
         "controller": str(controller.state),
     }
     message.update(runner.progress())
+    if metrics is not None:
+        message["contact"] = metrics.contact
     return message
 
 
@@ -95,6 +98,11 @@ class MissionMetrics:
         self._flush()
         return self._min_clearance
 
+    @property
+    def contact(self) -> bool:
+        """Whether the footprint touched a post or an obstacle at any moment so far."""
+        return self.min_clearance_m < 0.0
+
     def summary(self) -> dict:
         """Driven length, clearance, |pitch|, odometry drift and laps of the recorded path."""
         from balancebot.controller.mission.tasks import laps_completed
@@ -107,6 +115,7 @@ class MissionMetrics:
             "laps_completed": laps_completed(xy, self.scenario) if len(xy) > 1 else 0,
             "driven_length_m": self.driven_length_m,
             "min_clearance_m": self.min_clearance_m,
+            "contact": self.contact,
             "max_abs_pitch": self.max_abs_pitch,
             "odometry_drift_m": drift,
         }

@@ -20,7 +20,11 @@ States (:class:`MissionState`):
 - ``done``: the tracker reached the last waypoint; the robot balances there.
 
 Gates and laps are counted on the plan's progress: a gate is passed when the tracker reaches
-its ``exit`` waypoint, and a lap ends with the pass of the last gate in the plan's order.
+its ``exit`` waypoint, and a lap ends with the pass of the last gate in the plan's order. A
+runner given a :class:`~balancebot.controller.mission.guard.MissionGuard` also scores the gates
+from the pose in every state (the telemetry's ``gates_passed`` and ``laps`` are then those, the
+plan's are ``plan_gates_passed`` and ``plan_laps``) and passes every command, by hand or from
+the tracker, through its collision monitor on the way to the cascade.
 References always go through slew limiters, so a change of state never steps the cascade's
 set-points (a balancer must lean before it accelerates).
 """
@@ -34,6 +38,7 @@ from enum import StrEnum
 
 from balancebot.controller.control.cascade import PoseLoops
 from balancebot.controller.control.pid import SlewLimiter
+from balancebot.controller.mission.guard import guarded_step
 from balancebot.controller.mission.tasks import TaskOptions, make_tracker
 from balancebot.planner_service.api import Waypoint
 
@@ -143,8 +148,11 @@ class MissionRunner:
         params: MissionParams | None = None,
         *,
         manual: bool = False,
+        guard=None,
     ):
         self.rig = rig
+        self.guard = guard
+        """A :class:`~balancebot.controller.mission.guard.MissionGuard`, or None."""
         self.options = options if options is not None else TaskOptions()
         self.params = params if params is not None else MissionParams()
         self.deadman = Deadman(self.params.deadman_s)
@@ -201,6 +209,8 @@ class MissionRunner:
             max(-p.max_angular, min(p.max_angular, angular)),
             now,
         )
+        if self.started_at is None:
+            self.started_at = self.rig.t  # driving by hand starts with the first command
         if self.state != MissionState.MANUAL:
             self.state = MissionState.MANUAL
             self.message = "manual driving: cmd_vel replaces the plan"
@@ -232,7 +242,7 @@ class MissionRunner:
             self.rig.step(0.0, 0.0)
             return 0.0, 0.0
         v, omega = self._references(now)
-        self.rig.step(v, omega)
+        guarded_step(self.rig, self.guard, v, omega, manual=self.state == MissionState.MANUAL)
         if self.rig.fallen and self.state != MissionState.FALLEN:
             self.state = MissionState.FALLEN
             self.message = "the robot fell"
@@ -325,10 +335,15 @@ class MissionRunner:
 
     def progress(self) -> dict:
         """The mission's progress for telemetry and summaries."""
-        return {
+        progress = {
             "waypoint": self.reached,
             "waypoints": len(self.waypoints),
             "gates_passed": self.gates_passed,
             "laps": self.laps,
+            "plan_gates_passed": self.gates_passed,
+            "plan_laps": self.laps,
             "message": self.message,
         }
+        if self.guard is not None:
+            progress.update(self.guard.progress(self.started_at))
+        return progress

@@ -15,7 +15,6 @@ turns by 1 % (scrub on the spot turns, the report's explanation of its Fig. 8).
 
 from __future__ import annotations
 
-import itertools
 import math
 from dataclasses import dataclass, field, replace
 
@@ -26,11 +25,12 @@ from balancebot.controller.control.gains import DEFAULT, GainProfile
 from balancebot.controller.control.odometry import HeadingSource, OdometryParams, wrap_angle
 from balancebot.controller.control.umbmark import UmbmarkCorrection, calibrate
 from balancebot.controller.mission.experiments import Rig, nominal_odometry
+from balancebot.controller.mission.gate_scoring import GateScorer
+from balancebot.controller.mission.guard import GuardModes, MissionGuard, guarded_step
 from balancebot.controller.params import RobotParams, default_robot
 from balancebot.controller.tracking.pursuit import PurePursuitTracker, PursuitParams
 from balancebot.controller.tracking.rtr import RtrParams, RtrTracker
 from balancebot.errors import BalanceBotError, ErrorCode
-from balancebot.geometry.gates import make_gate
 from balancebot.scenario.model import CircleObstacle, PolygonObstacle, Scenario
 
 TRACKERS: tuple[str, ...] = ("rtr", "pursuit")
@@ -108,18 +108,19 @@ def _references(rig: Rig, tracker) -> tuple[float, float]:
     return tracker.step(rig.dt, rig.pose)
 
 
-def drive(rig: Rig, tracker, timeout_s: float) -> Drive:
-    """Step ``tracker`` on the odometry pose until done, fallen or timed out; then hold still."""
+def drive(rig: Rig, tracker, timeout_s: float, guard=None) -> Drive:
+    """Step ``tracker`` on the odometry pose until done, fallen or timed out; then hold still.
+    Every command goes through ``guard`` (a ``MissionGuard``, or None) to the cascade."""
     rig.start()
     began = rig.t
     while not tracker.done and not rig.fallen and rig.t - began < timeout_s:
-        rig.step(*_references(rig, tracker))
+        guarded_step(rig, guard, *_references(rig, tracker), manual=False)
     duration = rig.t - began
     completed = tracker.done and not rig.fallen
     for _ in range(round(HOLD_S / rig.dt)):
         if rig.fallen:
             break
-        rig.step(*_references(rig, tracker))
+        guarded_step(rig, guard, *_references(rig, tracker), manual=False)
     return Drive(rig, duration, completed)
 
 
@@ -270,30 +271,15 @@ def min_clearance(xy: np.ndarray, scenario: Scenario) -> float:
     return best - radius
 
 
-def _crosses(p0: np.ndarray, p1: np.ndarray, gate) -> bool:
-    """Whether the step p0 -> p1 crosses the segment between the gate's posts along its normal."""
-    a, b = np.asarray(gate.right), np.asarray(gate.left)
-    n = np.asarray(gate.normal)
-    s0, s1 = float(np.dot(p0 - a, n)), float(np.dot(p1 - a, n))
-    if not (s0 < 0.0 <= s1):
-        return False
-    hit = p0 + (p1 - p0) * (s0 / (s0 - s1))
-    along = float(np.dot(hit - a, b - a)) / float(np.dot(b - a, b - a))
-    return 0.0 <= along <= 1.0
-
-
 def laps_completed(xy: np.ndarray, scenario: Scenario) -> int:
-    """Laps of the true path: every gate crossed between its posts, in its direction, in order."""
-    gates = [make_gate(g, scenario.robot.radius) for g in scenario.gates]
-    if not gates:
+    """Laps of the true path: every gate crossed between its posts, in its direction, in order
+    (scored as :class:`~balancebot.controller.mission.gate_scoring.GateScorer` scores them)."""
+    if not scenario.gates:
         return 0
-    laps, nxt = 0, 0
-    for p0, p1 in itertools.pairwise(xy):
-        if _crosses(p0, p1, gates[nxt]):
-            nxt += 1
-            if nxt == len(gates):
-                laps, nxt = laps + 1, 0
-    return laps
+    scorer = GateScorer.for_scenario(scenario)
+    for i, (x, y) in enumerate(xy):
+        scorer.update(float(i), float(x), float(y))
+    return scorer.laps
 
 
 @dataclass(frozen=True)
@@ -308,6 +294,8 @@ class GatesResult:
     plan_length_m: float
     plan_margin_m: float
     drive: Drive = field(repr=False, compare=False)
+    guard: dict | None = None
+    """The guard's summary (gates scored from the pose, its interventions), if it ran."""
 
     def to_json(self) -> dict:
         return {
@@ -322,6 +310,8 @@ class GatesResult:
             "realtime_factor": self.realtime_factor,
             "plan_length_m": self.plan_length_m,
             "plan_margin_m": self.plan_margin_m,
+            "contact": self.min_clearance_m < 0.0,
+            **(self.guard or {}),
         }
 
 
@@ -356,14 +346,21 @@ def plan_gates(
 
 
 def run_gates(
-    options: TaskOptions, scenario: Scenario, plan, plan_margin: float = 0.0
+    options: TaskOptions,
+    scenario: Scenario,
+    plan,
+    plan_margin: float = 0.0,
+    guard: GuardModes | None = None,
 ) -> GatesResult:
-    """Task 4: drive ``plan`` (of ``scenario``, planned with ``plan_margin``) and score it."""
+    """Task 4: drive ``plan`` (of ``scenario``, planned with ``plan_margin``) and score it,
+    every command through the collision monitor unless ``guard`` turns it off for the plan."""
     start = (scenario.start.x, scenario.start.y, scenario.start.theta)
     waypoints = [(w.x, w.y) for w in plan.waypoints[1:]]
     tracker = make_tracker(options, waypoints, start)
     timeout = options.timeout_s or 30.0 + 4.0 * plan.length_m / options.speed
-    result = drive(_rig(options, start), tracker, timeout + 3.0 * len(waypoints))
+    mission_guard = MissionGuard(scenario, guard)
+    rig = _rig(options, start)
+    result = drive(rig, tracker, timeout + 3.0 * len(waypoints), mission_guard)
     xy = result.rig.trace.array("truth")[:, :2]
     return GatesResult(
         scenario=scenario.name,
@@ -376,6 +373,7 @@ def run_gates(
         plan_length_m=plan.length_m,
         plan_margin_m=plan_margin,
         drive=result,
+        guard=mission_guard.summary(rig.started_at, rig.dt),
     )
 
 

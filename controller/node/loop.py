@@ -194,7 +194,7 @@ class ControlLoop:
         if not (due or force):
             return
         self._last_wall, self._last_t = now, t
-        message = telemetry_message(self.rig, self.runner)
+        message = telemetry_message(self.rig, self.runner, self.metrics)
         link.publish(encode_message(message))
         if log is not None:
             log.write(message, max(0.0, t))

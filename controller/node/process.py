@@ -10,9 +10,10 @@ import signal
 import threading
 import time
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 from balancebot.controller.mission.experiments import Rig, nominal_odometry
+from balancebot.controller.mission.guard import GuardModes, MissionGuard
 from balancebot.controller.mission.report import MissionMetrics
 from balancebot.controller.mission.runner import MissionRunner, MissionState
 from balancebot.controller.mission.tasks import TaskOptions
@@ -33,6 +34,7 @@ class NodeSetup:
     namespace: the key-expression prefix.
     plan_timeout_s: seconds to get the plan.
     log_path: the MCAP telemetry log, or None.
+    guard: the collision monitor's modes, for driving by hand and on the plan.
     """
 
     plant: str
@@ -43,6 +45,7 @@ class NodeSetup:
     namespace: str
     plan_timeout_s: float
     log_path: str | None
+    guard: GuardModes = field(default_factory=GuardModes)
 
 
 @dataclass
@@ -56,7 +59,7 @@ class ControllerRun:
 
     @property
     def failed(self) -> bool:
-        return self.loop.runner.state in (MissionState.FALLEN, MissionState.ESTOPPED)
+        return mission_failed(self.loop.runner, self.loop.metrics)
 
     def summary(self, *, tracker: str) -> dict:
         return summary(self.setup, self.scenario, self.loop, self.wall_s, tracker)
@@ -70,7 +73,9 @@ def run_controller(
     rig = make_rig(setup.plant, scenario, options)
     # After RobotPlant: importing rcpy installs handlers of its own.
     stop = stop_on_signals(rig)
-    runner = MissionRunner(rig, options, manual=setup.manual)
+    runner = MissionRunner(
+        rig, options, manual=setup.manual, guard=MissionGuard(scenario, setup.guard)
+    )
     loop = ControlLoop(
         rig=rig,
         runner=runner,
@@ -134,15 +139,16 @@ def stop_on_signals(rig) -> threading.Event:
     return stop
 
 
+def mission_failed(runner: MissionRunner, metrics: MissionMetrics) -> bool:
+    """The mission failed: the robot fell, was estopped, or touched a post or obstacle."""
+    return runner.state in (MissionState.FALLEN, MissionState.ESTOPPED) or metrics.contact
+
+
 def summary(setup: NodeSetup, scenario: Scenario, loop, wall_s: float, tracker: str) -> dict:
     """The mission's JSON summary: outcome, laps, lengths, clearance, pitch, drift, the plan."""
     runner, rig, plan = loop.runner, loop.rig, loop.plan
     started = runner.started_at
     end = runner.finished_at if runner.finished_at is not None else rig.t
-    laps, previous = [], started
-    for t in runner.lap_times:
-        laps.append(t - previous)
-        previous = t
     result = {
         "ok": True,
         "scenario": scenario.name,
@@ -156,8 +162,8 @@ def summary(setup: NodeSetup, scenario: Scenario, loop, wall_s: float, tracker: 
         "estopped": runner.state == MissionState.ESTOPPED,
         "laps_requested": scenario.laps,
         "laps_by_plan": runner.laps,
-        "gates_passed": runner.gates_passed,
-        "lap_times_s": laps,
+        "gates_by_plan": runner.gates_passed,
+        **runner.guard.summary(started, rig.dt),
         "duration_s": 0.0 if started is None else end - started,
         "planned_length_m": None if plan is None else plan.get("length_m"),
         **loop.metrics.summary(),
