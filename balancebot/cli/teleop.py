@@ -2,8 +2,10 @@
 
 Publishes ``{"version": 1, "linear": m/s, "angular": rad/s}`` on ``NS/robot/cmd_vel`` at 10 Hz,
 and at once whenever a key changes the command; the controller's deadman stops the robot half a
-second after the messages stop. Esc, Ctrl-C, Ctrl-D, SIGINT, SIGTERM or SIGHUP quit; every
-exit sends a zero command and restores the terminal. The key help and the current speeds are
+second after the messages stop. Under the command it shows what the robot's telemetry says: its
+state, the gate to pass next, gates and laps so far, and what the collision monitor is doing.
+Esc, Ctrl-C, Ctrl-D, SIGINT, SIGTERM or SIGHUP quit; every exit sends a zero command and
+restores the terminal. The key help and the current speeds are
 drawn on stderr (the terminal), so stdout carries only the ``--json`` summary.
 
 Zenoh: a peer session with multicast scouting off that connects to ``--connect`` endpoints
@@ -120,7 +122,15 @@ def run(args) -> int:
     else:
         connect = args.connect or [DEFAULT_CONNECT]
         config = zconfig.peer_config(connect, args.listen)
-    teleop = drive_from_terminal(config, key_expr, state, fd, sys.stderr, via=connect)
+    teleop = drive_from_terminal(
+        config,
+        key_expr,
+        state,
+        fd,
+        sys.stderr,
+        via=connect,
+        telemetry_key=f"{args.namespace}/robot/telemetry",
+    )
     if args.json:
         emit_json(
             {

@@ -1,8 +1,9 @@
 """The teleop node: keys from a terminal in, ``NS/robot/cmd_vel`` out, over a Zenoh session.
 
 The key map and the command logic are :mod:`.teleop_keys` (pure); this module holds the I/O: the
-session and its publisher, the raw terminal, the signals that quit. Every exit sends a zero
-command and restores the terminal.
+session, its publisher and the subscriber of the robot's telemetry (so the screen shows the gate
+to pass next, the count and what the collision monitor does), the raw terminal, the signals that
+quit. Every exit sends a zero command and restores the terminal.
 """
 
 from __future__ import annotations
@@ -12,6 +13,7 @@ import os
 import select
 import signal
 import termios
+import threading
 import time
 from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
@@ -24,6 +26,7 @@ from balancebot.controller.node.teleop_keys import (
     TeleopLimits,
     TeleopState,
     handle_key,
+    robot_line,
     status_line,
     twist_message,
 )
@@ -47,13 +50,18 @@ def drive_from_terminal(
     screen: TextIO,
     *,
     via: Sequence[str],
+    telemetry_key: str | None = None,
 ) -> KeyboardTeleop:
-    """Publish the terminal's driving commands on ``key_expr`` until a quit key or signal."""
+    """Publish the terminal's driving commands on ``key_expr`` until a quit key or signal,
+    showing what the robot says on ``telemetry_key`` (if given)."""
     session = _open_session(config, via)
     try:
         publisher = _declare_publisher(session, key_expr)
+        robot = RobotStatus()
+        if telemetry_key is not None:
+            session.declare_subscriber(telemetry_key, robot.on_telemetry)
         screen.write(f"{HELP_TEXT}\npublishing on {key_expr} via {', '.join(via)}\n")
-        teleop = KeyboardTeleop(publisher, state, screen)
+        teleop = KeyboardTeleop(publisher, state, screen, robot)
         try:
             with _raw_terminal(fd), _quit_on_signals():
                 teleop.run(fd)
@@ -84,16 +92,41 @@ def _declare_publisher(session: zenoh.Session, key_expr: str) -> zenoh.Publisher
         ) from None
 
 
-class KeyboardTeleop:
-    """Keys from a terminal in, ``cmd_vel`` messages out, the status line on ``screen``."""
+class RobotStatus:
+    """The robot's latest telemetry message, left by Zenoh's thread for the drawing loop."""
 
-    def __init__(self, publisher, state: TeleopState, screen: TextIO) -> None:
+    def __init__(self) -> None:
+        self._lock = threading.Lock()
+        self._latest: dict | None = None
+
+    def on_telemetry(self, sample) -> None:
+        try:
+            message = json.loads(sample.payload.to_bytes())
+        except (ValueError, UnicodeDecodeError):
+            return
+        if isinstance(message, dict):
+            with self._lock:
+                self._latest = message
+
+    def line(self) -> str:
+        with self._lock:
+            return robot_line(self._latest)
+
+
+class KeyboardTeleop:
+    """Keys from a terminal in, ``cmd_vel`` messages out, the status lines on ``screen``."""
+
+    def __init__(
+        self, publisher, state: TeleopState, screen: TextIO, robot: RobotStatus | None = None
+    ) -> None:
         self.publisher = publisher
         self.state = state
         self.screen = screen
+        self.robot = robot if robot is not None else RobotStatus()
         self.limits = TeleopLimits()
         self.sent = 0
         self.heard: bool | None = None
+        self._robot_line = ""
 
     def publish(self) -> None:
         self.publisher.put(json.dumps(twist_message(self.state)))
@@ -118,7 +151,8 @@ class KeyboardTeleop:
                 self.publish()
                 next_publish = now + period
             heard = self.publisher.matching_status
-            if changed or heard != self.heard:
+            robot = self.robot.line()
+            if changed or heard != self.heard or robot != self._robot_line:
                 self.heard = heard
                 self._draw()
 
@@ -127,11 +161,15 @@ class KeyboardTeleop:
         self.state = TeleopState(self.state.speed, self.state.turn)
         self.publish()
         self._draw()
-        self.screen.write("\nstopped: sent a zero command\n")
+        self.screen.write("\n\nstopped: sent a zero command\n")
         self.screen.flush()
 
     def _draw(self) -> None:
-        self.screen.write("\r\x1b[2K" + status_line(self.state, self.heard))
+        """The command line, and the robot's line under it; the cursor stays on the first."""
+        self._robot_line = self.robot.line()
+        self.screen.write(
+            f"\r\x1b[2K{status_line(self.state, self.heard)}\n\x1b[2K{self._robot_line}\x1b[1A\r"
+        )
         self.screen.flush()
 
 

@@ -1,4 +1,5 @@
-"""Keyboard teleoperation logic, laid out like ROS's ``teleop_twist_keyboard`` (no I/O here).
+"""Keyboard teleoperation logic, laid out like ROS's ``teleop_twist_keyboard`` (no I/O here),
+and the lines it draws (the command sent; the robot's state from its telemetry).
 
 Keys (research section 6)::
 
@@ -145,3 +146,26 @@ def status_line(state: TeleopState, heard: bool | None = None) -> str:
     if heard is None:
         return line
     return line + ("  |  robot listening" if heard else "  |  no robot listening")
+
+
+def robot_line(telemetry: dict | None) -> str:
+    """One line for the screen from the robot's latest telemetry message: its state, the gate
+    to pass next and the count, what the collision monitor is doing, wrong-way passes and
+    contact."""
+    if not isinstance(telemetry, dict):
+        return "robot: no telemetry yet"
+    parts = [f"robot: {telemetry.get('state', '?')}"]
+    if telemetry.get("next_gate") is not None:
+        parts.append(f"next gate {telemetry['next_gate']}")
+    if "gates_passed" in telemetry:
+        laps = f"{telemetry.get('laps', 0)}/{telemetry.get('laps_requested', '?')}"
+        parts.append(f"gates {telemetry['gates_passed']}, laps {laps}")
+    guard = telemetry.get("guard")
+    if isinstance(guard, dict) and guard.get("mode") != "off":
+        state = str(guard.get("state", "?"))
+        parts.append(f"guard {state}" + (f": {guard['obstacle']}" if guard.get("obstacle") else ""))
+    if telemetry.get("wrong_way"):
+        parts.append(f"wrong way x{telemetry['wrong_way']}")
+    if telemetry.get("contact"):
+        parts.append("CONTACT")
+    return "  |  ".join(parts)
