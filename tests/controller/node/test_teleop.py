@@ -27,6 +27,7 @@ from balancebot.controller.node.teleop_keys import (
     TeleopState,
     handle_key,
     initial_state,
+    robot_line,
     status_line,
     twist_message,
 )
@@ -121,6 +122,26 @@ def test_status_line_shows_speeds_and_command() -> None:
     assert "linear +0.55" in line and "angular -1.20" in line
     assert status_line(TeleopState(), heard=False).endswith("no robot listening")
     assert status_line(TeleopState(), heard=True).endswith("|  robot listening")
+
+
+def test_robot_line_shows_the_next_gate_the_count_and_the_guard() -> None:
+    assert robot_line(None) == "robot: no telemetry yet"
+    message = {
+        "state": "manual",
+        "next_gate": "g2",
+        "gates_passed": 1,
+        "laps": 0,
+        "laps_requested": 1,
+        "guard": {"state": "stop", "obstacle": "g2 left post", "mode": "on"},
+        "wrong_way": 1,
+        "contact": False,
+    }
+    line = robot_line(message)
+    assert "robot: manual" in line and "next gate g2" in line and "gates 1, laps 0/1" in line
+    assert "guard stop: g2 left post" in line and "wrong way x1" in line
+    assert "CONTACT" not in line
+    assert "CONTACT" in robot_line({**message, "contact": True})
+    assert "guard" not in robot_line({**message, "guard": {"mode": "off", "state": "clear"}})
 
 
 # --- the CLI in a pseudo-terminal ---------------------------------------------------------
@@ -241,6 +262,26 @@ def test_cli_publishes_keys_and_zero_on_quit(listener) -> None:
     assert "u    i    o" in screen
     assert "speed 0.44 m/s  turn 1.10 rad/s" in screen
     assert "|  robot listening" in screen
+
+
+def test_cli_shows_the_next_gate_from_the_robots_telemetry(listener) -> None:
+    endpoint, received = listener
+    terminal = Terminal("--connect", endpoint, "--namespace", "testns")
+    telemetry = {"version": 1, "state": "manual", "next_gate": "g3", "gates_passed": 2}
+    try:
+        next_command(received)  # connected
+        with zenoh.open(zconfig.peer_config([endpoint], [])) as session:
+            for _ in range(100):  # until the teleop's subscriber has heard one
+                session.put("testns/robot/telemetry", json.dumps(telemetry))
+                if b"next gate g3" in terminal.output:
+                    break
+                threading.Event().wait(0.1)
+        terminal.type(b"\x03")
+        assert terminal.finish() == 0
+    finally:
+        terminal.kill()
+    screen = bytes(terminal.output).decode(errors="replace")
+    assert "robot: manual  |  next gate g3  |  gates 2" in screen
 
 
 def test_cli_arrow_key_stops_and_esc_quits(listener) -> None:
