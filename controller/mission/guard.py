@@ -135,6 +135,7 @@ class MissionGuard:
         self.stopped_at: float | None = None
         """When the robot first stood still after the mission's last gate, s."""
         self._monitor = self._guards["manual"].monitor
+        self._gate_index = np.arange(len(self.scorer.gates))
         self._kept_open: set[int] = set()
         """Gates closed again by a new lap whose bar the footprint still overlaps: open until
         it is off them (the pass of a lap's last gate ends on its bar)."""
@@ -146,7 +147,7 @@ class MissionGuard:
     def bars_closed(self, x: float, y: float) -> np.ndarray:
         """Per gate, whether its bar is an obstacle now (see the module docstring)."""
         scorer = self.scorer
-        closed = np.array([g.name not in scorer.passed_this_lap() for g in scorer.gates])
+        closed = self._gate_index >= scorer.next_index  # passed this lap: open
         if len(closed):
             closed[scorer.next_index] = scorer.exit_side(scorer.next_index, x, y)
         if self._kept_open:

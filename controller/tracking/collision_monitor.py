@@ -221,6 +221,12 @@ class CollisionMonitor:
         self._reach = np.concatenate((ob.circles[:, 2], ob.segments[:, 4])) + ob.radius
         self._stations = np.arange(self.params.max_chords + 1, dtype=float)
         self._masks: dict[bytes, np.ndarray] = {}
+        self._all_closed = np.ones(ob.bar_count, dtype=bool)
+        # A chord crossing a segment has an end within half its length of it: the end-point
+        # distances then block it already, unless the footprint is thinner than that.
+        self._needs_crossing_test = bool(len(self._reach)) and (
+            0.5 * self.params.chord_m >= float(self._reach[self._nc :].min(initial=np.inf))
+        )
 
     @property
     def names(self) -> tuple[str, ...]:
@@ -229,12 +235,12 @@ class CollisionMonitor:
     def _open_mask(self, bars_closed: np.ndarray | None) -> np.ndarray:
         """+inf for every open bar, 0 elsewhere (added to clearances), cached per pattern."""
         bars = self.obstacles.bar_count
-        closed = np.ones(bars, dtype=bool)
-        if bars_closed is not None:
-            closed = np.asarray(bars_closed, dtype=bool).reshape(bars)
-        key = closed.tobytes()
+        if bars_closed is None:
+            bars_closed = self._all_closed
+        key = bars_closed.tobytes() if isinstance(bars_closed, np.ndarray) else bytes(bars_closed)
         mask = self._masks.get(key)
         if mask is None:
+            closed = np.asarray(bars_closed, dtype=bool).reshape(bars)
             mask = np.zeros(len(self._reach))
             mask[self._nc : self._nc + bars][~closed] = np.inf
             self._masks[key] = mask
@@ -263,7 +269,7 @@ class CollisionMonitor:
         if speed == 0.0 or not (math.isfinite(v) and math.isfinite(omega)):
             return Verdict("clear", 1.0, None, now, 0.0)
         reach = p.braking_distance(speed)
-        if now >= reach + p.chord_m + p.stop_margin_m:
+        if now >= reach + p.stop_margin_m:
             return Verdict("clear", 1.0, None, now, reach)
         curvature = omega / v
         s, sag = self._arc_stations(reach, curvature)
@@ -289,7 +295,7 @@ class CollisionMonitor:
     def _arc_stations(self, reach: float, curvature: float) -> tuple[np.ndarray, float]:
         """Arc lengths of the chords' ends, m, and the sagitta of one chord, m."""
         p = self.params
-        length = reach + p.chord_m
+        length = reach
         step = p.chord_m
         k = abs(curvature)
         if k > 0.0:
@@ -323,10 +329,11 @@ class CollisionMonitor:
             np.minimum(to_segment[:-1], to_segment[1:]),
             np.minimum(to_chord[:, nc : nc + ns], to_chord[:, nc + ns :]),
         )
-        side = self._sdx * uy - self._sdy * ux
-        o3 = dy * ux[:-1] - dx * uy[:-1]
-        o4 = o3 + dx * self._sdy - dy * self._sdx
-        segments[(side[:-1] * side[1:] < 0.0) & (o3 * o4 < 0.0)] = 0.0
+        if self._needs_crossing_test:
+            side = self._sdx * uy - self._sdy * ux
+            o3 = dy * ux[:-1] - dx * uy[:-1]
+            o4 = o3 + dx * self._sdy - dy * self._sdx
+            segments[(side[:-1] * side[1:] < 0.0) & (o3 * o4 < 0.0)] = 0.0
         squared = np.concatenate((to_chord[:, :nc], segments), axis=1)
         # A limit at or below zero (or -inf: an open bar) blocks nothing.
         return squared < np.where(limit > 0.0, limit * limit, -1.0)

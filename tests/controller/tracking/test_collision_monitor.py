@@ -5,6 +5,7 @@ property that a command it lets through (or slows) sweeps clear, against an inde
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -50,6 +51,8 @@ RANGE = Scenario(
         PolygonObstacle(((-0.2, -1.2), (0.3, -1.2), (0.3, -0.9), (0.05, -1.0), (-0.2, -0.9))),
     ),
 )
+POINT_ROBOT = replace(RANGE, name="range-point", robot=RobotSpec(0.0))
+"""A footprint thinner than half a chord: a chord can cross a bar with both ends clear of it."""
 ONE_POST = Scenario(
     name="one-post",
     arena=Arena(-5.0, 5.0, -5.0, 5.0),
@@ -158,6 +161,13 @@ def test_walls_and_polygon_edges_are_obstacles():
     # Heading -y into the polygon's notch from above: its edges block, not its bounding box.
     into_polygon = m.check((0.05, -1.0 + R + 0.2, -math.pi / 2), 1.0, 0.0)
     assert into_polygon.state == "slow" and into_polygon.obstacle == "obstacles[1]"
+
+
+def test_a_point_robot_is_stopped_by_a_bar_its_chords_would_jump():
+    m = monitor(POINT_ROBOT, MonitorParams(stop_margin_m=0.0))
+    verdict = m.check((1.0 - 0.3, -0.2, 0.0), 1.0, 0.0)  # 30 cm short of g2's bar
+    assert (verdict.state, verdict.obstacle) == ("slow", "g2 bar")
+    assert verdict.free_m == pytest.approx(0.3 - BAR_HALF_THICKNESS, abs=1e-9)
 
 
 def test_a_turn_on_the_spot_is_never_blocked():
