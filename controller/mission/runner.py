@@ -209,7 +209,7 @@ class MissionRunner:
             max(-p.max_angular, min(p.max_angular, angular)),
             now,
         )
-        if self.started_at is None:
+        if self.started_at is None and self._ready():
             self.started_at = self.rig.t  # driving by hand starts with the first command
         if self.state != MissionState.MANUAL:
             self.state = MissionState.MANUAL
