@@ -49,8 +49,10 @@ ROUNDING_M = 1e-9
 class MonitorParams:
     """How the monitor predicts and brakes.
 
-    decel_mps2: braking deceleration the robot can hold, m/s² (the lean-limited braking of a
-        balancing robot: about 1.5 m/s² for the report's, see ``controller/limits.py``).
+    decel_mps2: braking deceleration the robot can hold, m/s²: the report robot's
+        lean-limited braking, ``DriveLimits.decel_mps2`` of ``controller/limits.py`` (1.46),
+        rounded down (a test keeps them together; that module is not imported here, so the
+        per-period path stays free of the simulator's compiled motor model).
     reaction_s: seconds of travel at the commanded speed before the braking takes hold: a
         balancing robot must first roll forward to lean back (measured on the dynamic
         simulator: 0.24-0.28 s from 0.2 to 1.3 m/s).
@@ -61,7 +63,7 @@ class MonitorParams:
     max_chords: most chords per check (longer chords past it; their sagitta is accounted).
     """
 
-    decel_mps2: float = 1.5
+    decel_mps2: float = 1.45
     reaction_s: float = 0.3
     stop_margin_m: float = 0.03
     min_speed_mps: float = 0.02

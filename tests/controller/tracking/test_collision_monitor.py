@@ -13,6 +13,7 @@ import shapely
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
+from balancebot.controller.limits import default_limits
 from balancebot.controller.tracking.collision_monitor import (
     CollisionMonitor,
     MonitorParams,
@@ -115,6 +116,11 @@ def unicycle_path(pose, v: float, omega: float, distance: float, step: float = 1
 def test_allowed_speed_inverts_the_braking_distance(speed):
     assert PARAMS.allowed_speed(PARAMS.braking_distance(speed)) == pytest.approx(speed, abs=1e-9)
     assert PARAMS.allowed_speed(0.0) == 0.0 and PARAMS.allowed_speed(-1.0) == 0.0
+
+
+def test_the_monitor_brakes_within_the_drive_limits():
+    limit = default_limits().decel_mps2
+    assert 0.95 * limit <= PARAMS.decel_mps2 <= limit
 
 
 def test_params_are_checked():
