@@ -7,11 +7,12 @@ any post or obstacle.
 
 from __future__ import annotations
 
-import itertools
 from dataclasses import dataclass, field
 
 import numpy as np
 
+from balancebot.controller.mission.gate_scoring import GateScorer
+from balancebot.controller.mission.guard import GuardModes, MissionGuard
 from balancebot.controller.mission.tasks import (
     Drive,
     TaskOptions,
@@ -20,34 +21,18 @@ from balancebot.controller.mission.tasks import (
     min_clearance,
     task_rig,
 )
-from balancebot.geometry.gates import make_gate
 from balancebot.scenario.model import Scenario
 
 
-def _crosses(p0: np.ndarray, p1: np.ndarray, gate) -> bool:
-    """Whether the step p0 -> p1 crosses the segment between the gate's posts along its normal."""
-    a, b = np.asarray(gate.right), np.asarray(gate.left)
-    n = np.asarray(gate.normal)
-    s0, s1 = float(np.dot(p0 - a, n)), float(np.dot(p1 - a, n))
-    if not (s0 < 0.0 <= s1):
-        return False
-    hit = p0 + (p1 - p0) * (s0 / (s0 - s1))
-    along = float(np.dot(hit - a, b - a)) / float(np.dot(b - a, b - a))
-    return 0.0 <= along <= 1.0
-
-
 def laps_completed(xy: np.ndarray, scenario: Scenario) -> int:
-    """Laps of the true path: every gate crossed between its posts, in its direction, in order."""
-    gates = [make_gate(g, scenario.robot.radius) for g in scenario.gates]
-    if not gates:
+    """Laps of the true path: every gate crossed between its posts, in its direction, in order
+    (scored as :class:`~balancebot.controller.mission.gate_scoring.GateScorer` scores them)."""
+    if not scenario.gates:
         return 0
-    laps, nxt = 0, 0
-    for p0, p1 in itertools.pairwise(xy):
-        if _crosses(p0, p1, gates[nxt]):
-            nxt += 1
-            if nxt == len(gates):
-                laps, nxt = laps + 1, 0
-    return laps
+    scorer = GateScorer.for_scenario(scenario)
+    for i, (x, y) in enumerate(xy):
+        scorer.update(float(i), float(x), float(y))
+    return scorer.laps
 
 
 @dataclass(frozen=True)
@@ -71,6 +56,8 @@ class GatesResult:
     plan_length_m: float
     plan_margin_m: float
     drive: Drive = field(repr=False, compare=False)
+    guard: dict | None = None
+    """The guard's summary (gates scored from the pose, its interventions), if it ran."""
 
     @property
     def contact(self) -> bool:
@@ -100,6 +87,7 @@ class GatesResult:
             "realtime_factor": self.realtime_factor,
             "plan_length_m": self.plan_length_m,
             "plan_margin_m": self.plan_margin_m,
+            **(self.guard or {}),
         }
 
 
@@ -149,14 +137,21 @@ def trajectory_rows(plan) -> np.ndarray | None:
 
 
 def run_gates(
-    options: TaskOptions, scenario: Scenario, plan, plan_margin: float = 0.0
+    options: TaskOptions,
+    scenario: Scenario,
+    plan,
+    plan_margin: float = 0.0,
+    guard: GuardModes | None = None,
 ) -> GatesResult:
-    """Task 4: drive ``plan`` (of ``scenario``, planned with ``plan_margin``) and score it."""
+    """Task 4: drive ``plan`` (of ``scenario``, planned with ``plan_margin``) and score it,
+    every command through the collision monitor unless ``guard`` turns it off for the plan."""
     start = (scenario.start.x, scenario.start.y, scenario.start.theta)
     waypoints = [(w.x, w.y) for w in plan.waypoints[1:]]
     tracker = make_tracker(options, waypoints, start, trajectory=trajectory_rows(plan))
     timeout = options.timeout_s or 30.0 + 4.0 * plan.length_m / options.speed
-    result = drive(task_rig(options, start), tracker, timeout + 3.0 * len(waypoints))
+    mission_guard = MissionGuard(scenario, guard)
+    rig = task_rig(options, start)
+    result = drive(rig, tracker, timeout + 3.0 * len(waypoints), mission_guard)
     xy = result.rig.trace.array("truth")[:, :2]
     traj = plan.extra.get("trajectory")
     return GatesResult(
@@ -174,4 +169,5 @@ def run_gates(
         plan_length_m=plan.length_m,
         plan_margin_m=plan_margin,
         drive=result,
+        guard=mission_guard.summary(rig.started_at, rig.dt),
     )

@@ -25,6 +25,7 @@ from balancebot.controller.control.gains import DEFAULT, GainProfile
 from balancebot.controller.control.odometry import HeadingSource, OdometryParams, wrap_angle
 from balancebot.controller.control.umbmark import UmbmarkCorrection, calibrate
 from balancebot.controller.mission.experiments import Rig, nominal_odometry
+from balancebot.controller.mission.guard import guarded_step
 from balancebot.controller.params import RobotParams, default_robot
 from balancebot.controller.tracking.pursuit import PurePursuitTracker, PursuitParams
 from balancebot.controller.tracking.rtr import RtrParams, RtrTracker
@@ -126,18 +127,21 @@ def _references(rig: Rig, tracker) -> tuple[float, float, float]:
     return v, omega, getattr(tracker, "pitch_offset", 0.0)
 
 
-def drive(rig: Rig, tracker, timeout_s: float) -> Drive:
-    """Step ``tracker`` on the odometry pose until done, fallen or timed out; then hold still."""
+def drive(rig: Rig, tracker, timeout_s: float, guard=None) -> Drive:
+    """Step ``tracker`` on the odometry pose until done, fallen or timed out; then hold still.
+    Every command goes through ``guard`` (a ``MissionGuard``, or None) to the cascade."""
     rig.start()
     began = rig.t
     while not tracker.done and not rig.fallen and rig.t - began < timeout_s:
-        rig.step(*_references(rig, tracker))
+        v, omega, lean = _references(rig, tracker)
+        guarded_step(rig, guard, v, omega, manual=False, pitch_offset=lean)
     duration = rig.t - began
     completed = tracker.done and not rig.fallen
     for _ in range(round(HOLD_S / rig.dt)):
         if rig.fallen:
             break
-        rig.step(*_references(rig, tracker))
+        v, omega, lean = _references(rig, tracker)
+        guarded_step(rig, guard, v, omega, manual=False, pitch_offset=lean)
     return Drive(rig, duration, completed)
 
 

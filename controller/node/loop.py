@@ -211,7 +211,7 @@ class ControlLoop:
             return
         self._last_wall, self._last_t = now, t
         self._published_state = self.runner.state
-        message = telemetry_message(self.rig, self.runner)
+        message = telemetry_message(self.rig, self.runner, self.metrics)
         message.update(link_fields(link, self._references, now))
         link.publish(encode_message(message))
         if log is not None:

@@ -10,9 +10,10 @@ import signal
 import threading
 import time
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 from balancebot.controller.mission.experiments import Rig, nominal_odometry
+from balancebot.controller.mission.guard import GuardModes, MissionGuard
 from balancebot.controller.mission.report import MissionMetrics
 from balancebot.controller.mission.runner import MissionRunner, MissionState
 from balancebot.controller.mission.tasks import TaskOptions
@@ -33,6 +34,7 @@ class NodeSetup:
     namespace: the key-expression prefix.
     plan_timeout_s: seconds to get the plan.
     log_path: the MCAP telemetry log, or None.
+    guard: the collision monitor's modes, for driving by hand and on the plan.
     """
 
     plant: str
@@ -43,6 +45,7 @@ class NodeSetup:
     namespace: str
     plan_timeout_s: float
     log_path: str | None
+    guard: GuardModes = field(default_factory=GuardModes)
 
 
 @dataclass
@@ -71,7 +74,9 @@ def run_controller(
     rig = make_rig(setup.plant, scenario, options)
     # After RobotPlant: importing rcpy installs handlers of its own.
     stop = stop_on_signals(rig)
-    runner = MissionRunner(rig, options, manual=setup.manual)
+    runner = MissionRunner(
+        rig, options, manual=setup.manual, guard=MissionGuard(scenario, setup.guard)
+    )
     loop = ControlLoop(
         rig=rig,
         runner=runner,
@@ -141,12 +146,9 @@ def summary(setup: NodeSetup, scenario: Scenario, loop, wall_s: float, tracker: 
     runner, rig, plan = loop.runner, loop.rig, loop.plan
     started = runner.started_at
     end = runner.finished_at if runner.finished_at is not None else rig.t
-    laps, previous = [], started
-    for t in runner.lap_times:
-        laps.append(t - previous)
-        previous = t
     metrics = loop.metrics.summary()
     traj = None if plan is None else plan.get("trajectory")
+    scored = runner.guard.summary(started, rig.dt)
     result = {
         "ok": False,
         "scenario": scenario.name,
@@ -160,15 +162,17 @@ def summary(setup: NodeSetup, scenario: Scenario, loop, wall_s: float, tracker: 
         "estopped": runner.state == MissionState.ESTOPPED,
         "laps_requested": scenario.laps,
         "laps_by_plan": runner.laps,
-        "gates_passed": runner.gates_passed,
-        "lap_times_s": laps,
+        "gates_by_plan": runner.gates_passed,
+        **scored,
         "duration_s": 0.0 if started is None else end - started,
-        "mission_time_s": _mission_time(runner),
+        # To the stop at the goal; driving by hand (no goal), the scorer's: to the first stop
+        # after the last gate.
+        "mission_time_s": _mission_time(runner) or scored.get("mission_time_s"),
         "planned_time_s": None if traj is None else traj.get("duration_s"),
         "objective": None if plan is None else plan.get("objective", "length"),
         "planned_length_m": None if plan is None else plan.get("length_m"),
         **metrics,
-        "contact": metrics["min_clearance_m"] is not None and metrics["min_clearance_m"] < 0.0,
+        "contact": loop.metrics.contact,
         "realtime_factor": rig.realtime_factor,
         "sim_rate": rig.t / wall_s if wall_s > 0 else None,
         "telemetry_messages": loop.published,

@@ -25,7 +25,7 @@ from balancebot.scenario.loader import load_scenario
 from balancebot.transport import zconfig
 from balancebot.viz.edge import ViewerEdge
 
-SECURE = REPO / "configs" / "zenoh-secure"
+SECURE = REPO / "configs" / "zenoh-secure" / "usrpwd"  # the TLS set has the same rules
 NS = "balancebot"  # the namespace the sample rules are written for
 WAIT_S = 60.0
 
