@@ -34,11 +34,14 @@ demo: $(STAMP)
 BENCH := $(BIN)/balancebot bench planners --runs 3 --time-limit 0.2 --resume
 MOVINGAI := benchmarks/data/movingai
 bench: $(STAMP)
-	mkdir -p out/bench/circles out/bench/generated
+	mkdir -p out/bench/circles out/bench/generated out/bench/drive
 	$(BENCH) --set standard --results out/bench/runs.jsonl \
 	  --csv out/bench/runs.csv --plots out/bench --ompl-log out/bench/bench.log --json \
 	  > out/bench/summary.json
 	$(BENCH) --set standard --results out/bench/runs.jsonl > out/bench/summary.txt
+	$(BENCH) --set standard --planner astar --planner exact --runs 1 --drive dynamic \
+	  --results out/bench/drive/runs.jsonl --csv out/bench/drive/runs.csv --json \
+	  > out/bench/drive/summary.json
 	$(BENCH) --set circles --runs 1 \
 	  --results out/bench/circles/runs.jsonl --csv out/bench/circles/runs.csv \
 	  --plots out/bench/circles --ompl-log out/bench/circles/bench.log --json \

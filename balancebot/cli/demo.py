@@ -349,7 +349,7 @@ def _report(args, out: Path, children, status: int, wall_s: float, console: Cons
         control = json.loads(children.output("control").strip().splitlines()[-1])
     except (IndexError, ValueError):
         control = {}
-    if not control.get("ok"):
+    if "scenario" not in control:  # no summary at all: the controller itself failed
         console.print(f"the controller failed (status {status}):\n{children.tail('control')}")
         return MISSION_FAILED
     scenario = replace(load_scenario(SCENARIO), laps=args.laps)
@@ -359,7 +359,9 @@ def _report(args, out: Path, children, status: int, wall_s: float, console: Cons
         demo_report.write_plan_png(scenario, plan, out / "plan.png")
         files["plan"] = str(out / "plan.png")
     demo_report.write_trajectory_png(scenario, plan, out / "telemetry.mcap", out / "trajectory.png")
+    demo_report.write_speed_png(scenario, plan, out / "telemetry.mcap", out / "speed.png")
     files["trajectory"] = str(out / "trajectory.png")
+    files["speed"] = str(out / "speed.png")
     summary = demo_report.demo_summary(
         control, laps=args.laps, wall_time_s=wall_s, rate=args.rate, files=files
     )

@@ -4,6 +4,8 @@
 - ``trajectory.png``: the planned path, the odometry path and the true path over the posts,
   like the report's Fig. 8 (odometry against Optitrack) and Fig. 10, read back from the MCAP
   telemetry log the controller wrote;
+- ``speed.png``: the true path coloured by speed, and speed against time, planned and driven
+  (a race engineer's lap chart);
 - ``summary.json`` and a table: laps, time per lap, planned and driven length, minimum
   clearance, max |pitch|, odometry drift.
 """
@@ -93,6 +95,23 @@ def write_trajectory_png(scenario: Scenario, plan: dict | None, log: Path, out: 
     FigureCanvasAgg(fig)
     fig.savefig(out, dpi=150, bbox_inches="tight")  # the legend sits outside the axes
     return len(messages)
+
+
+def write_speed_png(scenario: Scenario, plan: dict | None, log: Path, out: Path) -> None:
+    """The true path coloured by speed, and speed against time, planned and driven."""
+    import numpy as np
+
+    from balancebot.controller.mission.runner import plan_trajectory
+    from balancebot.geometry.speed_plot import save_speed_plot
+
+    messages = [
+        m for m in read_telemetry(log) if m.get("pose_true") and m.get("state") == "driving"
+    ]
+    driven = np.array(
+        [(m["t"], m["pose_true"]["x"], m["pose_true"]["y"], m["v"]) for m in messages]
+    ).reshape(-1, 4)
+    planned = None if plan is None else plan_trajectory(plan)
+    save_speed_plot(scenario, driven, planned, out, scenario.name)
 
 
 def demo_summary(control: dict, *, laps: int, wall_time_s: float, rate: float, files: dict) -> dict:

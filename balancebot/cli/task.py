@@ -13,7 +13,12 @@ from balancebot.cli.guard_args import add_guard_argument, guard_modes
 from balancebot.controller.control.gains import load_profile
 from balancebot.controller.control.odometry import HEADING_SOURCES
 from balancebot.controller.mission.experiments import PLANTS, plot_trajectory
-from balancebot.controller.mission.gates_task import PLAN_MARGIN, plan_gates, run_gates
+from balancebot.controller.mission.gates_task import (
+    PLAN_MARGIN,
+    plan_gates,
+    run_gates,
+    trajectory_rows,
+)
 from balancebot.controller.mission.tasks import (
     LINE_OPTIONS,
     TRACKERS,
@@ -199,13 +204,9 @@ def _gates(args, options: TaskOptions) -> dict:
         f"{100 * margin:.1f} cm tracking margin"
     )
     result = run_gates(options, scenario, plan, margin, guard_modes(args))
-    _plot(
-        args,
-        result,
-        f"task 4: {scenario.name} ({options.plant}, {options.tracker})",
-        scenario,
-        plan,
-    )
+    title = f"task 4: {scenario.name} ({options.plant}, {options.tracker})"
+    _plot(args, result, title, scenario, plan)
+    _speed_plot(args, result, scenario, plan, title)
     if not args.json:
         print(
             f"gates: {result.laps_completed}/{scenario.laps} laps in {result.duration_s:.1f} "
@@ -214,6 +215,25 @@ def _gates(args, options: TaskOptions) -> dict:
             f"fell={result.fell}, {result.realtime_factor:.0f}x real time"
         )
     return result.to_json()
+
+
+def _speed_plot(args, result, scenario, plan, title: str) -> None:
+    """``gates-speed.png``: the true path coloured by speed, and speed against time."""
+    if not args.plot_dir:
+        return
+    from balancebot.geometry.speed_plot import save_speed_plot
+
+    trace = result.drive.rig.trace
+    truth = trace.array("truth")
+    driven = np.column_stack([np.asarray(trace.t), truth[:, 0], truth[:, 1], truth[:, 4]])
+    out = Path(args.plot_dir) / "gates-speed.png"
+    try:
+        save_speed_plot(scenario, driven, trajectory_rows(plan), out, title)
+    except OSError as exc:
+        raise BalanceBotError.of(
+            ErrorCode.INVALID_REQUEST, f"cannot write {out}: {exc.strerror or exc}", "plot_dir"
+        ) from None
+    info(f"wrote {out}")
 
 
 def _umbmark(args, options: TaskOptions) -> dict:

@@ -15,7 +15,10 @@ Modes (``--guard``), per kind of driving:
 
 - ``manual`` (``cmd_vel``): :data:`MANUAL_MONITOR`, a 3 cm stop margin;
 - ``plan`` (a tracker): :data:`PLAN_MONITOR`, a last guard with a 1 cm margin, inside the
-  plan's own clearance, so it does not slow a trajectory that keeps that clearance.
+  plan's own clearance, so it does not slow a trajectory that keeps that clearance. The
+  trajectory tracker hands it the path it is about to drive, which it sweeps instead of the
+  commanded arc, against posts, obstacles and walls only (the gate bars are a rule the
+  trajectory was verified against, not a thing to hit).
 
 Each is ``on``, ``slow-only`` or ``off`` (``collision_monitor.GUARD_MODES``).
 """
@@ -104,15 +107,17 @@ def guarded_step(
     *,
     manual: bool,
     pitch_offset: float = 0.0,
+    ahead=None,
 ):
     """Step ``rig`` one period with ``(v, omega)`` through ``guard`` (None: straight to the
     cascade), and score the pose it got to. ``pitch_offset`` is the tracker's lean
     feed-forward (rad); a command the guard cuts drops it, since the lean was for the planned
-    acceleration, not the braking the guard asks."""
+    acceleration, not the braking the guard asks. ``ahead``: the path the tracker is about to
+    drive (a trajectory's), checked instead of the commanded arc."""
     if guard is None:
         rig.step(v, omega, pitch_offset)
         return
-    guarded_v, guarded_omega = guard.filter(rig.dt, rig.pose, v, omega, manual=manual)
+    guarded_v, guarded_omega = guard.filter(rig.dt, rig.pose, v, omega, manual=manual, ahead=ahead)
     lean = pitch_offset if (guarded_v, guarded_omega) == (v, omega) else 0.0
     rig.step(guarded_v, guarded_omega, lean)
     guard.observe(rig.t, rig.pose, forward_speed(rig))
@@ -173,14 +178,21 @@ class MissionGuard:
         return self._monitor.clearances(x, y)[lo : lo + len(self.scorer.gates)] < 0.0
 
     def filter(
-        self, dt: float, pose, v: float, omega: float, *, manual: bool
+        self, dt: float, pose, v: float, omega: float, *, manual: bool, ahead=None
     ) -> tuple[float, float]:
-        """The command to give the cascade for ``(v, omega)`` (m/s, rad/s) at ``pose``."""
+        """The command to give the cascade for ``(v, omega)`` (m/s, rad/s) at ``pose``
+        (``ahead``: the path about to be driven, if the tracker follows one)."""
         self.kind = "manual" if manual else "plan"
         guard = self._guards[self.kind]
         if guard.mode == "off":
             return v, omega
-        out = guard.step(dt, pose, v, omega, self.bars_closed(pose[0], pose[1]))
+        bars = self.bars_closed(pose[0], pose[1])
+        if ahead is not None:
+            # A trajectory was verified against the gate rule when it was planned; a bar is no
+            # physical thing to run into, and the path ahead crosses gates that the rule opens
+            # on the way (or loops round a post to reach one). Posts, obstacles and walls stay.
+            bars = np.zeros_like(bars)
+        out = guard.step(dt, pose, v, omega, bars, ahead)
         if guard.verdict.state in self.periods:
             self.periods[guard.verdict.state] += 1
         return out

@@ -269,7 +269,10 @@ class MissionRunner:
             return 0.0, 0.0
         v, omega = self._references(now)
         manual = self.state == MissionState.MANUAL
-        guarded_step(self.rig, self.guard, v, omega, manual=manual, pitch_offset=self._lean())
+        ahead = self._tracker.ahead(self.rig.pose) if self._lean_applies() else None
+        guarded_step(
+            self.rig, self.guard, v, omega, manual=manual, pitch_offset=self._lean(), ahead=ahead
+        )
         if self.rig.fallen and self.state != MissionState.FALLEN:
             self.state = MissionState.FALLEN
             self.message = "the robot fell"
@@ -320,11 +323,13 @@ class MissionRunner:
     def _timed(self) -> bool:
         return isinstance(self._tracker, TrajectoryTracker)
 
+    def _lean_applies(self) -> bool:
+        """The trajectory tracker drives this period."""
+        return self.state == MissionState.DRIVING and self._timed
+
     def _lean(self) -> float:
         """The trajectory tracker's lean feed-forward while it drives, else 0."""
-        if self.state == MissionState.DRIVING and self._timed:
-            return self._tracker.pitch_offset
-        return 0.0
+        return self._tracker.pitch_offset if self._lean_applies() else 0.0
 
     def _build_tracker(self) -> None:
         """A tracker over the waypoints still ahead, from the current pose."""

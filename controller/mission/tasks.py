@@ -134,14 +134,16 @@ def drive(rig: Rig, tracker, timeout_s: float, guard=None) -> Drive:
     began = rig.t
     while not tracker.done and not rig.fallen and rig.t - began < timeout_s:
         v, omega, lean = _references(rig, tracker)
-        guarded_step(rig, guard, v, omega, manual=False, pitch_offset=lean)
+        ahead = tracker.ahead(rig.pose) if hasattr(tracker, "ahead") else None
+        guarded_step(rig, guard, v, omega, manual=False, pitch_offset=lean, ahead=ahead)
     duration = rig.t - began
     completed = tracker.done and not rig.fallen
     for _ in range(round(HOLD_S / rig.dt)):
         if rig.fallen:
             break
         v, omega, lean = _references(rig, tracker)
-        guarded_step(rig, guard, v, omega, manual=False, pitch_offset=lean)
+        ahead = tracker.ahead(rig.pose) if hasattr(tracker, "ahead") else None
+        guarded_step(rig, guard, v, omega, manual=False, pitch_offset=lean, ahead=ahead)
     return Drive(rig, duration, completed)
 
 

@@ -258,10 +258,20 @@ class CollisionMonitor:
         segments = point_segment_distance(x, y, self._ax, self._ay, self._bx, self._by)
         return np.concatenate((circles, segments)) - self._reach + mask
 
-    def check(self, pose, v: float, omega: float, bars_closed: np.ndarray | None = None) -> Verdict:
+    def check(
+        self,
+        pose,
+        v: float,
+        omega: float,
+        bars_closed: np.ndarray | None = None,
+        ahead: np.ndarray | None = None,
+    ) -> Verdict:
         """The verdict on the command ``(v, omega)`` (m/s, rad/s) at ``pose`` (x, y, theta).
 
         ``bars_closed``: one flag per gate, True where its bar is an obstacle (None: all).
+        ``ahead``: the path the robot is about to drive, ``(n, 2)`` m, when it follows one (a
+        timed trajectory): swept instead of the commanded arc, which on a bend heads straight
+        at what the path turns away from.
         """
         p = self.params
         mask = self._open_mask(bars_closed)
@@ -273,9 +283,13 @@ class CollisionMonitor:
         reach = p.braking_distance(speed)
         if now >= reach + p.stop_margin_m:
             return Verdict("clear", 1.0, None, now, reach)
-        curvature = omega / v
-        s, sag = self._arc_stations(reach, curvature)
-        points = arc_points(pose, math.copysign(1.0, v), curvature, s)
+        if ahead is not None and len(ahead):
+            s, points = _along(pose, ahead, reach)
+            sag = 0.0
+        else:
+            curvature = omega / v
+            s, sag = self._arc_stations(reach, curvature)
+            points = arc_points(pose, math.copysign(1.0, v), curvature, s)
         floor = np.minimum(p.stop_margin_m, c0 - sag - ROUNDING_M)
         blocked = self._blocked(points, floor + sag + self._reach - mask)
         rows = blocked.any(axis=1)
@@ -341,6 +355,21 @@ class CollisionMonitor:
         return squared < np.where(limit > 0.0, limit * limit, -1.0)
 
 
+def _along(pose, ahead: np.ndarray, reach: float) -> tuple[np.ndarray, np.ndarray]:
+    """Arc lengths and points of the path from ``pose`` through ``ahead``, cut at ``reach``
+    (extended straight on from its end if it is shorter)."""
+    pts = np.vstack([np.asarray(pose[:2], dtype=float), np.asarray(ahead, dtype=float)])
+    s = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(pts, axis=0).T))])
+    if s[-1] < reach:
+        end, before = pts[-1], pts[-2] if len(pts) > 1 else pts[-1] - (1.0, 0.0)
+        step = end - before
+        norm = float(np.hypot(*step)) or 1.0
+        pts = np.vstack([pts, end + step / norm * (reach - s[-1])])
+        s = np.append(s, reach)
+    k = int(np.searchsorted(s, reach)) + 1
+    return s[:k], pts[:k]
+
+
 class VelocityGuard:
     """A :class:`CollisionMonitor` applied to a stream of commands, one per control period.
 
@@ -368,12 +397,18 @@ class VelocityGuard:
         self._cut = False
 
     def step(
-        self, dt: float, pose, v: float, omega: float, bars_closed: np.ndarray | None = None
+        self,
+        dt: float,
+        pose,
+        v: float,
+        omega: float,
+        bars_closed: np.ndarray | None = None,
+        ahead: np.ndarray | None = None,
     ) -> tuple[float, float]:
         """The command to pass on for ``(v, omega)`` at ``pose``; ``verdict`` says why."""
         if self.mode == "off":
             return v, omega
-        verdict = self.monitor.check(pose, v, omega, bars_closed)
+        verdict = self.monitor.check(pose, v, omega, bars_closed, ahead)
         speed = abs(v)
         limit = verdict.scale * speed
         if self.mode == "slow-only" and verdict.state != "clear":

@@ -31,6 +31,9 @@ import numpy as np
 from balancebot.controller.control.odometry import wrap_angle
 
 GRAVITY = 9.81
+AHEAD_S = 2.0
+"""Seconds of the trajectory ahead handed to the collision monitor: more than any braking
+takes from the robot's top speed (1.3 m/s at 1.45 m/s^2, after 0.3 s of reaction: 1.2 s)."""
 PoseTuple = tuple[float, float, float]
 
 
@@ -128,6 +131,17 @@ class TrajectoryTracker:
         if self.done:
             return len(self._waypoint_times)
         return int(np.searchsorted(self._waypoint_times, self.tau + 1e-9, side="right"))
+
+    def ahead(self, pose: PoseTuple, seconds: float = AHEAD_S) -> np.ndarray:
+        """The path the robot at ``pose`` is about to drive, (n, 2) m: the trajectory's
+        positions for ``seconds`` from the one nearest the robot (within a second of the
+        reference time), so that a robot behind its reference is not swept across a bend."""
+        lo = int(np.searchsorted(self._t, self.tau - 1.0))
+        hi = int(np.searchsorted(self._t, self.tau + 1.0)) + 1
+        d = np.hypot(self._xy[lo:hi, 0] - pose[0], self._xy[lo:hi, 1] - pose[1])
+        i = lo + int(np.argmin(d)) if len(d) else lo
+        j = int(np.searchsorted(self._t, self._t[min(i, len(self._t) - 1)] + seconds)) + 1
+        return self._xy[i:j]
 
     def reference(self, tau: float) -> tuple[float, float, float, float, float]:
         """``x, y, theta, v, omega`` of the trajectory at time ``tau`` (linear between rows)."""
