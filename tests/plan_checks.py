@@ -146,7 +146,9 @@ def _gate_problems(scenario: Scenario, points) -> list[str]:
         p, q = points[i], points[i + 1]
         seg = _segment(p, q)
         d = (q[0] - p[0], q[1] - p[1])
-        passing = {g.name for g in gates if g.name in passing and _touches(g, seg, r)}
+        passing = {
+            g.name for g in gates if g.name in passing and _touches(g, seg, r) and _leaving(g, p, q)
+        }
         opened_here: set[str] = set(passing)
         if next_gate < len(gates) and gates[next_gate].name in approaching[i]:
             opened_here.add(gates[next_gate].name)
@@ -172,8 +174,9 @@ def _gate_problems(scenario: Scenario, points) -> list[str]:
 
 
 def _approaches(gates: list[_GateLine], points, r: float) -> list[set[str]]:
-    """Per segment, the gates it approaches: its footprint touches the gate's bar, and so does
-    every segment after it up to one that crosses that gate along its normal."""
+    """Per segment, the gates it approaches: it lies on the gate's enter side, its footprint
+    touches the gate's bar, and so does every segment after it up to one that crosses that gate
+    along its normal."""
     segs = [_segment(points[i], points[i + 1]) for i in range(len(points) - 1)]
     found: list[set[str]] = [set() for _ in segs]
     for gate in gates:
@@ -182,10 +185,27 @@ def _approaches(gates: list[_GateLine], points, r: float) -> list[set[str]]:
             forward = d[0] * gate.normal[0] + d[1] * gate.normal[1] > 0.0
             if forward and not seg.intersection(gate.line).is_empty:
                 k = i - 1
-                while k >= 0 and _touches(gate, segs[k], r):
+                while k >= 0 and _touches(gate, segs[k], r) and _before(gate, points[k : k + 2]):
                     found[k].add(gate.name)
                     k -= 1
     return found
+
+
+def _side(gate: _GateLine, point) -> float:
+    """Signed distance of ``point`` from the gate's line, along its normal (exit side > 0)."""
+    (ax, ay), _ = gate.line.coords
+    return (point[0] - ax) * gate.normal[0] + (point[1] - ay) * gate.normal[1]
+
+
+def _before(gate: _GateLine, ends) -> bool:
+    """A segment on the gate's enter side, heading for its line (an approach of its pass)."""
+    p, q = ends
+    return _side(gate, p) <= _side(gate, q) <= 0.0
+
+
+def _leaving(gate: _GateLine, p, q) -> bool:
+    """A segment on the gate's exit side, moving away from its line (the end of its pass)."""
+    return 0.0 <= _side(gate, p) <= _side(gate, q)
 
 
 def _touches(gate: _GateLine, seg, r: float) -> bool:

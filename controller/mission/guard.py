@@ -36,8 +36,8 @@ from balancebot.controller.tracking.collision_monitor import (
     CollisionMonitor,
     MonitorParams,
     VelocityGuard,
-    monitor_obstacles,
 )
+from balancebot.controller.tracking.monitor_obstacles import monitor_obstacles
 from balancebot.scenario.model import Scenario
 
 MANUAL_MONITOR = MonitorParams(stop_margin_m=0.03)

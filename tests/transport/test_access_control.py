@@ -280,7 +280,7 @@ def test_a_router_with_another_cas_certificate_is_refused(home, tmp_path):
         ("service", CMD_VEL, False),
         ("service", ESTOP, False),
         ("viewer", CMD_VEL, False),
-        ("viewer", ESTOP, False),
+        ("viewer", ESTOP, True),  # the console's E-STOP (issue 15): may stop, not drive
         ("mocap", CMD_VEL, False),
         ("mocap", ESTOP, False),
         ("teleop", MOCAP, False),

@@ -27,19 +27,20 @@ def load_certificate(path: Path) -> x509.Certificate:
     return x509.load_pem_x509_certificate(path.read_bytes())
 
 
-def verify_as_server(folder: Path, name: str, host: str, at: dt.datetime = NOW) -> None:
+def verify_as_server(folder: Path, name: str, host: str, at: dt.datetime | None = None) -> None:
     """Raises VerificationError unless ``name``'s certificate is good for a TLS server ``host``."""
     store = Store([load_certificate(folder / "ca.pem")])
     subject = (
         x509.IPAddress(ipaddress.ip_address(host)) if host[0].isdigit() else x509.DNSName(host)
     )
+    at = at if at is not None else dt.datetime.now(dt.UTC)
     verifier = PolicyBuilder().store(store).time(at).build_server_verifier(subject)
     verifier.verify(load_certificate(folder / f"{name}.pem"), [])
 
 
 def verify_as_client(folder: Path, name: str) -> None:
     store = Store([load_certificate(folder / "ca.pem")])
-    verifier = PolicyBuilder().store(store).time(NOW).build_client_verifier()
+    verifier = PolicyBuilder().store(store).time(dt.datetime.now(dt.UTC)).build_client_verifier()
     verifier.verify(load_certificate(folder / f"{name}.pem"), [])
 
 

@@ -12,7 +12,8 @@ from balancebot.controller.mission.experiments import Rig, nominal_odometry
 from balancebot.controller.mission.guard import GuardModes, MissionGuard
 from balancebot.controller.mission.runner import MissionParams, MissionRunner
 from balancebot.controller.mission.tasks import TaskOptions
-from balancebot.controller.tracking.collision_monitor import CollisionMonitor, monitor_obstacles
+from balancebot.controller.tracking.collision_monitor import CollisionMonitor
+from balancebot.controller.tracking.monitor_obstacles import monitor_obstacles
 from balancebot.scenario.model import Arena, GateSpec, Pose, RobotSpec, Scenario
 
 RANGE = Scenario(

@@ -222,7 +222,9 @@ def check_loop(fault: str, window: list[dict]) -> None:
     assert not timing.fell
     assert timing.max_gap_s <= MAX_GAP_S and timing.max_slip_s <= MAX_GAP_S
     assert timing.rate >= 0.85
-    assert timing.max_abs_pitch < 0.3
+    # Well inside the 0.85 rad tip-over: a hold brakes from the trajectory's 1.3 m/s, leaning
+    # back up to the velocity loop's 0.35 rad set-point limit.
+    assert timing.max_abs_pitch < 0.45
 
 
 def check_deadman(fault: str, messages: list[dict]) -> None:
@@ -369,7 +371,9 @@ def test_a_partition_during_a_mission_holds_and_heals(network, relay):
     held = next(m for m in between(messages, cut, healed) if m["state"] == "holding")
     holding = [m for m in between(messages, held["stamp"], healed)]
     driving = next(m for m in messages if m["stamp"] > healed and m["state"] == "driving")
-    settled = [m for m in holding if m["stamp"] >= held["stamp"] + 1.0]
+    # Settled once it has braked to a stop (from the trajectory's speed, over a second).
+    stopped = next(m["stamp"] for m in holding if abs(m["v"]) < 0.05)
+    settled = [m for m in holding if m["stamp"] >= stopped]
     heard = [m for m in controller.watch.messages if cut <= m["stamp"] <= healed]
     times = [m["t"] for m in messages]
     figure(

@@ -44,7 +44,7 @@ def test_a_scripted_driver_passes_the_four_gates_and_a_wrong_way_pass_is_not_cou
     procs, listeners
 ):
     scenario = load_scenario(SCENARIO)
-    plan, _ = plan_gates(scenario, "astar", margin=0.06)
+    plan, _ = plan_gates(scenario, "astar", margin=0.06, objective="length")
     points = [(w.x, w.y) for w in plan.waypoints[1:]]
     g1 = next(i for i, w in enumerate(plan.waypoints[1:]) if (w.kind, w.gate) == ("exit", "g1"))
     # After g1: back through it against its direction (it is open, so the guard lets it), then

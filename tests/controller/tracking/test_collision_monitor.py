@@ -18,8 +18,8 @@ from balancebot.controller.tracking.collision_monitor import (
     CollisionMonitor,
     MonitorParams,
     VelocityGuard,
-    monitor_obstacles,
 )
+from balancebot.controller.tracking.monitor_obstacles import monitor_obstacles
 from balancebot.geometry.gates import BAR_HALF_THICKNESS, make_gate
 from balancebot.scenario.loader import load_scenario
 from balancebot.scenario.model import (
