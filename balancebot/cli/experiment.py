@@ -7,7 +7,8 @@ from pathlib import Path
 
 from balancebot.cli.common import Parser, add_json_flag, emit_json, formatter, info
 from balancebot.controller.control.gains import load_profile
-from balancebot.controller.mission.experiments import LOOPS, PLANTS, plot_impulse, run_impulse
+from balancebot.controller.mission.experiments import LOOPS, PLANTS, run_impulse
+from balancebot.controller.mission.plots import plot_impulse
 from balancebot.errors import BalanceBotError, ErrorCode
 
 

@@ -10,15 +10,17 @@ import numpy as np
 
 from balancebot.cli.common import add_json_flag, emit_json, formatter, info
 from balancebot.cli.guard_args import add_guard_argument, guard_modes
+from balancebot.cli.mocap_args import add_mocap_arguments, mocap_faults
 from balancebot.controller.control.gains import load_profile
 from balancebot.controller.control.odometry import HEADING_SOURCES
-from balancebot.controller.mission.experiments import PLANTS, plot_trajectory
+from balancebot.controller.mission.experiments import PLANTS
 from balancebot.controller.mission.gates_task import (
     PLAN_MARGIN,
     plan_gates,
     run_gates,
     trajectory_rows,
 )
+from balancebot.controller.mission.plots import plot_trajectory
 from balancebot.controller.mission.tasks import (
     LINE_OPTIONS,
     TRACKERS,
@@ -44,7 +46,10 @@ def register(sub) -> None:
         "by truth - odometry (Table 4). line: task 2, LENGTH m straight and stop. gates: task "
         "4, plan SCENARIO in-process and drive it; laps the true path completes and its "
         "minimum clearance to the posts. umbmark: calibrate the odometry's wheel diameters "
-        "and base from CW and CCW squares (Borenstein & Feng), PASSES times.",
+        "and base from CW and CCW squares (Borenstein & Feng), PASSES times. With --mocap, "
+        "the trackers steer by odometry fused with the simulator's motion capture, and square "
+        "and gates report mean_diff (truth - that pose), mean_diff_odometry (odometry alone) "
+        "and final_pose_error_m.",
         formatter_class=formatter,
     )
     parser.add_argument("task", choices=TASKS, metavar="TASK", help=" | ".join(TASKS))
@@ -115,6 +120,7 @@ def register(sub) -> None:
         metavar="DIR",
         help="write TASK.png (truth vs odometry, like the report's Fig. 8)",
     )
+    add_mocap_arguments(parser)
     add_json_flag(parser)
     parser.set_defaults(func=run)
 
@@ -140,6 +146,7 @@ def _options(args: argparse.Namespace) -> TaskOptions:
         seed=args.seed,
         speed=args.speed or defaults["speed"],
         profile=load_profile(args.gains),
+        mocap=mocap_faults(args),
     )
 
 
@@ -169,9 +176,16 @@ def _square(args, options: TaskOptions) -> dict:
             f"square: {result.laps} laps in {result.duration_s:.1f} s, fell={result.fell}, "
             f"{result.realtime_factor:.0f}x real time"
         )
-        print(f"  mean truth - odometry  x {d[0]:+.4f} m  y {d[1]:+.4f} m  theta {d[2]:+.4f} rad")
-        print(f"  final error            x {e[0]:+.4f} m  y {e[1]:+.4f} m  theta {e[2]:+.4f} rad")
+        print(f"  mean truth - {result.pose['pose_source']:<9} " + _xyt(d))
+        print(f"  final error            {_xyt(e)}")
+        if options.mocap is not None:
+            print(f"  mean truth - odometry  {_xyt(result.pose['mean_diff_odometry'].values())}")
     return obj
+
+
+def _xyt(d) -> str:
+    x, y, theta = d
+    return f"x {x:+.4f} m  y {y:+.4f} m  theta {theta:+.4f} rad"
 
 
 def _line(args, options: TaskOptions) -> dict:
@@ -214,6 +228,11 @@ def _gates(args, options: TaskOptions) -> dict:
             f"{100 * result.min_clearance_m:.1f} cm, contact={result.contact}, "
             f"fell={result.fell}, {result.realtime_factor:.0f}x real time"
         )
+        if options.mocap is not None:
+            pose = result.pose
+            print(f"  mean truth - fused     {_xyt(pose['mean_diff'].values())}")
+            print(f"  mean truth - odometry  {_xyt(pose['mean_diff_odometry'].values())}")
+            print(f"  final pose error       {1000 * pose['final_pose_error_m']:.1f} mm")
     return result.to_json()
 
 

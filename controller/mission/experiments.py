@@ -58,6 +58,8 @@ class Trace:
     truth: list[tuple[float, ...]] = field(default_factory=list)
     """(x, y, theta, pitch, v, omega) per period."""
     odometry: list[tuple[float, float, float]] = field(default_factory=list)
+    estimate: list[tuple[float, float, float]] = field(default_factory=list)
+    """The pose the trackers steered by: the estimator's, else the odometry's."""
     reference: list[tuple[float, float]] = field(default_factory=list)
     duty: list[tuple[float, float]] = field(default_factory=list)
 
@@ -71,6 +73,10 @@ class Rig:
     On the dynamic plant ``step(v_ref, omega_ref)`` goes through the cascade; on the kinematic
     plant the references are the plant's velocity commands. ``realtime_factor`` is simulated
     time over the wall time spent in :meth:`step` (plant, cascade and odometry together).
+
+    ``estimator`` (optional, e.g. :class:`~balancebot.controller.mission.fused_pose.FusedPose`)
+    is told the odometry every period (``reset(pose, t)``, ``update(rig)``) and its ``pose``
+    is then the rig's :attr:`pose`; the odometry alone stays in :attr:`odometry`.
     """
 
     def __init__(
@@ -83,6 +89,7 @@ class Rig:
         cascade: CascadeConfig | None = None,
         start_pose: tuple[float, float, float] = (0.0, 0.0, 0.0),
         record: bool = True,
+        estimator=None,
     ):
         if plant not in PLANTS:
             raise BalanceBotError.of(
@@ -101,6 +108,7 @@ class Rig:
             self.plant = KinematicPlant(self.robot, seed=seed, start_pose=start_pose)
         self.controller = BalanceController(profile, odo_params, self.config)
         self.trace = Trace() if record else None
+        self.estimator = estimator
         self._wall = 0.0
         self._sensors = None
         self.started_at = 0.0
@@ -115,7 +123,9 @@ class Rig:
 
     @property
     def pose(self) -> tuple[float, float, float]:
-        """The odometry pose (x, y, theta), what the trackers steer by."""
+        """The pose (x, y, theta) the trackers steer by: the estimator's, else the odometry's."""
+        if self.estimator is not None:
+            return self.estimator.pose
         return self.odometry.x, self.odometry.y, self.odometry.theta
 
     @property
@@ -155,6 +165,8 @@ class Rig:
         self.odometry.gyro_bias = calibration.gyro_yaw_bias
         self.odometry.update(self._sensors.enc_left, self._sensors.enc_right)
         self.started_at = self.plant.t
+        if self.estimator is not None:
+            self.estimator.reset(self.start_pose, self.plant.t)
 
     def step(self, v_ref: float, omega_ref: float, pitch_offset: float = 0.0) -> None:
         """One control period with these references (m/s, rad/s; pitch offset in rad)."""
@@ -175,12 +187,16 @@ class Rig:
         pitch = min(abs(self.controller.pitch), 1.0) if self.kind == "dynamic" else 0.0
         self.odometry.update(s.enc_left, s.enc_right, s.gyro_yaw / math.cos(pitch), self.dt)
         self._sensors = s
+        if self.estimator is not None:
+            self.estimator.update(self)
         self._wall += time.perf_counter() - began
         if self.trace is not None:
             tr = self.plant.truth
             self.trace.t.append(tr.t)
             self.trace.truth.append((tr.x, tr.y, tr.theta, tr.pitch, tr.v, tr.omega))
-            self.trace.odometry.append(self.pose)
+            odometry = self.odometry
+            self.trace.odometry.append((odometry.x, odometry.y, odometry.theta))
+            self.trace.estimate.append(self.pose)
             self.trace.reference.append((v_ref, omega_ref))
             self.trace.duty.append(duties)
 
@@ -325,65 +341,3 @@ def run_impulse(
     return ImpulseResult(
         spec.loop, plant, spec, overshoot, settling, peak, fell, tuple(ts), tuple(ys), tuple(refs)
     )
-
-
-_UNITS = {"pitch": "pitch (rad)", "velocity": "forward speed (m/s)", "turn": "yaw rate (rad/s)"}
-
-
-def plot_impulse(result: ImpulseResult, path: str) -> None:
-    """Response and set-point pulse, like the report's Fig. 5-7, to a PNG file."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(figsize=(7, 4))
-    if result.spec.kind == "pulse":
-        ax.plot(result.t, result.reference, "--", color="grey", label="set-point pulse")
-    else:
-        ax.axvline(0.0, linestyle="--", color="grey", label=f"push of {result.spec.amplitude:g}")
-    ax.plot(result.t, result.response, label="true response")
-    ax.set_xlabel("time since the impulse (s)")
-    ax.set_ylabel(_UNITS[result.loop])
-    ax.set_title(
-        f"{result.loop} {result.spec.kind} ({result.plant}): "
-        f"overshoot {result.overshoot:.0%}, "
-        f"settling {result.settling_time_s:.2f} s"
-    )
-    ax.legend()
-    ax.grid(True, alpha=0.3)
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-
-
-def plot_trajectory(
-    trace: Trace,
-    path: str,
-    title: str,
-    disks: np.ndarray | None = None,
-    plan_xy: np.ndarray | None = None,
-) -> None:
-    """Truth against odometry (the report's Fig. 8), with posts (cx, cy, r) and the plan."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    truth, odo = trace.array("truth"), trace.array("odometry")
-    fig, ax = plt.subplots(figsize=(6, 6))
-    if plan_xy is not None:
-        ax.plot(plan_xy[:, 0], plan_xy[:, 1], ":", color="grey", label="plan")
-    ax.plot(odo[:, 0], odo[:, 1], label="odometry")
-    ax.plot(truth[:, 0], truth[:, 1], label="truth (simulator)")
-    for cx, cy, r in disks if disks is not None else ():
-        ax.add_patch(plt.Circle((cx, cy), r, color="black"))
-    ax.set_aspect("equal", adjustable="datalim")
-    ax.set_xlabel("x (m)")
-    ax.set_ylabel("y (m)")
-    ax.set_title(title)
-    ax.legend()
-    ax.grid(True, alpha=0.3)
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)

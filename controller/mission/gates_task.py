@@ -13,6 +13,7 @@ import numpy as np
 
 from balancebot.controller.mission.gate_scoring import GateScorer
 from balancebot.controller.mission.guard import GuardModes, MissionGuard
+from balancebot.controller.mission.pose_score import pose_report
 from balancebot.controller.mission.tasks import (
     Drive,
     TaskOptions,
@@ -58,6 +59,8 @@ class GatesResult:
     drive: Drive = field(repr=False, compare=False)
     guard: dict | None = None
     """The guard's summary (gates scored from the pose, its interventions), if it ran."""
+    pose: dict = field(default_factory=dict, compare=False)
+    """The pose score (``pose_score.pose_report``): mean_diff of the pose steered by, ..."""
 
     @property
     def contact(self) -> bool:
@@ -88,6 +91,7 @@ class GatesResult:
             "plan_length_m": self.plan_length_m,
             "plan_margin_m": self.plan_margin_m,
             **(self.guard or {}),
+            **self.pose,
         }
 
 
@@ -170,4 +174,5 @@ def run_gates(
         plan_margin_m=plan_margin,
         drive=result,
         guard=mission_guard.summary(rig.started_at, rig.dt),
+        pose=pose_report(result.rig),
     )

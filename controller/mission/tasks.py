@@ -1,7 +1,8 @@
 """The report's tasks 1, 2 and 4 in simulation, scored like the report (CONTRACT section 1).
 
 - ``square`` (task 1): a 1 m square driven ``laps`` times by RTR on odometry feedback; scored by
-  the mean of truth - odometry over the run (the report's Table 4) and at the end.
+  the mean of truth - odometry over the run (the report's Table 4) and at the end; with
+  ``TaskOptions.mocap``, of the pose fused with motion capture (``pose_score.py``).
 - ``line`` (task 2): 11 m straight ahead and stop; scored by the time to stop at the end point
   (by odometry), the true distance covered and the largest true lateral deviation.
 - ``gates`` (task 4): plan the scenario's whole mission in-process, drive it, count the laps
@@ -22,11 +23,14 @@ import numpy as np
 import shapely
 
 from balancebot.controller.control.gains import DEFAULT, GainProfile
-from balancebot.controller.control.odometry import HeadingSource, OdometryParams, wrap_angle
+from balancebot.controller.control.odometry import HeadingSource, OdometryParams
 from balancebot.controller.control.umbmark import UmbmarkCorrection, calibrate
 from balancebot.controller.mission.experiments import Rig, nominal_odometry
+from balancebot.controller.mission.fused_pose import FusedPose
 from balancebot.controller.mission.guard import guarded_step
+from balancebot.controller.mission.pose_score import PoseScore, pose_report
 from balancebot.controller.params import RobotParams, default_robot
+from balancebot.controller.sim.mocap import MocapFaults
 from balancebot.controller.tracking.pursuit import PurePursuitTracker, PursuitParams
 from balancebot.controller.tracking.rtr import RtrParams, RtrTracker
 from balancebot.controller.tracking.trajectory import (
@@ -55,7 +59,8 @@ class TaskOptions:
 
     plant: "dynamic" or "kinematic". tracker: "rtr" or "pursuit". heading: odometry heading
     source. seed: simulator seed. speed: cruise speed, m/s. timeout_s: give up after this
-    (simulated seconds); None = a budget from the path length.
+    (simulated seconds); None = a budget from the path length. mocap: the simulator's motion
+    capture (fused with odometry), or None for odometry alone.
     """
 
     plant: str = "dynamic"
@@ -66,6 +71,7 @@ class TaskOptions:
     timeout_s: float | None = None
     profile: GainProfile = DEFAULT
     robot: RobotParams = field(default_factory=task_robot)
+    mocap: MocapFaults | None = None
 
 
 def make_tracker(
@@ -150,6 +156,7 @@ def drive(rig: Rig, tracker, timeout_s: float, guard=None) -> Drive:
 def task_rig(options: TaskOptions, start=(0.0, 0.0, 0.0), odometry=None) -> Rig:
     if odometry is None:
         odometry = nominal_odometry(options.robot, options.heading)
+    mocap = options.mocap
     return Rig(
         options.plant,
         options.profile,
@@ -157,6 +164,7 @@ def task_rig(options: TaskOptions, start=(0.0, 0.0, 0.0), odometry=None) -> Rig:
         robot=options.robot,
         odometry=odometry,
         start_pose=start,
+        estimator=None if mocap is None else FusedPose.simulated(mocap, options.seed),
     )
 
 
@@ -176,9 +184,9 @@ class SquareResult:
     mean_diff: tuple[float, float, float]
     final_error: tuple[float, float, float]
     drive: Drive = field(repr=False, compare=False)
+    pose: dict = field(default_factory=dict, compare=False)
 
     def to_json(self) -> dict:
-        keys = ("x", "y", "theta")
         return {
             "ok": self.laps >= self.laps_requested and not self.fell,
             "task": "square",
@@ -186,17 +194,8 @@ class SquareResult:
             "fell": self.fell,
             "duration_s": self.duration_s,
             "realtime_factor": self.realtime_factor,
-            "mean_diff": dict(zip(keys, self.mean_diff, strict=True)),
-            "final_error": dict(zip(keys, self.final_error, strict=True)),
+            **self.pose,
         }
-
-
-def truth_minus_odometry(rig: Rig) -> np.ndarray:
-    """Per-period (x, y, theta) of truth - odometry (theta wrapped)."""
-    truth = rig.trace.array("truth")[:, :3]
-    diff = truth - rig.trace.array("odometry")
-    diff[:, 2] = [wrap_angle(a) for a in diff[:, 2]]
-    return diff
 
 
 def run_square(
@@ -214,16 +213,17 @@ def run_square(
     tracker = make_tracker(options, waypoints, (0.0, 0.0, 0.0), final_heading=0.0)
     timeout = options.timeout_s or laps * 4 * (side / options.speed + 6.0)
     result = drive(task_rig(options, odometry=odometry), tracker, timeout)
-    diff = truth_minus_odometry(result.rig)
+    score = PoseScore.of_trace(result.rig.trace)
     return SquareResult(
         laps=tracker.reached // 4,
         laps_requested=laps,
         fell=result.fell,
         duration_s=result.duration_s,
         realtime_factor=result.rig.realtime_factor,
-        mean_diff=tuple(float(v) for v in diff.mean(axis=0)),
-        final_error=tuple(float(v) for v in diff[-1]),
+        mean_diff=score.mean_diff,
+        final_error=score.final_error,
         drive=result,
+        pose=pose_report(result.rig),
     )
 
 
