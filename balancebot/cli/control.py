@@ -6,6 +6,8 @@ NS/robot/cmd_vel (manual mode: the set-points replace the plan; deadman: back to
 after the last message) and NS/robot/estop (disarm at once), and checks the service's health
 every 0.5 s: when the service is lost it balances in place and says so, and drives on when the
 service is back. The simulators start when the plan arrives, so a run is reproducible.
+It fuses the poses on NS/robot/mocap (balancebot mocap, or the simulator's stand-in with
+--mocap RATE) with its odometry, and says which pose it steers by (telemetry pose_source).
 SIGINT or SIGTERM stops it: motors zeroed, the --log file finalised, exit status 0.
 
 Every command, by hand or from the tracker, goes through a collision monitor on its way to the
@@ -23,7 +25,8 @@ from dataclasses import replace
 
 from balancebot.cli.common import add_json_flag, emit_json, formatter
 from balancebot.cli.guard_args import add_guard_argument, guard_modes
-from balancebot.cli.zenoh_args import add_zenoh_arguments
+from balancebot.cli.mocap_args import add_mocap_arguments, mocap_faults
+from balancebot.cli.zenoh_args import add_zenoh_arguments, peer_config_from_args
 from balancebot.controller.control.odometry import HEADING_SOURCES
 from balancebot.controller.mission.tasks import TRACKERS, TaskOptions, task_robot
 from balancebot.controller.node.process import NodeSetup, run_controller
@@ -128,6 +131,7 @@ def register(sub) -> None:
         "--log", metavar="FILE.mcap", help="write the telemetry to an MCAP file%(default).0s"
     )
     add_guard_argument(parser)
+    add_mocap_arguments(parser)
     add_json_flag(parser)
     parser.set_defaults(func=run)
 
@@ -141,6 +145,11 @@ def _check(args) -> None:
         (not args.plan_timeout > 0, "--plan-timeout must be positive", "--plan-timeout"),
         (not args.time_limit > 0, "--time-limit must be positive", "--time-limit"),
         (not 0 <= args.margin <= 0.5, "--clearance must be in [0, 0.5] m", "--clearance"),
+        (
+            args.plant == "robot" and args.mocap is not None,
+            "--mocap is the simulator's capture system; on the robot run `balancebot mocap`",
+            "--mocap",
+        ),
         (
             args.max_time is not None and not args.max_time > 0,
             "--max-time must be positive",
@@ -176,15 +185,6 @@ def _tracker(args) -> str:
     return "trajectory" if args.objective == "time" and not args.manual else "rtr"
 
 
-def _zenoh_config(args):
-    connect = args.connect or ([] if args.zenoh_config else [zconfig.DEFAULT_ENDPOINT])
-    if args.zenoh_config:
-        return zconfig.build_config(
-            mode="peer", listen=args.listen, connect=connect, config_file=args.zenoh_config
-        )
-    return zconfig.peer_config(connect, args.listen or None)
-
-
 def run(args) -> int:
     _check(args)
     scenario = load_scenario(args.scenario)
@@ -210,8 +210,10 @@ def run(args) -> int:
         plan_timeout_s=args.plan_timeout,
         log_path=args.log,
         guard=guard_modes(args),
+        mocap=mocap_faults(args),
     )
-    run_ = run_controller(scenario, options, setup, _zenoh_config(args), request)
+    config = peer_config_from_args(args, zenoh_listen_default=True)
+    run_ = run_controller(scenario, options, setup, config, request)
     result = run_.summary(tracker=options.tracker)
     if args.json:
         emit_json(result)

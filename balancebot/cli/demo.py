@@ -38,6 +38,7 @@ from rich.text import Text
 from balancebot.cli import demo_report
 from balancebot.cli.common import add_json_flag, emit_json, formatter
 from balancebot.cli.demo_viewer import viz_args, wait_for_viewer
+from balancebot.cli.mocap_args import add_mocap_arguments, mocap_argv, mocap_faults
 from balancebot.errors import BalanceBotError, ErrorCode
 from balancebot.planner_service.api import OBJECTIVES
 from balancebot.planner_service.service.client import PlannerClient
@@ -98,6 +99,7 @@ def register(sub) -> None:
     parser.add_argument(
         "--http-port", type=int, default=8080, metavar="P", help="the viewer's console port"
     )
+    add_mocap_arguments(parser)
     add_json_flag(parser)
     parser.set_defaults(func=run)
 
@@ -209,6 +211,7 @@ def run(args) -> int:
         raise BalanceBotError.of(ErrorCode.INVALID_REQUEST, "--laps must be at least 1", "--laps")
     if not args.rate >= 0:
         raise BalanceBotError.of(ErrorCode.INVALID_REQUEST, "--rate must be >= 0", "--rate")
+    mocap_faults(args)  # checked here, before any process starts
     out = Path(args.out)
     try:
         out.mkdir(parents=True, exist_ok=True)
@@ -315,6 +318,7 @@ def _control_args(args, connect: list[str], control_ep: str, log_path: Path) -> 
         args.objective,
         "--log",
         str(log_path),
+        *mocap_argv(args),
         "--json",
     ]
 

@@ -7,7 +7,8 @@
 - ``speed.png``: the true path coloured by speed, and speed against time, planned and driven
   (a race engineer's lap chart);
 - ``summary.json`` and a table: laps, time per lap, planned and driven length, minimum
-  clearance, max |pitch|, odometry drift.
+  clearance, max |pitch|, odometry drift, and the pose the controller steered by (fused with
+  motion capture with `--mocap`) with its error.
 """
 
 from __future__ import annotations
@@ -40,6 +41,11 @@ SUMMARY_KEYS = (
     "max_abs_pitch",
     "odometry_drift_m",
     "realtime_factor",
+    "pose_source",
+    "mean_diff",
+    "mean_diff_odometry",
+    "final_pose_error_m",
+    "mocap",
 )
 """What the demo's summary takes from the controller's."""
 
@@ -92,6 +98,10 @@ def write_trajectory_png(scenario: Scenario, plan: dict | None, log: Path, out: 
             marker="",
             label="odometry",
         )
+    if any(m.get("pose_source") == "fused" for m in messages):
+        fused = [(m["pose"]["x"], m["pose"]["y"]) for m in messages]
+        style = {"color": "#2ca02c", "linewidth": 1.0, "linestyle": "-.", "marker": ""}
+        plot_path(ax, fused, label="fused (steered by)", **style)
     FigureCanvasAgg(fig)
     fig.savefig(out, dpi=150, bbox_inches="tight")  # the legend sits outside the axes
     return len(messages)
@@ -158,6 +168,8 @@ def summary_table(summary: dict) -> Table:
             "-" if pitch is None else f"{pitch:.3f} rad ({math.degrees(pitch):.1f} deg)",
         ),
         ("odometry drift", _number(summary.get("odometry_drift_m"), "m")),
+        ("pose steered by", str(summary.get("pose_source") or "-")),
+        ("its final error", _number(summary.get("final_pose_error_m"), "m", 4)),
         ("fell", "yes" if summary.get("fell") else "no"),
         ("contact", "yes" if summary.get("contact") else "no"),
         ("wall time", _number(summary.get("wall_time_s"), "s", 1)),

@@ -34,6 +34,7 @@ COMMANDS: dict[str, str] = {
     "bench": "benchmarks that compare against peers",
     "demo": "the whole mission end to end on the embedded default",
     "viz": "live view: Foxglove WebSocket server and web console with E-STOP",
+    "mocap": "bridge a motion-capture system's rigid body to NS/robot/mocap",
 }
 
 

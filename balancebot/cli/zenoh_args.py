@@ -32,3 +32,16 @@ def add_zenoh_arguments(
         parser.add_argument(
             "--mode", choices=zconfig.MODES, default=default_mode, help="Zenoh mode of this process"
         )
+
+
+def peer_config_from_args(args, *, zenoh_listen_default: bool):
+    """The peer configuration of ``--connect`` (default ``tcp/127.0.0.1:7447``), ``--listen``
+    and ``--zenoh-config``. Without ``--listen``, ``zenoh_listen_default`` keeps Zenoh's own
+    listening endpoints (reachable by teleop and viewers) instead of none."""
+    connect = args.connect or ([] if args.zenoh_config else [zconfig.DEFAULT_ENDPOINT])
+    if args.zenoh_config:
+        return zconfig.build_config(
+            mode="peer", listen=args.listen, connect=connect, config_file=args.zenoh_config
+        )
+    listen = args.listen or (None if zenoh_listen_default else [])
+    return zconfig.peer_config(connect, listen)

@@ -79,7 +79,7 @@ class FusionParams:
     gate: float = 16.27
     reacquire_after: int = 12
     timeout_s: float = 0.25
-    history_s: float = 0.5
+    history_s: float = 1.0
     initial_sigma_xy: float = 0.02
     initial_sigma_theta: float = 0.05
 

@@ -46,7 +46,8 @@ def plot_trajectory(
     disks: np.ndarray | None = None,
     plan_xy: np.ndarray | None = None,
 ) -> None:
-    """Truth against odometry (the report's Fig. 8), with posts (cx, cy, r) and the plan."""
+    """Truth against odometry (the report's Fig. 8), with posts (cx, cy, r), the plan and the
+    fused estimate when the rig steered by one."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -58,6 +59,9 @@ def plot_trajectory(
         ax.plot(plan_xy[:, 0], plan_xy[:, 1], ":", color="grey", label="plan")
     ax.plot(odo[:, 0], odo[:, 1], label="odometry")
     ax.plot(truth[:, 0], truth[:, 1], label="truth (simulator)")
+    estimate = trace.array("estimate")
+    if len(estimate) == len(odo) and not np.array_equal(estimate, odo):
+        ax.plot(estimate[:, 0], estimate[:, 1], "-.", label="fused (steered by)")
     for cx, cy, r in disks if disks is not None else ():
         ax.add_patch(plt.Circle((cx, cy), r, color="black"))
     ax.set_aspect("equal", adjustable="datalim")

@@ -35,6 +35,12 @@ def pose_source(rig) -> str:
     return ODOMETRY if estimator is None else estimator.source
 
 
+def estimator_stats(rig) -> dict:
+    """What became of the rig's capture samples (empty without an estimator)."""
+    estimator = getattr(rig, "estimator", None)
+    return {} if estimator is None else estimator.stats()
+
+
 def pose_fields(rig) -> dict:
     """Telemetry: the odometry pose, the pose the controller uses, and its source."""
     ox, oy, otheta = odometry_pose(rig)
@@ -127,8 +133,6 @@ def pose_report(rig) -> dict:
     """A recorded run's score (:class:`PoseScore`), its pose source and, with an estimator,
     what became of the capture samples."""
     report = PoseScore.of_trace(rig.trace).to_json()
-    estimator = getattr(rig, "estimator", None)
-    report["pose_source"] = ODOMETRY if estimator is None else FUSED
-    if estimator is not None:
-        report["mocap"] = estimator.stats()
-    return report
+    if getattr(rig, "estimator", None) is None:
+        return report | {"pose_source": ODOMETRY}
+    return report | {"pose_source": FUSED, "mocap": estimator_stats(rig)}

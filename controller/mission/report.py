@@ -11,6 +11,7 @@ import math
 
 import numpy as np
 
+from balancebot.controller.mission.pose_score import odometry_pose, pose_fields
 from balancebot.controller.mission.runner import MissionRunner
 
 
@@ -19,9 +20,9 @@ def telemetry_message(rig, runner: MissionRunner, metrics: MissionMetrics | None
     (and, given the run's ``metrics``, whether the footprint has touched anything: ``contact``).
 
     ``pitch``, ``v`` and ``omega`` are the controller's estimates; the kinematic plant has no
-    cascade, so there they are its true speeds, and the duties are null.
+    cascade, so there they are its true speeds, and the duties are null. ``pose`` is the pose the
+    controller steers by (``pose_source``: odometry, or fused with motion capture).
     """
-    x, y, theta = rig.pose
     truth = rig.truth
     controller = rig.controller
     if rig.kind == "kinematic":
@@ -32,7 +33,7 @@ def telemetry_message(rig, runner: MissionRunner, metrics: MissionMetrics | None
     message = {
         "version": 1,
         "t": rig.t,
-        "pose_odom": {"x": x, "y": y, "theta": theta},
+        **pose_fields(rig),
         "pose_true": None if truth is None else {"x": truth.x, "y": truth.y, "theta": truth.theta},
         "pitch": pitch,
         "v": v,
@@ -70,8 +71,8 @@ class MissionMetrics:
 
     def add(self, rig) -> None:
         truth = rig.truth
-        odom = rig.pose
-        xy = (truth.x, truth.y) if truth is not None else odom[:2]
+        odom = odometry_pose(rig)
+        xy = (truth.x, truth.y) if truth is not None else rig.pose[:2]
         pitch = truth.pitch if truth is not None else rig.controller.pitch
         self.max_abs_pitch = max(self.max_abs_pitch, abs(pitch))
         if self._last_xy is not None:

@@ -14,8 +14,6 @@ the service's health, none of which ever blocks the control loop.
 
 from __future__ import annotations
 
-import json
-import math
 import threading
 import time
 
@@ -23,6 +21,7 @@ import zenoh
 
 from balancebot.errors import BalanceBotError, ErrorCode
 from balancebot.planner_service.service.client import NoReply, PlannerClient
+from balancebot.transport.payload import versioned_numbers
 
 RETRY_S = 1.0
 """Seconds between two plan requests that got no reply."""
@@ -44,18 +43,8 @@ def estop_key(namespace: str) -> str:
 
 def parse_cmd_vel(payload: bytes) -> tuple[float, float] | None:
     """(linear m/s, angular rad/s) of a ``cmd_vel`` payload, or None if it is not one."""
-    try:
-        data = json.loads(payload)
-    except (ValueError, UnicodeDecodeError):
-        return None
-    if not isinstance(data, dict) or data.get("version") != 1:
-        return None
-    values = (data.get("linear"), data.get("angular"))
-    if not all(
-        isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v) for v in values
-    ):
-        return None
-    return float(values[0]), float(values[1])
+    read = versioned_numbers(payload, ("linear", "angular"))
+    return None if read is None else (read[1][0], read[1][1])
 
 
 class Inbox:

@@ -5,7 +5,9 @@ the service's health), steps the :class:`MissionRunner`, records the metrics and
 telemetry when it is due. A simulated robot waits, unstepped, until the plan arrives (so the run
 does not depend on how long the service took), and then runs ``rate`` simulated seconds per wall
 second; the real robot is paced by its IMU. On the way out, normal or not, the last telemetry
-message is published, the log finalised and the session closed.
+message is published, the log finalised and the session closed. Around each period the
+:class:`~balancebot.controller.node.mocap_link.MocapLink` hands the external poses that arrived
+to the rig's estimator, and (``mocap``, a simulated plant) publishes the stand-in's captures.
 """
 
 from __future__ import annotations
@@ -14,9 +16,11 @@ import time
 from pathlib import Path
 
 from balancebot.cli.common import info
+from balancebot.controller.mission.pose_score import PoseScore
 from balancebot.controller.mission.report import telemetry_message
 from balancebot.controller.mission.runner import MissionState, plan_trajectory, plan_waypoints
 from balancebot.controller.node.link import ControlLink, HealthMonitor, PlanFetch, telemetry_key
+from balancebot.controller.node.mocap_link import MocapLink
 from balancebot.controller.node.plan_share import PlanShare
 from balancebot.controller.node.telemetry_log import TelemetryLog, encode_message
 from balancebot.errors import BalanceBotError, ErrorCode
@@ -69,11 +73,16 @@ class ControlLoop:
         simulated: bool,
         max_time_s: float | None = None,
         scenario=None,
+        mocap=None,
     ) -> None:
         self.rig = rig
         self.scenario = scenario
         """The Scenario driven, shared with viewers on NS/robot/plan (None: not shared)."""
         self._share: PlanShare | None = None
+        self.mocap = mocap
+        """The simulator's capture stand-in, or None."""
+        self.pose_score = PoseScore()
+        self.mocap_stats: dict = {}
         self.max_time_s = max_time_s
         self.runner = runner
         self.metrics = metrics
@@ -104,6 +113,7 @@ class ControlLoop:
         link = ControlLink(session, namespace)
         if self.scenario is not None:
             self._share = PlanShare(session, namespace, self.scenario, log)
+        mocap = MocapLink(session, namespace, simulated=self.simulated, standin=self.mocap)
         info(
             f"balancebot control: telemetry on {telemetry_key(namespace)} "
             f"(listen: {', '.join(listen) or 'Zenoh default'}; "
@@ -114,10 +124,12 @@ class ControlLoop:
             if request is not None:
                 where = ", ".join(zconfig.endpoints(config, "connect")) or "no endpoint"
                 fetch = PlanFetch(link.planner(), request, plan_timeout_s, time.monotonic(), where)
-            self._drive(link, log, fetch)
+            self._drive(link, log, fetch, mocap)
         finally:
             # The last message first: stopping the health thread may wait for its query.
             self._publish(link, log, force=True)
+            self.mocap_stats = mocap.stats()
+            mocap.close()
             if self._monitor is not None:
                 self._monitor.stop()
             self.published = link.published
@@ -128,7 +140,7 @@ class ControlLoop:
             link.close()
             session.close()
 
-    def _drive(self, link: ControlLink, log, fetch: PlanFetch | None) -> None:
+    def _drive(self, link: ControlLink, log, fetch: PlanFetch | None, mocap: MocapLink) -> None:
         runner, rig = self.runner, self.rig
         rig.start()
         while not self.stop.is_set():
@@ -144,8 +156,11 @@ class ControlLoop:
                 self.pace.reset()
                 self.stop.wait(IDLE_WAIT_S)
                 continue
+            mocap.deliver(rig)
             self._references = runner.step(now)
+            mocap.capture(rig)
             self.metrics.add(rig)
+            self.pose_score.add_rig(rig)
             self._publish(link, log)
             if runner.finished:
                 self._say()

@@ -13,11 +13,14 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 from balancebot.controller.mission.experiments import Rig, nominal_odometry
+from balancebot.controller.mission.fused_pose import FusedPose
 from balancebot.controller.mission.guard import GuardModes, MissionGuard
+from balancebot.controller.mission.pose_score import estimator_stats, pose_source
 from balancebot.controller.mission.report import MissionMetrics
 from balancebot.controller.mission.runner import MissionRunner, MissionState
 from balancebot.controller.mission.tasks import TaskOptions
 from balancebot.controller.node.loop import ControlLoop
+from balancebot.controller.sim.mocap import MocapFaults, MocapStandIn
 from balancebot.errors import BalanceBotError, ErrorCode
 from balancebot.scenario.model import Scenario
 
@@ -35,6 +38,7 @@ class NodeSetup:
     plan_timeout_s: seconds to get the plan.
     log_path: the MCAP telemetry log, or None.
     guard: the collision monitor's modes, for driving by hand and on the plan.
+    mocap: the simulator's motion capture (published on NS/robot/mocap), or None.
     """
 
     plant: str
@@ -46,6 +50,7 @@ class NodeSetup:
     plan_timeout_s: float
     log_path: str | None
     guard: GuardModes = field(default_factory=GuardModes)
+    mocap: MocapFaults | None = None
 
 
 @dataclass
@@ -86,6 +91,7 @@ def run_controller(
         simulated=setup.plant != "robot",
         max_time_s=setup.max_time_s,
         scenario=scenario,
+        mocap=None if setup.mocap is None else MocapStandIn(setup.mocap, options.seed),
     )
     began = time.monotonic()
     try:
@@ -114,7 +120,8 @@ def make_rig(plant_name: str, scenario: Scenario, options: TaskOptions):
             plant = RobotPlant()
         except RcpyUnavailable as exc:
             raise BalanceBotError.of(ErrorCode.INVALID_REQUEST, str(exc), "--plant") from None
-        return RobotRig(plant, nominal_odometry(options.robot, options.heading), start_pose=start)
+        odometry = nominal_odometry(options.robot, options.heading)
+        return RobotRig(plant, odometry, start_pose=start, estimator=FusedPose())
     return Rig(
         plant_name,
         options.profile,
@@ -123,6 +130,7 @@ def make_rig(plant_name: str, scenario: Scenario, options: TaskOptions):
         odometry=nominal_odometry(options.robot, options.heading),
         start_pose=start,
         record=False,
+        estimator=FusedPose(),  # odometry alone until NS/robot/mocap brings poses
     )
 
 
@@ -173,6 +181,9 @@ def summary(setup: NodeSetup, scenario: Scenario, loop, wall_s: float, tracker: 
         "planned_length_m": None if plan is None else plan.get("length_m"),
         **metrics,
         "contact": loop.metrics.contact,
+        **loop.pose_score.to_json(),
+        "pose_source": pose_source(rig),
+        "mocap": {**loop.mocap_stats, **estimator_stats(rig)},
         "realtime_factor": rig.realtime_factor,
         "sim_rate": rig.t / wall_s if wall_s > 0 else None,
         "telemetry_messages": loop.published,

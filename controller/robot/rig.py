@@ -10,7 +10,9 @@ Differences from the simulated rig, all from the hardware:
   it arms, the cascade is reset, so the IMU calibration averages upright samples, and the
   odometry restarts at the start pose (the operator put the robot there). ``ready`` is True once
   the cascade is armed and its gyro biases are known: then the mission may drive;
-- ``truth`` is None: there is no ground truth on the robot.
+- ``truth`` is None: there is no ground truth on the robot;
+- ``estimator`` (optional, e.g. :class:`~balancebot.controller.mission.fused_pose.FusedPose`):
+  restarted with the odometry and told it every period; its ``pose`` is then the rig's.
 """
 
 from __future__ import annotations
@@ -41,8 +43,10 @@ class RobotRig:
         profile: GainProfile = DEFAULT,
         cascade: CascadeConfig | None = None,
         start_pose: tuple[float, float, float] = (0.0, 0.0, 0.0),
+        estimator=None,
     ):
         self.plant = plant
+        self.estimator = estimator
         self.config = cascade if cascade is not None else CascadeConfig()
         self.dt = self.config.dt
         self.start_pose = start_pose
@@ -59,6 +63,8 @@ class RobotRig:
 
     @property
     def pose(self) -> tuple[float, float, float]:
+        if self.estimator is not None:
+            return self.estimator.pose
         return self.odometry.x, self.odometry.y, self.odometry.theta
 
     @property
@@ -88,7 +94,7 @@ class RobotRig:
         """Reset the plant (disarmed, encoders zeroed) and take its first sample."""
         self._sensors = self.plant.reset()
         self.controller.reset()
-        self.odometry.reset(self.start_pose)
+        self._restart_pose()
         self._was_armed = False
         self._began = time.monotonic()
 
@@ -99,7 +105,7 @@ class RobotRig:
         armed = self.plant.armed
         if armed and not self._was_armed:
             self.controller.reset()
-            self.odometry.reset(self.start_pose)
+            self._restart_pose()
             self._bias_set = False
         self._was_armed = armed
         duty = ZERO_DUTY
@@ -115,3 +121,10 @@ class RobotRig:
         pitch = self.controller.pitch
         self.odometry.update(s.enc_left, s.enc_right, s.gyro_yaw / math.cos(pitch), self.dt)
         self._sensors = s
+        if self.estimator is not None:
+            self.estimator.update(self)
+
+    def _restart_pose(self) -> None:
+        self.odometry.reset(self.start_pose)
+        if self.estimator is not None:
+            self.estimator.reset(self.start_pose, self.plant.t)

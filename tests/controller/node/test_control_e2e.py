@@ -231,6 +231,28 @@ def test_a_mission_completes_and_its_log_reads_back(procs, listeners, tmp_path):
     assert "LIMIT_EXCEEDED" in err.strip().splitlines()[-1] and "Traceback" not in err
 
 
+def test_the_simulated_capture_system_is_fused_over_zenoh(procs, listeners):
+    ns, service_ep = namespace(), free_endpoint()
+    start_service(procs, service_ep, ns)
+    listener = listeners(ns)
+    control = procs.start(
+        *control_args(ns, SCENARIO, connect=(service_ep, listener.endpoint)),
+        *("--plant", "kinematic", "--rate", "0", "--json"),
+        *("--mocap", "120", "--mocap-dropout-every", "0", "--mocap-outliers", "0.01"),
+    )
+    listener.wait_for(lambda m: m["state"] == "driving" and m["pose_source"] == "fused")
+    assert procs.finish(control) == 0
+    summary = summary_of(procs, control)
+    assert summary["state"] == "done" and summary["pose_source"] == "fused"
+    mocap = summary["mocap"]
+    assert mocap["received"] > 100 and mocap["accepted"] > 0.9 * mocap["received"]
+    assert mocap["rejected"] >= 1  # the outliers
+    assert max(abs(v) for v in summary["mean_diff"].values()) < 0.005
+    assert summary["final_pose_error_m"] < 0.01
+    driving = [m for m in listener.messages if m["state"] == "driving"]
+    assert {"pose", "pose_odom", "pose_source"} <= set(driving[-1])
+
+
 def test_deadman_then_estop_over_zenoh(procs, listeners, tmp_path):
     ns = namespace()
     log = tmp_path / "manual.mcap"

@@ -1,0 +1,172 @@
+"""``balancebot mocap``: a motion-capture system's rigid body on NS/robot/mocap (CONTRACT 8).
+
+Connects to the capture system with the motioncapture library, converts the body's pose to the
+arena's frame (--axes, --origin, --yaw-offset, --body-yaw) and publishes
+{"version": 1, "t", "x", "y", "theta", "frame": "world"} at most --rate times a second, stamped
+with the frame's arrival time (UNIX seconds) minus --latency. The controller fuses it with its
+odometry (its hosts' clocks synchronised, e.g. by chrony). Frames without the body publish
+nothing. --raw prints the mapped pose for calibration instead of publishing. SIGINT or SIGTERM
+stops it after the current frame.
+"""
+
+from __future__ import annotations
+
+import math
+
+from balancebot.cli.common import add_json_flag, emit_json, formatter, info
+from balancebot.cli.zenoh_args import add_zenoh_arguments, peer_config_from_args
+from balancebot.errors import BalanceBotError, ErrorCode
+from balancebot.mocap.bridge import SYSTEMS, BridgeSetup, run_bridge, stop_on_signals
+from balancebot.mocap.frames import FrameConversion
+from balancebot.mocap.wire import mocap_key
+from balancebot.transport import zconfig
+
+DEFAULT_NAMESPACE = "balancebot"
+
+
+def register(sub) -> None:
+    parser = sub.add_parser(
+        "mocap",
+        help="bridge a motion-capture system's rigid body to NS/robot/mocap",
+        description=__doc__.replace("``", ""),
+        formatter_class=formatter,
+    )
+    parser.add_argument("--system", choices=SYSTEMS, default="optitrack", help="capture system")
+    parser.add_argument("--host", default="localhost", help="the capture server's address")
+    parser.add_argument("--body", default="balancebot", metavar="NAME", help="rigid body's name")
+    parser.add_argument(
+        "--option",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="more motioncapture settings, repeatable (interface_ip, port_command; for mock: "
+        "rigid_bodies='NAME(x,y,z,qw,qx,qy,qz)', frequency)%(default).0s",
+    )
+    parser.add_argument(
+        "--axes",
+        default="x,y",
+        metavar="AX,AY",
+        help="the capture axes along the arena's +x and +y: x,y for Z-up systems (Vicon, "
+        "Qualisys), x,-z for OptiTrack Motive's Y-up",
+    )
+    parser.add_argument(
+        "--origin",
+        type=float,
+        nargs=2,
+        default=(0.0, 0.0),
+        metavar=("X", "Y"),
+        help="the arena's origin in the mapped capture plane, m",
+    )
+    parser.add_argument(
+        "--yaw-offset",
+        type=float,
+        default=0.0,
+        metavar="RAD",
+        help="turns the frame onto the arena",
+    )
+    parser.add_argument(
+        "--body-yaw",
+        type=float,
+        default=0.0,
+        metavar="RAD",
+        help="the robot's forward, counter-clockwise from the rigid body's +x",
+    )
+    parser.add_argument(
+        "--rate", type=float, default=120.0, metavar="HZ", help="poses per second, at most"
+    )
+    parser.add_argument(
+        "--latency", type=float, default=0.0, metavar="S", help="capture-to-arrival delay"
+    )
+    parser.add_argument(
+        "--duration", type=float, metavar="S", help="stop after this long%(default).0s"
+    )
+    parser.add_argument(
+        "--raw", action="store_true", help="print the mapped pose twice a second; publish nothing"
+    )
+    add_zenoh_arguments(
+        parser,
+        listen_help="Zenoh endpoint to listen on, repeatable (default: none)",
+        connect_help="Zenoh endpoint to connect to, repeatable (default: "
+        f"{zconfig.DEFAULT_ENDPOINT})",
+        default_mode=None,
+    )
+    parser.add_argument("--namespace", default=DEFAULT_NAMESPACE, metavar="NS", help="key prefix")
+    add_json_flag(parser)
+    parser.set_defaults(func=run)
+
+
+def _options(pairs: list[str]) -> tuple[tuple[str, str], ...]:
+    options = []
+    for pair in pairs:
+        key, sep, value = pair.partition("=")
+        if not sep or not key:
+            raise BalanceBotError.of(
+                ErrorCode.INVALID_REQUEST, f"--option {pair!r}: expected KEY=VALUE", "--option"
+            )
+        options.append((key.strip(), value))
+    return tuple(options)
+
+
+def setup_from_args(args) -> BridgeSetup:
+    """The bridge's setup from the parsed options (every number checked)."""
+    checks = (
+        ("--rate", args.rate, args.rate > 0.0, "positive"),
+        ("--latency", args.latency, 0.0 <= args.latency <= 1.0, "in [0, 1] s"),
+        ("--duration", args.duration, args.duration is None or args.duration > 0.0, "positive"),
+    )
+    for flag, value, ok, expected in checks:
+        if value is not None and not (math.isfinite(value) and ok):
+            raise BalanceBotError.of(
+                ErrorCode.INVALID_REQUEST, f"{flag} must be {expected}, got {value:g}", flag
+            )
+    try:
+        conversion = FrameConversion(
+            axes=args.axes,
+            origin=tuple(args.origin),
+            yaw_offset=args.yaw_offset,
+            body_yaw=args.body_yaw,
+        )
+    except ValueError as exc:
+        field = "--axes" if "axes" in str(exc) or "axis" in str(exc) else "--origin"
+        raise BalanceBotError.of(ErrorCode.INVALID_REQUEST, str(exc), field) from None
+    return BridgeSetup(
+        system=args.system,
+        host=args.host,
+        body=args.body,
+        conversion=conversion,
+        rate_hz=args.rate,
+        latency_s=args.latency,
+        options=_options(args.option),
+        duration_s=args.duration,
+        raw=args.raw,
+    )
+
+
+def run(args) -> int:
+    setup = setup_from_args(args)
+    config = peer_config_from_args(args, zenoh_listen_default=False)
+    key = mocap_key(args.namespace)
+    info(
+        f"balancebot mocap: body {setup.body!r} of the {setup.system} system at {setup.host} "
+        f"-> {key}"
+    )
+    stats = run_bridge(setup, config, args.namespace, stop_on_signals(), show=info)
+    result = {
+        "ok": True,
+        "key_expr": key,
+        "system": setup.system,
+        "body": setup.body,
+        "frames": stats.frames,
+        "published": stats.published,
+        "missing": stats.missing,
+        "bodies": list(stats.bodies),
+    }
+    if args.json:
+        emit_json(result)
+    else:
+        info(
+            f"balancebot mocap: {stats.published} poses published from {stats.frames} frames "
+            f"({stats.missing} without {setup.body!r}; bodies seen: "
+            f"{', '.join(stats.bodies) or 'none'})"
+        )
+    return 0
