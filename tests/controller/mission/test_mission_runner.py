@@ -322,3 +322,35 @@ def test_manual_set_points_wait_until_the_robot_balances(rcpy):
         runner.command(0.5, 1.0, rig.t)
         assert runner.step(rig.t) == (0.0, 0.0)
     assert runner.state == MissionState.MANUAL and not rig.ready
+
+
+def test_the_robot_rig_steers_by_its_estimator_restarted_on_arming(rcpy):
+    from rcpy._board import ImuSample
+
+    from balancebot.controller.control.pose_fusion import MocapSample
+    from balancebot.controller.mission.fused_pose import FusedPose
+    from balancebot.controller.mission.pose_score import odometry_pose
+    from balancebot.controller.robot.plant import RobotPlant
+    from balancebot.controller.robot.rig import RobotRig
+
+    lean = {"pitch": 1.2}  # the arming gesture: lying on its side, then held upright
+    rcpy._board.BOARD.imu_script = lambda t: ImuSample(tb=(math.pi + lean["pitch"], 0.0, 0.0))
+    start = (1.0, 2.0, 0.5)
+    odometry = nominal_odometry(TaskOptions().robot, "gyro")
+    rig = RobotRig(RobotPlant(), odometry, start_pose=start, estimator=FusedPose())
+    rig.start()
+    rig.estimator.add(MocapSample(rig.t, 1.4, 2.0, 0.5))  # before arming: forgotten on arming
+    for _ in range(60):
+        rig.step(0.0, 0.0)
+    lean["pitch"] = 0.0
+    for _ in range(100):
+        rig.step(0.0, 0.0)
+    assert rig.armed
+    assert rig.pose == pytest.approx(start, abs=1e-6)
+    assert rig.estimator.source == "odometry"
+    for _ in range(40):  # the capture system sees it 3 mm further along x
+        rig.step(0.0, 0.0)
+        rig.estimator.add(MocapSample(rig.t, 1.003, 2.0, 0.5))
+    assert rig.pose[0] == pytest.approx(1.003, abs=5e-4)
+    assert odometry_pose(rig) == pytest.approx(start, abs=1e-6)
+    assert rig.estimator.source == "fused"
