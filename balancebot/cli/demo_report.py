@@ -45,6 +45,7 @@ SUMMARY_KEYS = (
     "mean_diff",
     "mean_diff_odometry",
     "final_pose_error_m",
+    "max_pose_error_m",
     "mocap",
 )
 """What the demo's summary takes from the controller's."""

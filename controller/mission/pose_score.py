@@ -5,7 +5,8 @@ run. :class:`PoseScore` keeps that mean for two poses at once: the one the contr
 by (the fused estimate when there is one: ``mean_diff``) and the odometry alone
 (``mean_diff_odometry``), and the last difference of each (``final_error``,
 ``final_error_odometry``; ``final_pose_error_m`` is the estimate's distance from the truth at
-the end). Running sums: nothing grows with the length of the run. Headings are wrapped.
+the end, ``max_pose_error_m`` its largest over the run, a dropout's worst). Running sums:
+nothing grows with the length of the run. Headings are wrapped.
 :func:`pose_fields` gives the telemetry's poses and ``pose_source``.
 """
 
@@ -61,12 +62,15 @@ def _difference(truth, pose) -> np.ndarray:
 class PoseScore:
     """Running mean and last value of truth - estimate and truth - odometry."""
 
+    _DISTANCES = ("final_pose_error_m", "max_pose_error_m")
+
     def __init__(self) -> None:
         self.count = 0
         self._sum = np.zeros(3)
         self._sum_odometry = np.zeros(3)
         self._last = np.full(3, math.nan)
         self._last_odometry = np.full(3, math.nan)
+        self.max_pose_error_m = 0.0
 
     def add(self, truth, estimate, odometry) -> None:
         """One period's (x, y, theta) of the truth, the estimate and the odometry."""
@@ -75,6 +79,7 @@ class PoseScore:
         self._sum += self._last
         self._sum_odometry += self._last_odometry
         self.count += 1
+        self.max_pose_error_m = max(self.max_pose_error_m, self.final_pose_error_m)
 
     def add_rig(self, rig) -> None:
         """The rig's poses now; nothing when it has no truth (the real robot)."""
@@ -117,7 +122,7 @@ class PoseScore:
         """The score's fields (null without a single sample)."""
         if self.count == 0:
             names = ("mean_diff", "mean_diff_odometry", "final_error", "final_error_odometry")
-            return {name: None for name in names} | {"final_pose_error_m": None}
+            return {name: None for name in names} | dict.fromkeys(self._DISTANCES)
         return {
             "mean_diff": dict(zip(KEYS, self.mean_diff, strict=True)),
             "mean_diff_odometry": dict(zip(KEYS, self.mean_diff_odometry, strict=True)),
@@ -126,6 +131,7 @@ class PoseScore:
                 zip(KEYS, (float(v) for v in self._last_odometry), strict=True)
             ),
             "final_pose_error_m": self.final_pose_error_m,
+            "max_pose_error_m": self.max_pose_error_m,
         }
 
 

@@ -24,11 +24,16 @@ def test_means_and_final_errors_of_estimate_and_odometry():
     assert obj["final_error"] == pytest.approx({"x": 0.03, "y": -0.04, "theta": 0.0})
     assert obj["final_error_odometry"] == pytest.approx({"x": 0.2, "y": -0.2, "theta": -0.1})
     assert obj["final_pose_error_m"] == pytest.approx(0.05)
+    assert obj["max_pose_error_m"] == pytest.approx(0.05)
+    score.add((0.0, 0.0, 0.0), (0.0, 0.01, 0.0), (0.0, 0.0, 0.0))
+    assert score.to_json()["max_pose_error_m"] == pytest.approx(0.05)
+    assert score.final_pose_error_m == pytest.approx(0.01)
 
 
 def test_an_empty_score_is_null():
     obj = PoseScore().to_json()
     assert obj["mean_diff"] is None and obj["final_pose_error_m"] is None
+    assert obj["max_pose_error_m"] is None
 
 
 def test_of_trace_reads_the_recorded_columns():
