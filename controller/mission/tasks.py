@@ -191,6 +191,7 @@ class SquareResult:
             "ok": self.laps >= self.laps_requested and not self.fell,
             "task": "square",
             "laps": self.laps,
+            "laps_requested": self.laps_requested,
             "fell": self.fell,
             "duration_s": self.duration_s,
             "realtime_factor": self.realtime_factor,
