@@ -36,7 +36,9 @@ so we take the low end), of which the tangential acceleration takes its share (f
 ``h`` the height of the whole robot's centre of mass (wheels included) above the floor, 0.112 m:
 9.25 m/s². Well before it tips, the inner wheel loses the load it needs for traction and for
 the balancing torque; keeping ``inner_load_share`` = half its static load allows half of that,
-4.63 m/s², which binds.
+4.63 m/s². What binds is the robot's own turning, though: ``turn_tracking_mps2`` = 2.0 m/s²,
+the lateral acceleration its cascade follows within the plan's margin (measured; see
+:class:`LimitMargins`).
 
 **Yaw rate**: spinning in place, each wheel's rim speed is ``ω b/2``, so ``ω ≤ v_w / (b/2)``
 = 12.3 rad/s (the wheel bound implies it; it is stated for the in-place rotations). Checked on
@@ -111,6 +113,12 @@ class LimitMargins:
     """Tyre-floor friction coefficient μ, dimensionless (assumed)."""
     inner_load_share: float = 0.5
     """Share of its static load the inner wheel keeps in a turn, dimensionless."""
+    turn_tracking_mps2: float = 2.0
+    """Lateral acceleration the cascade's turning loop follows closely, m/s² (measured on the
+    dynamic simulator with the trajectory tracker: at the physical 4.6 m/s² the footprint ran
+    9 cm off its path in cluttered-field's hairpins, more than the plan's 5 cm margin; at 2.0
+    within 4 cm on every shipped scenario). A balancing robot turns by differential duty taken
+    from what balancing leaves, so its yaw response, not its tyres, binds first."""
 
 
 def rim_no_load_speed(robot: RobotParams) -> float:
@@ -168,7 +176,7 @@ def derive_limits(
     grip = margins.friction * GRAVITY
     friction_left = math.sqrt(max(grip**2 - max(accel, decel) ** 2, 0.0))
     tipping = GRAVITY * half_base / com_height_above_floor(robot)
-    lateral = min(friction_left, margins.inner_load_share * tipping)
+    lateral = min(friction_left, margins.inner_load_share * tipping, margins.turn_tracking_mps2)
     return DriveLimits(
         wheel_speed_mps=wheel_speed,
         accel_mps2=accel,
