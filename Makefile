@@ -5,7 +5,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed-dev
 
-.PHONY: test lint format demo bench fuzz clean
+.PHONY: test lint format demo bench fuzz robot-check clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -63,6 +63,14 @@ FUZZ_MEMORY_KB ?= 12000000
 fuzz: $(STAMP)
 	ulimit -v $(FUZZ_MEMORY_KB) && BALANCEBOT_FUZZ=1 $(BIN)/pytest -q tests/test_fuzz_loader.py \
 	  tests/test_fuzz_wire.py tests/test_load.py
+
+# The controller in a Debian 12 armhf root file system under QEMU, installed as docs/robot.md
+# says, against a router and a planning service on this machine; then `bench control` in it.
+# Needs root; not part of `make test` (minutes: see README). The root file system is cached in
+# $(ROBOT_ROOTFS) (rm -rf it for a fresh one); results in out/robot-check/result.json.
+ROBOT_ROOTFS ?= /var/cache/balancebot/rootfs-armhf-bookworm
+robot-check: $(STAMP)
+	ROBOT_ROOTFS=$(ROBOT_ROOTFS) $(BIN)/python scripts/robot_check.py
 
 clean:
 	rm -rf $(VENV) out .pytest_cache .hypothesis

@@ -28,7 +28,7 @@ from balancebot.cli.guard_args import add_guard_argument, guard_modes
 from balancebot.cli.mocap_args import add_mocap_arguments, mocap_faults
 from balancebot.cli.zenoh_args import add_zenoh_arguments, peer_config_from_args
 from balancebot.controller.control.odometry import HEADING_SOURCES
-from balancebot.controller.mission.tasks import TRACKERS, TaskOptions, task_robot
+from balancebot.controller.mission.options import TRACKERS, TaskOptions, task_robot
 from balancebot.controller.node.process import NodeSetup, run_controller
 from balancebot.controller.params import default_robot
 from balancebot.errors import BalanceBotError, ErrorCode
@@ -187,7 +187,9 @@ def _tracker(args) -> str:
 
 def run(args) -> int:
     _check(args)
-    scenario = load_scenario(args.scenario)
+    # On the robot the schema only: the service checks the geometry when it plans (the
+    # geometric checks need shapely, which the robot's install lacks).
+    scenario = load_scenario(args.scenario, geometry=args.plant != "robot")
     request = None if args.manual else plan_request(args, scenario)
     if args.laps is not None:
         scenario = replace(scenario, laps=args.laps)

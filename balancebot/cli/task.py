@@ -21,10 +21,9 @@ from balancebot.controller.mission.gates_task import (
     trajectory_rows,
 )
 from balancebot.controller.mission.plots import plot_trajectory
+from balancebot.controller.mission.options import TRACKERS, TaskOptions
 from balancebot.controller.mission.tasks import (
     LINE_OPTIONS,
-    TRACKERS,
-    TaskOptions,
     post_disks,
     run_line,
     run_square,

@@ -2,6 +2,11 @@
 
 Every problem is collected with its code and field path (``gates[1].left: expected [x, y]
 numbers, got 'abc'``) and raised together in one :class:`BalanceBotError`.
+
+``geometry=False`` checks the schema only (keys, types, ranges, names) and skips the geometric
+checks of ``checks.py`` (points free and in the arena, gates wide enough, passes clear), which
+need shapely: the controller on the robot loads its scenario that way, and the planning service,
+which checks everything, refuses a scenario whose geometry is wrong.
 """
 
 from __future__ import annotations
@@ -13,7 +18,6 @@ import yaml
 
 from balancebot.errors import BalanceBotError, ErrorCode, Problem
 from balancebot.scenario import catalog
-from balancebot.scenario.checks import check_geometry
 from balancebot.scenario.fields import Problems, describe
 from balancebot.scenario.model import (
     Arena,
@@ -96,13 +100,15 @@ def wrap_angle(angle: float) -> float:
     return (angle + math.pi) % (2.0 * math.pi) - math.pi
 
 
-def load_scenario(ref: str | Path) -> Scenario:
+def load_scenario(ref: str | Path, *, geometry: bool = True) -> Scenario:
     """Load a shipped scenario by name (``seed-gates-x10``) or a YAML file by path."""
     path = catalog.resolve(ref)
-    return load_scenario_file(path, default_name=catalog.name_of(path))
+    return load_scenario_file(path, default_name=catalog.name_of(path), geometry=geometry)
 
 
-def load_scenario_file(path: Path, *, default_name: str | None = None) -> Scenario:
+def load_scenario_file(
+    path: Path, *, default_name: str | None = None, geometry: bool = True
+) -> Scenario:
     try:
         size = path.stat().st_size
     except OSError as exc:
@@ -118,11 +124,17 @@ def load_scenario_file(path: Path, *, default_name: str | None = None) -> Scenar
         text = path.read_text(encoding="utf-8")
     except (OSError, UnicodeDecodeError) as exc:
         raise BalanceBotError.of(ErrorCode.INVALID_SCENARIO, f"cannot read {path}: {exc}") from None
-    return load_scenario_text(text, source=str(path), default_name=default_name or path.stem)
+    return load_scenario_text(
+        text, source=str(path), default_name=default_name or path.stem, geometry=geometry
+    )
 
 
 def load_scenario_text(
-    text: str, *, source: str | None = None, default_name: str | None = None
+    text: str,
+    *,
+    source: str | None = None,
+    default_name: str | None = None,
+    geometry: bool = True,
 ) -> Scenario:
     """Parse YAML text into a validated Scenario."""
     if len(text.encode("utf-8", errors="replace")) > MAX_FILE_BYTES:
@@ -130,7 +142,7 @@ def load_scenario_text(
             ErrorCode.LIMIT_EXCEEDED, f"scenario text exceeds {MAX_FILE_BYTES} bytes"
         )
     data = parse_yaml(text, source=source)
-    return parse_scenario(data, source=source, default_name=default_name)
+    return parse_scenario(data, source=source, default_name=default_name, geometry=geometry)
 
 
 def parse_yaml(text: str, *, source: str | None = None) -> object:
@@ -168,7 +180,11 @@ def parse_yaml(text: str, *, source: str | None = None) -> object:
 
 
 def parse_scenario(
-    data: object, *, source: str | None = None, default_name: str | None = None
+    data: object,
+    *,
+    source: str | None = None,
+    default_name: str | None = None,
+    geometry: bool = True,
 ) -> Scenario:
     """Validate a mapping of the YAML schema (CONTRACT section 2) into a Scenario."""
     if not isinstance(data, dict):
@@ -178,7 +194,9 @@ def parse_scenario(
         )
     problems = Problems()
     scenario = _read(problems, data, default_name or "scenario", source)
-    if scenario is not None and not problems.items:
+    if geometry and scenario is not None and not problems.items:
+        from balancebot.scenario.checks import check_geometry  # shapely: not on the robot
+
         check_geometry(problems, scenario)
     if problems.items:
         raise BalanceBotError(_ordered(problems.items))

@@ -167,7 +167,7 @@ class _LowPass:
 class BalanceController:
     """Pitch, velocity and turn loops: ``step(sensors, v_ref, omega_ref) -> Duty``.
 
-    ``sensors`` is any object with the fields of ``balancebot.controller.sim.sensors.Sensors``
+    ``sensors`` is any object with the fields of ``balancebot.controller.sensors.Sensors``
     (cumulative encoder counts, raw IMU pitch, gyro rates).
     """
 

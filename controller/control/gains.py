@@ -17,7 +17,7 @@ steady yaw rate needs a differential duty of about W / (2 R w_nl) = 0.067 per ra
 
 How ``default`` was found on the simulator: the pitch and velocity gains by discrete pole
 placement (100 Hz, zero-order hold) on the simulator's linearisation at upright
-(``dynamics.linearize_analytic``; states pitch, speed, pitch rate) at -8, -10 and -60 1/s,
+(``sim.linear.linearize_analytic``; states pitch, speed, pitch rate) at -8, -10 and -60 1/s,
 which gives u = 2.76 pitch + 0.34 pitch_rate + 2.76 x 0.82 speed, i.e. pitch kp 2.76, kd 0.34
 (on the gyro) and velocity kp 0.82; then checked on the nonlinear simulator against a grid of
 +-10 % around it (the shortest pitch and velocity settling of the grid) and against

@@ -31,7 +31,8 @@ import numpy as np
 
 from balancebot.controller.control.cascade import BalanceController, CascadeConfig, ImuCalibration
 from balancebot.controller.control.gains import DEFAULT, GainProfile
-from balancebot.controller.control.odometry import HeadingSource, Odometry, OdometryParams
+from balancebot.controller.control.odometry import Odometry, OdometryParams
+from balancebot.controller.mission.options import nominal_odometry
 from balancebot.controller.params import RobotParams, default_robot
 from balancebot.controller.sim.dynamic_plant import DynamicPlant
 from balancebot.controller.sim.kinematic_plant import KinematicPlant
@@ -40,14 +41,6 @@ from balancebot.errors import BalanceBotError, ErrorCode
 PLANTS: tuple[str, ...] = ("dynamic", "kinematic")
 LOOPS: tuple[str, ...] = ("pitch", "velocity", "turn")
 SETTLING_BAND = 0.02
-
-
-def nominal_odometry(robot: RobotParams, heading: HeadingSource = "encoders") -> OdometryParams:
-    """What the robot believes: the nominal (Table 3) wheels of ``robot``, no mismatch."""
-    d = 2.0 * robot.body.wheel_radius
-    return OdometryParams(
-        d, d, robot.body.wheel_base, robot.encoder.counts_per_wheel_rev, heading_source=heading
-    )
 
 
 @dataclass

@@ -41,7 +41,7 @@ import numpy as np
 from balancebot.controller.control.pid import SlewLimiter
 from balancebot.controller.mission.guard import guarded_step
 from balancebot.controller.mission.holds import Deadman, PoseHold
-from balancebot.controller.mission.tasks import TaskOptions, make_tracker
+from balancebot.controller.mission.options import TaskOptions, make_tracker
 from balancebot.controller.tracking.trajectory import TrajectoryTracker, waypoint_times
 from balancebot.planner_service.api import Waypoint
 

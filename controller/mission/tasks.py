@@ -22,94 +22,18 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 import shapely
 
-from balancebot.controller.control.gains import DEFAULT, GainProfile
-from balancebot.controller.control.odometry import HeadingSource, OdometryParams
+from balancebot.controller.control.odometry import OdometryParams
 from balancebot.controller.control.umbmark import UmbmarkCorrection, calibrate
-from balancebot.controller.mission.experiments import Rig, nominal_odometry
+from balancebot.controller.mission.experiments import Rig
 from balancebot.controller.mission.fused_pose import FusedPose
 from balancebot.controller.mission.guard import guarded_step
+from balancebot.controller.mission.options import TaskOptions, make_tracker, nominal_odometry
 from balancebot.controller.mission.pose_score import PoseScore, pose_report
-from balancebot.controller.params import RobotParams, default_robot
-from balancebot.controller.sim.mocap import MocapFaults
-from balancebot.controller.tracking.pursuit import PurePursuitTracker, PursuitParams
-from balancebot.controller.tracking.rtr import RtrParams, RtrTracker
-from balancebot.controller.tracking.trajectory import (
-    TrajectoryParams,
-    TrajectoryTracker,
-    waypoint_times,
-)
-from balancebot.errors import BalanceBotError, ErrorCode
+from balancebot.controller.tracking.pursuit import PurePursuitTracker
 from balancebot.scenario.model import CircleObstacle, PolygonObstacle, Scenario
 
-TRACKERS: tuple[str, ...] = ("rtr", "pursuit", "trajectory")
 HOLD_S = 1.0
 """Seconds the robot keeps balancing after the last waypoint (a fall then still counts)."""
-
-
-def task_robot(diameter_mismatch: float = 0.005, turn_slip: float = 0.01) -> RobotParams:
-    """The default robot with the odometry-spoiling imperfections named in the module doc."""
-    robot = default_robot()
-    sim = replace(robot.sim, diameter_mismatch=diameter_mismatch, turn_slip=turn_slip)
-    return replace(robot, sim=sim)
-
-
-@dataclass(frozen=True)
-class TaskOptions:
-    """What to drive with.
-
-    plant: "dynamic" or "kinematic". tracker: "rtr" or "pursuit". heading: odometry heading
-    source. seed: simulator seed. speed: cruise speed, m/s. timeout_s: give up after this
-    (simulated seconds); None = a budget from the path length. mocap: the simulator's motion
-    capture (fused with odometry), or None for odometry alone.
-    """
-
-    plant: str = "dynamic"
-    tracker: str = "rtr"
-    heading: HeadingSource = "gyrodometry"
-    seed: int = 0
-    speed: float = 0.6
-    timeout_s: float | None = None
-    profile: GainProfile = DEFAULT
-    robot: RobotParams = field(default_factory=task_robot)
-    mocap: MocapFaults | None = None
-
-
-def make_tracker(
-    options: TaskOptions,
-    waypoints,
-    start,
-    final_heading: float | None = None,
-    max_accel: float = 1.0,
-    trajectory: np.ndarray | None = None,
-):
-    """An RTR, pursuit or trajectory tracker over ``waypoints`` (the pursuit path starts at
-    ``start``; the trajectory tracker follows ``trajectory``'s rows t, x, y, theta, v, omega and
-    reports the waypoints passed on it)."""
-    if options.tracker == "trajectory":
-        if trajectory is None:
-            raise BalanceBotError.of(
-                ErrorCode.INVALID_REQUEST,
-                "the trajectory tracker needs a plan with a trajectory (objective time, or any "
-                "plan of a current service)",
-                "tracker",
-            )
-        times = waypoint_times(trajectory, waypoints)
-        return TrajectoryTracker(trajectory, TrajectoryParams(), waypoint_times=times)
-    if options.tracker == "rtr":
-        params = RtrParams(
-            max_speed=options.speed, final_heading=final_heading, max_accel=max_accel
-        )
-        return RtrTracker(waypoints, params, options.profile)
-    if options.tracker == "pursuit":
-        params = PursuitParams(
-            desired_speed=options.speed, max_accel=max_accel, approach_decel=0.75 * max_accel
-        )
-        return PurePursuitTracker([start[:2], *waypoints], params)
-    raise BalanceBotError.of(
-        ErrorCode.INVALID_REQUEST,
-        f"unknown tracker {options.tracker!r}: use one of {TRACKERS}",
-        "tracker",
-    )
 
 
 @dataclass

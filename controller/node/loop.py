@@ -15,6 +15,8 @@ from __future__ import annotations
 import time
 from pathlib import Path
 
+import zenoh
+
 from balancebot.cli.common import info
 from balancebot.controller.mission.pose_score import PoseScore
 from balancebot.controller.mission.report import telemetry_message
@@ -23,6 +25,7 @@ from balancebot.controller.node.link import ControlLink, HealthMonitor, PlanFetc
 from balancebot.controller.node.mocap_link import MocapLink
 from balancebot.controller.node.plan_share import PlanShare
 from balancebot.controller.node.telemetry_log import TelemetryLog, encode_message
+from balancebot.controller.node.timing import LoopTiming
 from balancebot.errors import BalanceBotError, ErrorCode
 from balancebot.transport import zconfig
 
@@ -74,6 +77,7 @@ class ControlLoop:
         max_time_s: float | None = None,
         scenario=None,
         mocap=None,
+        record_timing: bool = False,
     ) -> None:
         self.rig = rig
         self.scenario = scenario
@@ -89,6 +93,8 @@ class ControlLoop:
         self.stop = stop
         self.simulated = simulated
         self.pace = Pace(rate, stop)
+        # The robot is paced by its DMP at one robot second per wall second.
+        self.timing = LoopTiming(rig.dt, rate if simulated else 1.0, record=record_timing)
         self.plan: dict | None = None
         self.interrupted = False
         self.timed_out = False
@@ -138,13 +144,14 @@ class ControlLoop:
             if self._share is not None:
                 self._share.close()
             link.close()
-            session.close()
+            _close(session)
 
     def _drive(self, link: ControlLink, log, fetch: PlanFetch | None, mocap: MocapLink) -> None:
         runner, rig = self.runner, self.rig
         rig.start()
         while not self.stop.is_set():
             now = time.monotonic()
+            self.timing.begin(rig.t)
             fetch = self._inputs(link, fetch, now)
             self._say()
             if (
@@ -154,6 +161,7 @@ class ControlLoop:
             ):
                 self._publish(link, log)
                 self.pace.reset()
+                self.timing.reset()
                 self.stop.wait(IDLE_WAIT_S)
                 continue
             mocap.deliver(rig)
@@ -162,6 +170,7 @@ class ControlLoop:
             self.metrics.add(rig)
             self.pose_score.add_rig(rig)
             self._publish(link, log)
+            self._timed()
             if runner.finished:
                 self._say()
                 return
@@ -172,6 +181,12 @@ class ControlLoop:
             self.pace.wait(rig.t)
         self.interrupted = True
         info("balancebot control: stopping")
+
+    def _timed(self) -> None:
+        self.timing.end(self.rig.plant)
+        warning = self.timing.warning()
+        if warning is not None:
+            info(f"balancebot control: {warning}")
 
     def _out_of_time(self) -> bool:
         started = self.runner.started_at
@@ -228,6 +243,7 @@ class ControlLoop:
         self._published_state = self.runner.state
         message = telemetry_message(self.rig, self.runner, self.metrics)
         message.update(link_fields(link, self._references, now))
+        message["loop"] = self.timing.telemetry()
         link.publish(encode_message(message))
         if log is not None:
             log.write(message, max(0.0, t))
@@ -245,6 +261,15 @@ def link_fields(link: ControlLink, references: tuple[float, float], now: float) 
         "v_ref": references[0],
         "omega_ref": references[1],
     }
+
+
+def _close(session) -> None:
+    try:
+        session.close()
+    except zenoh.ZError as exc:
+        # A link that stopped draining (a stalled Wi-Fi link) makes the close time out; the run
+        # itself is over and the motors are already free, so this is no failure of the run.
+        info(f"balancebot control: the Zenoh session did not close cleanly ({exc})")
 
 
 def _open_log(path, namespace: str) -> TelemetryLog | None:

@@ -12,15 +12,15 @@ import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
-from balancebot.controller.mission.experiments import Rig, nominal_odometry
 from balancebot.controller.mission.fused_pose import FusedPose
 from balancebot.controller.mission.guard import GuardModes, MissionGuard
+from balancebot.controller.mission.options import TaskOptions, nominal_odometry
 from balancebot.controller.mission.pose_score import estimator_stats, pose_source
 from balancebot.controller.mission.report import MissionMetrics
 from balancebot.controller.mission.runner import MissionRunner, MissionState
-from balancebot.controller.mission.tasks import TaskOptions
 from balancebot.controller.node.loop import ControlLoop
 from balancebot.controller.sim.mocap import MocapFaults, MocapStandIn
+from balancebot.controller.robot.metrics import RobotMetrics
 from balancebot.errors import BalanceBotError, ErrorCode
 from balancebot.scenario.model import Scenario
 
@@ -85,7 +85,7 @@ def run_controller(
     loop = ControlLoop(
         rig=rig,
         runner=runner,
-        metrics=MissionMetrics(scenario),
+        metrics=make_metrics(setup.plant, scenario, runner),
         rate=0.0 if setup.plant == "robot" else setup.rate,
         stop=stop,
         simulated=setup.plant != "robot",
@@ -111,6 +111,8 @@ def run_controller(
 
 
 def make_rig(plant_name: str, scenario: Scenario, options: TaskOptions):
+    """The rig for ``plant_name``. The simulators are imported only here, so the controller on
+    the robot never loads them (nor numba, their compiler)."""
     start = (scenario.start.x, scenario.start.y, scenario.start.theta)
     if plant_name == "robot":
         from balancebot.controller.robot.plant import RcpyUnavailable, RobotPlant
@@ -122,6 +124,8 @@ def make_rig(plant_name: str, scenario: Scenario, options: TaskOptions):
             raise BalanceBotError.of(ErrorCode.INVALID_REQUEST, str(exc), "--plant") from None
         odometry = nominal_odometry(options.robot, options.heading)
         return RobotRig(plant, odometry, start_pose=start, estimator=FusedPose())
+    from balancebot.controller.mission.experiments import Rig
+
     return Rig(
         plant_name,
         options.profile,
@@ -132,6 +136,12 @@ def make_rig(plant_name: str, scenario: Scenario, options: TaskOptions):
         record=False,
         estimator=FusedPose(),  # odometry alone until NS/robot/mocap brings poses
     )
+
+
+def make_metrics(plant_name: str, scenario: Scenario, runner: MissionRunner):
+    """The summary's running totals: scored against the truth and the scenario's geometry on the
+    simulators (shapely, laptop only); from odometry and plan progress on the robot."""
+    return RobotMetrics(runner) if plant_name == "robot" else MissionMetrics(scenario)
 
 
 def stop_on_signals(rig) -> threading.Event:

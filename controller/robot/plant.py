@@ -1,7 +1,7 @@
 """The real robot as a plant: BeagleBone + Robotics Cape driven through ``rcpy``.
 
-Same interface as the simulator's plants: ``step(duty_left, duty_right, dt) -> Sensors`` (the
-simulator's :class:`~balancebot.controller.sim.sensors.Sensors`), ``reset()``, ``disarm()``,
+Same interface as the simulator's plants: ``step(duty_left, duty_right, dt) -> Sensors``
+(:class:`~balancebot.controller.sensors.Sensors`), ``reset()``, ``disarm()``,
 ``armed``, ``fallen``, ``t``, ``truth`` (always None: no ground truth on the robot). ``rcpy``
 is imported when a plant is created, never when this module is imported, so the rest of the
 package runs on machines without the cape.
@@ -45,11 +45,13 @@ import math
 import threading
 import time
 import weakref
+from collections.abc import Mapping
 from enum import StrEnum
 from types import ModuleType
 
+from balancebot.controller.control.odometry import wrap_angle
 from balancebot.controller.robot.params import RobotPlantParams
-from balancebot.controller.sim.sensors import Sensors, wrap_angle
+from balancebot.controller.sensors import Sensors
 
 
 class RcpyUnavailable(ImportError):
@@ -85,10 +87,16 @@ class RobotPlant:
     truth = None
     """No ground truth on the real robot (telemetry's ``pose_true`` is null)."""
 
-    def __init__(self, params: RobotPlantParams | None = None) -> None:
+    def __init__(
+        self,
+        params: RobotPlantParams | None = None,
+        rcpy: Mapping[str, ModuleType] | None = None,
+    ) -> None:
+        """``rcpy``: the modules ``""``, ``".motor"``, ``".encoder"``, ``".mpu9250"`` to drive
+        instead of rcpy's own (``balancebot bench control`` passes a stand-in cape)."""
         self.params = params if params is not None else RobotPlantParams()
         self._motor_lock = threading.Lock()
-        modules = _import_rcpy()
+        modules = rcpy if rcpy is not None else _import_rcpy()
         self._rcpy = modules[""]
         wiring = self.params.wiring
         motor, encoder = modules[".motor"], modules[".encoder"]
@@ -111,6 +119,10 @@ class RobotPlant:
         self._rcpy.set_state(self._rcpy.RUNNING)
         self._closed = threading.Event()
         self._reading_since: float | None = None
+        self.read_wall_s = 0.0
+        """How long the last IMU read took (waiting for the DMP sample), s of wall time."""
+        self.read_cpu_s = 0.0
+        """The calling thread's CPU time in the last IMU read, s."""
         self.reset()
         # The thread holds the plant weakly, so it ends with the plant (or with close()).
         self._watchdog = threading.Thread(
@@ -224,11 +236,14 @@ class RobotPlant:
             self._phase, self._timer = self._waiting_phase(), 0.0
 
     def _sample(self) -> Sensors:
-        self._reading_since = time.monotonic()
+        cpu = time.thread_time()
+        self._reading_since = since = time.monotonic()
         try:
             data = self._imu.read()
         finally:
             self._reading_since = None
+        self.read_wall_s = time.monotonic() - since
+        self.read_cpu_s = time.thread_time() - cpu
         self._samples += 1
         wiring, mounting = self.params.wiring, self.params.imu
         counts = (

@@ -19,6 +19,7 @@ from typing import Protocol
 import numpy as np
 
 from balancebot.controller.params import RobotParams, default_robot
+from balancebot.controller.sensors import Sensors
 from balancebot.controller.sim.dynamics import (
     FLOOR_ANGLE,
     N_STATES,
@@ -38,7 +39,7 @@ from balancebot.controller.sim.dynamics import (
     rk4_steps,
 )
 from balancebot.controller.sim.motor import motor_torque, saturate_duty
-from balancebot.controller.sim.sensors import EncoderModel, ImuModel, Sensors
+from balancebot.controller.sim.sensors import EncoderModel, ImuModel
 
 
 class PoseLike(Protocol):

@@ -13,6 +13,7 @@ import math
 import numpy as np
 
 from balancebot.controller.params import RobotParams, default_robot
+from balancebot.controller.sensors import Sensors
 from balancebot.controller.sim.dynamic_plant import (
     PoseInput,
     TruthState,
@@ -31,7 +32,7 @@ from balancebot.controller.sim.dynamics import (
     wheel_radii,
 )
 from balancebot.controller.sim.motor import no_load_speed
-from balancebot.controller.sim.sensors import EncoderModel, ImuModel, Sensors
+from balancebot.controller.sim.sensors import EncoderModel, ImuModel
 
 DEFAULT_TIME_CONSTANT = 0.1
 """Velocity lag of the kinematic plant, s (assumed: the balancing loop's speed response)."""

@@ -16,12 +16,12 @@ Conventions (both plants):
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 
 import numpy as np
 
+from balancebot.controller.control.odometry import wrap_angle
 from balancebot.controller.params import GRAVITY, RobotParams
-from balancebot.controller.sim.dynamics import (
+from balancebot.controller.sim.linear import (
     PITCH,
     PITCH_RATE,
     WHEEL_L,
@@ -29,35 +29,6 @@ from balancebot.controller.sim.dynamics import (
     YAW_RATE,
     V,
 )
-
-
-@dataclass(frozen=True)
-class Sensors:
-    """One sample of everything the controller can read."""
-
-    t: float
-    """Simulation time of the sample, s."""
-    enc_left: int
-    """Cumulative left encoder count since reset, counts (+ forward)."""
-    enc_right: int
-    """Cumulative right encoder count since reset, counts (+ forward)."""
-    pitch_raw: float
-    """DMP pitch before the report's calibration, rad in [−π, π) (near ±π upright)."""
-    gyro_pitch: float
-    """Body pitch rate, rad/s (+ tipping forward)."""
-    gyro_yaw: float
-    """Body-z rate, rad/s (+ counter-clockwise seen from above)."""
-    accel_x: float
-    """Specific force along body x (forward), m/s²."""
-    accel_y: float
-    """Specific force along body y (left), m/s²."""
-    accel_z: float
-    """Specific force along body z (up the body), m/s²."""
-
-
-def wrap_angle(angle: float) -> float:
-    """``angle`` wrapped into [−π, π)."""
-    return (angle + math.pi) % (2.0 * math.pi) - math.pi
 
 
 def calibrate_pitch(raw: float, offset: float) -> float:

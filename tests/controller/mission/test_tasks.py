@@ -16,13 +16,13 @@ from balancebot.controller.mission.gates_task import (
     plan_gates,
     run_gates,
 )
+from balancebot.controller.mission.options import task_robot
 from balancebot.controller.mission.tasks import (
     TaskOptions,
     min_clearance,
     run_line,
     run_square,
     run_umbmark,
-    task_robot,
 )
 from balancebot.scenario.model import (
     Arena,

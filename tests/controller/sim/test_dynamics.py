@@ -20,11 +20,11 @@ from balancebot.controller.sim.dynamics import (
     V,
     derivatives,
     energy,
-    linearize_analytic,
     linearize_numeric,
     pack_params,
     rk4_steps,
 )
+from balancebot.controller.sim.linear import linearize_analytic
 from balancebot.controller.sim.motor import motor_torque, no_load_speed, stall_torque
 
 

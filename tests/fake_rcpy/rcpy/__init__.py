@@ -7,7 +7,15 @@ Same public names and behaviour as the real package (its ``doc/modules.rst`` and
 installs SIGINT/SIGTERM handlers (they run the cleanup functions and raise KeyboardInterrupt)
 and writes its state to ``/tmp/robotics_cape/state``; the fake does neither, so that it can
 live inside a pytest process. The hardware it drives is ``rcpy._board.BOARD``.
+
+Not rcpy's: with ``FAKE_RCPY_REPORT=FILE`` in the environment, the board's last motor modes,
+duties and rcpy state are written to FILE as JSON when the process exits, so a test can see
+that a controller process left its motors free.
 """
+
+import atexit
+import json
+import os
 
 from rcpy import _board
 
@@ -61,4 +69,13 @@ def cleanup() -> None:
     board.cleaned_up = True
 
 
+def _report(path: str) -> None:
+    board = _board.BOARD
+    state = {"mode": board.mode, "duty": board.duty, "state": board.state}
+    with open(path, "w") as out:
+        json.dump(state, out)
+
+
 set_state(PAUSED)
+if os.environ.get("FAKE_RCPY_REPORT"):
+    atexit.register(_report, os.environ["FAKE_RCPY_REPORT"])

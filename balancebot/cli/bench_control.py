@@ -1,0 +1,95 @@
+"""``balancebot bench control``: the CPU time per control period of what the robot runs.
+
+Runs the controller's own 100 Hz loop on the robot's rig (the rcpy plant on a stand-in cape
+whose robot is the simulator's linearisation, so nothing is compiled and no motor turns), the
+mission runner with its tracker driving a square, telemetry encoded and published on Zenoh
+over loopback and written to an MCAP log, and prints the median, p99 and max of the loop
+thread's CPU time per period (the wall time beside it), without the IMU read where the robot
+waits for its DMP sample. The target is p99 <= 0.5 ms here, so that a BeagleBone (Cortex-A8,
+roughly 10-20x slower at Python) keeps its 10 ms period with margin. --link stalled stops the
+router once telemetry flows, so the link stops draining: telemetry is dropped, the loop must
+not slow down. Fails (exit 1) if anything outside the robot's install was imported.
+"""
+
+from __future__ import annotations
+
+from balancebot.cli.common import add_json_flag, emit_json, formatter
+from balancebot.controller.mission.options import TRACKERS
+from balancebot.controller.node.budget import LINKS, BudgetOptions, run_budget
+from balancebot.errors import BalanceBotError, ErrorCode
+
+
+def register(sub) -> None:
+    parser = sub.add_parser(
+        "control",
+        help="CPU time per control period of what the robot runs",
+        description=__doc__.replace("``", ""),
+        formatter_class=formatter,
+    )
+    parser.add_argument(
+        "--seconds",
+        type=float,
+        default=30.0,
+        metavar="S",
+        help="robot seconds of driving after arming (100 periods a second)",
+    )
+    parser.add_argument("--link", choices=LINKS, default="ok", help="the telemetry link")
+    parser.add_argument("--tracker", choices=TRACKERS, default="rtr", help="path tracker")
+    parser.add_argument(
+        "--realtime",
+        action="store_true",
+        help="pace the loop at 100 Hz as the robot's DMP does (default: as fast as it goes)",
+    )
+    parser.add_argument("--no-log", action="store_true", help="do not write the MCAP log")
+    add_json_flag(parser)
+    parser.set_defaults(func=run)
+
+
+def run(args) -> int:
+    if not 0.1 <= args.seconds <= 3600.0:
+        raise BalanceBotError.of(
+            ErrorCode.INVALID_REQUEST, "--seconds must be in [0.1, 3600]", "--seconds"
+        )
+    options = BudgetOptions(
+        seconds=args.seconds,
+        link=args.link,
+        tracker=args.tracker,
+        realtime=args.realtime,
+        log=not args.no_log,
+    )
+    result = run_budget(options)
+    if args.json:
+        emit_json(result)
+    else:
+        print(text_report(result))
+    return 0 if result["ok"] else 1
+
+
+def _row(name: str, stats: dict | None) -> str:
+    if stats is None:
+        return f"  {name:<22} -"
+    return (
+        f"  {name:<22} median {stats['median']:.3f}  p99 {stats['p99']:.3f}  max {stats['max']:.3f}"
+    )
+
+
+def text_report(result: dict) -> str:
+    lines = [
+        f"balancebot bench control: {result['periods']} periods, link {result['link']}, "
+        f"tracker {result['tracker']}, {result['machine']}, Python {result['python']}",
+        _row("CPU per period, ms", result["period_cpu_ms"]),
+        _row("wall per period, ms", result["period_wall_ms"]),
+    ]
+    stalled = result.get("stalled")
+    if stalled is not None:
+        lines.append(f"  with the link stalled ({stalled['periods']} periods):")
+        lines.append(_row("  CPU per period, ms", stalled["period_cpu_ms"]))
+        lines.append(_row("  wall per period, ms", stalled["period_wall_ms"]))
+    telemetry = result["telemetry"]
+    lines.append(
+        f"  telemetry: {telemetry['published']} published, {telemetry['received']} received; "
+        f"missed periods {result['missed_periods']}; state {result['state']}"
+    )
+    if result["laptop_imports"]:
+        lines.append(f"  FAILED: imported {', '.join(result['laptop_imports'])}")
+    return "\n".join(lines)
