@@ -55,14 +55,28 @@ def log(message: str) -> None:
 
 
 def run(*command: str, check: bool = True, **kwargs) -> subprocess.CompletedProcess:
+    """``command``, its output on stderr (stdout is for the result) unless captured."""
     log("$ " + " ".join(command))
+    kwargs.setdefault("stdout", sys.stderr)
     return subprocess.run(command, check=check, **kwargs)
 
 
+CLEAN_ENV = (
+    "PATH=/usr/sbin:/usr/bin:/sbin:/bin",
+    "HOME=/root",
+    "LANG=C.UTF-8",
+    "DEBIAN_FRONTEND=noninteractive",
+)
+
+
+def in_chroot(command: str) -> list[str]:
+    """``command`` for the chroot's shell, in /root, with nothing of this process's environment
+    (this runs from the laptop's venv: its PATH and Python variables must not leak in)."""
+    return ["chroot", str(ROOTFS), "/usr/bin/env", "-i", *CLEAN_ENV, "/bin/sh", "-c", command]
+
+
 def chroot(command: str, **kwargs) -> subprocess.CompletedProcess:
-    """``command`` run by the chroot's shell in /root with a clean environment."""
-    env = "env -i PATH=/usr/sbin:/usr/bin:/sbin:/bin HOME=/root LANG=C.UTF-8"
-    return run("chroot", str(ROOTFS), "/bin/sh", "-c", f"cd /root && {env} {command}", **kwargs)
+    return run(*in_chroot(f"cd /root && {command}"), **kwargs)
 
 
 class Stages:
@@ -158,6 +172,14 @@ def unmount_all() -> None:
         subprocess.run(["umount", "-l", point], check=False)
 
 
+def trust_host_cas() -> None:
+    """The host's CA bundle for the chroot's pip (a machine behind a TLS-inspecting proxy
+    trusts the proxy's CA, which Debian's bundle in the chroot lacks)."""
+    bundle = Path("/etc/ssl/certs/ca-certificates.crt")
+    if bundle.exists():
+        shutil.copy2(bundle, ROOTFS / bundle.relative_to("/"))
+
+
 @contextmanager
 def mounted():
     """/proc, /dev and the host's resolver inside the chroot for the time of a block."""
@@ -180,9 +202,8 @@ def build_wheel() -> Path:
 
 def install(stages: Stages) -> None:
     apt, venv, pip_requirements, pip_wheel = ROBOT_INSTALL
-    stages.cached(
-        "apt", apt, lambda: chroot(f"apt-get update -q && DEBIAN_FRONTEND=noninteractive {apt}")
-    )
+    stages.cached("apt", apt, lambda: chroot(f"apt-get update -q && {apt}"))
+    trust_host_cas()
     requirements = (REPO / "requirements-robot.txt").read_text()
     shutil.copy2(REPO / "requirements-robot.txt", ROOTFS / "root" / "requirements-robot.txt")
     key = hashlib.sha256((venv + pip_requirements + requirements).encode()).hexdigest()
@@ -227,6 +248,7 @@ def host_services(stack: ExitStack):
     line = router.stderr.readline()
     if "routing on" not in line:
         raise SystemExit(f"robot-check: the router did not start: {line}")
+    threading.Thread(target=router.stderr.read, daemon=True).start()  # keep its pipe drained
     service = subprocess.Popen(
         [
             python,
@@ -302,17 +324,16 @@ def check_controller(endpoint: str, namespace: str) -> dict:
             first.set()
 
     command = (
-        f"PYTHONPATH=/opt/fake_rcpy FAKE_RCPY_REPORT=/tmp/board.json {VENV}/bin/balancebot "
-        f"control seed-gates-x10 --plant robot --connect {endpoint} --namespace {namespace} "
-        "--log /tmp/run.mcap --json"
+        "exec env PYTHONPATH=/opt/fake_rcpy FAKE_RCPY_REPORT=/tmp/board.json "
+        f"{VENV}/bin/balancebot control seed-gates-x10 --plant robot --connect {endpoint} "
+        f"--namespace {namespace} --plan-timeout 300 --log /tmp/run.mcap --json"
     )
     began = time.monotonic()
     with zenoh.open(zconfig.build_config(mode="client", connect=[endpoint])) as session:
         subscriber = session.declare_subscriber(f"{namespace}/robot/telemetry", on_telemetry)
-        env = "env -i PATH=/usr/bin:/bin LANG=C.UTF-8"
-        log(f"$ chroot {ROOTFS} ... balancebot control --plant robot")
+        log("$ " + " ".join(in_chroot(command)))
         proc = subprocess.Popen(
-            ["chroot", str(ROOTFS), "/bin/sh", "-c", f"exec {env} {command}"],
+            in_chroot(command),
             stdout=subprocess.PIPE,
             text=True,
         )

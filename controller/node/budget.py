@@ -262,5 +262,5 @@ def _start_router(endpoint: str) -> subprocess.Popen:
         router.kill()
         router.wait()
         raise BalanceBotError.of(ErrorCode.INTERNAL, f"the router did not start: {line.strip()}")
-    router.stderr.close()
+    threading.Thread(target=router.stderr.read, daemon=True).start()  # keep its pipe drained
     return router

@@ -197,6 +197,7 @@ def summary(setup: NodeSetup, scenario: Scenario, loop, wall_s: float, tracker: 
         "realtime_factor": rig.realtime_factor,
         "sim_rate": rig.t / wall_s if wall_s > 0 else None,
         "telemetry_messages": loop.published,
+        "loop": loop.timing.summary(),
         "log": setup.log_path,
         "plan": plan,
     }
