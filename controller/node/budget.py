@@ -7,8 +7,9 @@ real :class:`~balancebot.controller.robot.plant.RobotPlant`) on a stand-in cape
 a square plan, telemetry encoded and published on Zenoh over loopback and written to an MCAP
 log. The loop times each period (``controller/node/timing.py``): CPU time of the loop thread,
 and wall time, both without the IMU read, where the robot waits for its DMP sample (and where
-the stand-in steps its model). Nothing is compiled: the robot's install has no numba, and the
-run fails if anything outside it (``controller/robot/install.py``) was imported.
+the stand-in steps its model; its CPU time is counted apart and taken off). Nothing is
+compiled: the robot's install has no numba, and the run fails if anything outside it
+(``controller/robot/install.py``) was imported.
 
 Links (``link``): ``ok``, a router on loopback with a subscriber counting the telemetry;
 ``stalled``, the same router stopped with SIGSTOP once the first message has arrived, so the
@@ -39,6 +40,7 @@ from balancebot.controller.mission.options import TaskOptions, nominal_odometry
 from balancebot.controller.mission.runner import MissionRunner, plan_waypoints
 from balancebot.controller.node.link import telemetry_key
 from balancebot.controller.node.loop import ControlLoop
+from balancebot.controller.node.timing import LoopTiming
 from balancebot.controller.params import default_robot
 from balancebot.controller.robot.install import foreign_modules
 from balancebot.controller.robot.metrics import RobotMetrics
@@ -137,7 +139,7 @@ def _build_loop(options: BudgetOptions) -> ControlLoop:
         stop=threading.Event(),
         simulated=False,
         max_time_s=options.seconds,
-        record_timing=True,
+        timing=LoopTiming(rig.dt, 1.0, record=True, excluded_cpu=lambda: cape.model_cpu_s),
     )
 
 

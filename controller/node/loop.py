@@ -77,7 +77,7 @@ class ControlLoop:
         max_time_s: float | None = None,
         scenario=None,
         mocap=None,
-        record_timing: bool = False,
+        timing: LoopTiming | None = None,
     ) -> None:
         self.rig = rig
         self.scenario = scenario
@@ -94,7 +94,7 @@ class ControlLoop:
         self.simulated = simulated
         self.pace = Pace(rate, stop)
         # The robot is paced by its DMP at one robot second per wall second.
-        self.timing = LoopTiming(rig.dt, rate if simulated else 1.0, record=record_timing)
+        self.timing = timing or LoopTiming(rig.dt, rate if simulated else 1.0)
         self.plan: dict | None = None
         self.interrupted = False
         self.timed_out = False

@@ -1,11 +1,12 @@
 """The control loop's own timing: how long each period's work took and how late it began.
 
 Each stepped pass of :class:`~balancebot.controller.node.loop.ControlLoop` is timed from its
-start (inputs) to its end (telemetry and log written), in wall time and in the loop thread's
-CPU time (``time.thread_time``). A plant that blocks for its samples (the robot's IMU read,
-which waits for the next DMP sample) reports how long its read took (``read_wall_s`` and
-``read_cpu_s``); that is waiting, not work, and is taken off, so ``compute`` is what the
-period cost. On the robot the read's own CPU (rcpy copying one sample) is taken off with it.
+start (inputs) to its end (telemetry and log written) in wall time. A plant that blocks for its
+samples (the robot's IMU read, which waits for the next DMP sample) reports how long its last
+read took (``read_wall_s``); that is waiting, not work, and is taken off, so ``compute`` is
+what the period cost. Benchmarks also ask for the loop thread's CPU time per period
+(``time.thread_time``, a system call of a few microseconds, so not on every robot's period),
+less whatever ``excluded_cpu`` counts (the stand-in robot's model, which the robot lacks).
 
 Lateness is measured against the loop's schedule: period *k* is due at
 ``anchor + (t_k - t_anchor) / rate`` of wall time (``rate`` 1 on the robot, whose DMP paces
@@ -18,29 +19,40 @@ after it).
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 
 
 class LoopTiming:
     """Compute time, lateness and missed periods of a loop with period ``dt`` (robot time, s)
     run at ``rate`` robot seconds per wall second (0: unpaced, never late).
 
-    ``record``: keep every period's (cpu_s, wall_s) in :attr:`samples` (for benchmarks).
+    ``record``: measure CPU time too and keep every period's (cpu_s, wall_s) in
+    :attr:`samples` (for benchmarks); ``excluded_cpu``: a running total of CPU seconds spent
+    inside the periods that are not the robot's work, taken off each period's CPU time.
     """
 
-    def __init__(self, dt: float, rate: float, *, record: bool = False) -> None:
+    def __init__(
+        self,
+        dt: float,
+        rate: float,
+        *,
+        record: bool = False,
+        excluded_cpu: Callable[[], float] | None = None,
+    ) -> None:
         self.rate = rate
         self.period_s = dt / rate if rate > 0.0 else None
         """Wall seconds per period, or None when unpaced."""
         self.compute_s = 0.0
         """Wall time of the last complete period's work, s."""
         self.cpu_s = 0.0
-        """The loop thread's CPU time in the last complete period, s."""
+        """The loop thread's CPU time in the last complete period, s (when recording)."""
         self.late_s = 0.0
         """How late the current period began, s (0 when on time or unpaced)."""
         self.max_late_s = 0.0
         self.missed = 0
         """Periods missed so far."""
         self.samples: list[tuple[float, float]] | None = [] if record else None
+        self._excluded = excluded_cpu if excluded_cpu is not None else (lambda: 0.0)
         self._anchor: tuple[float, float] | None = None
         self._begin = (0.0, 0.0)
         self._warned = False
@@ -53,7 +65,7 @@ class LoopTiming:
     def begin(self, t: float) -> None:
         """A period begins at robot time ``t`` (s)."""
         now = time.perf_counter()
-        self._begin = (now, time.thread_time())
+        self._begin = (now, self._cpu())
         if self.period_s is None:
             return
         if self._anchor is None:
@@ -65,13 +77,18 @@ class LoopTiming:
             self.missed += int(late // self.period_s)
             self._anchor = (now, t)
 
+    def _cpu(self) -> float:
+        if self.samples is None:
+            return 0.0
+        return time.thread_time() - self._excluded()
+
     def end(self, plant=None) -> None:
         """The period's work is done; ``plant`` may say how long its read waited."""
         wall0, cpu0 = self._begin
         wall = time.perf_counter() - wall0 - getattr(plant, "read_wall_s", 0.0)
-        cpu = time.thread_time() - cpu0 - getattr(plant, "read_cpu_s", 0.0)
-        self.compute_s, self.cpu_s = max(0.0, wall), max(0.0, cpu)
+        self.compute_s = max(0.0, wall)
         if self.samples is not None:
+            self.cpu_s = max(0.0, self._cpu() - cpu0)
             self.samples.append((self.cpu_s, self.compute_s))
 
     def warning(self) -> str | None:
@@ -89,7 +106,6 @@ class LoopTiming:
         """The ``loop`` object of each telemetry message (milliseconds)."""
         return {
             "compute_ms": self.compute_s * 1e3,
-            "cpu_ms": self.cpu_s * 1e3,
             "late_ms": self.late_s * 1e3,
             "missed": self.missed,
         }

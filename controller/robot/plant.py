@@ -121,8 +121,6 @@ class RobotPlant:
         self._reading_since: float | None = None
         self.read_wall_s = 0.0
         """How long the last IMU read took (waiting for the DMP sample), s of wall time."""
-        self.read_cpu_s = 0.0
-        """The calling thread's CPU time in the last IMU read, s."""
         self.reset()
         # The thread holds the plant weakly, so it ends with the plant (or with close()).
         self._watchdog = threading.Thread(
@@ -236,14 +234,12 @@ class RobotPlant:
             self._phase, self._timer = self._waiting_phase(), 0.0
 
     def _sample(self) -> Sensors:
-        cpu = time.thread_time()
         self._reading_since = since = time.monotonic()
         try:
             data = self._imu.read()
         finally:
             self._reading_since = None
         self.read_wall_s = time.monotonic() - since
-        self.read_cpu_s = time.thread_time() - cpu
         self._samples += 1
         wiring, mounting = self.params.wiring, self.params.imu
         counts = (

@@ -10,8 +10,9 @@ the simulators, closed loop. While the motors free-spin (before arming) the body
 upright at rest, as the operator holds the robot for the arming gesture.
 
 The model is stepped inside ``IMU.read()``, where the real cape blocks for the next DMP
-sample: the plant counts that call as waiting, so the model's cost is never timed as the
-robot's work. ``realtime=True`` also sleeps there until the next DMP period, as the DMP does.
+sample: the plant counts that call's wall time as waiting, and the cape counts its CPU time in
+:attr:`StandInCape.model_cpu_s`, so a benchmark never times the model as the robot's work.
+``realtime=True`` also sleeps there until the next DMP period, as the DMP does.
 """
 
 from __future__ import annotations
@@ -92,6 +93,8 @@ class StandInCape:
         self.channels = {ch: _Channel() for ch in (1, 2, 3, 4)}
         self.rcpy_state = PAUSED
         self.samples = 0
+        self.model_cpu_s = 0.0
+        """CPU seconds spent in :meth:`read` (the model and the sample), not the robot's work."""
         self._next_tick: float | None = None
 
     def modules(self) -> dict[str, SimpleNamespace]:
@@ -165,6 +168,13 @@ class StandInCape:
 
     def read(self) -> dict:
         """The next DMP sample (``IMU.read()``): the model steps one period first."""
+        began = time.thread_time()
+        try:
+            return self._read()
+        finally:
+            self.model_cpu_s += time.thread_time() - began
+
+    def _read(self) -> dict:
         if self.realtime:
             self._wait_for_tick()
         if self.samples:

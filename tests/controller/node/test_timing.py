@@ -34,15 +34,26 @@ def run_period(t: float, clock: Clock, loop: LoopTiming, work: float, plant=None
 
 def test_compute_leaves_out_the_plants_wait(monkeypatch):
     clock = Clock(monkeypatch)
-    loop = LoopTiming(DT, 1.0, record=True)
+    excluded = [0.0]
+    loop = LoopTiming(DT, 1.0, record=True, excluded_cpu=lambda: excluded[0])
     loop.begin(0.0)
     clock.work(0.009, cpu=0.0005)  # 8.5 ms blocked in the IMU read, 0.5 ms of work
-    loop.end(SimpleNamespace(read_wall_s=0.0085, read_cpu_s=0.0001))
+    excluded[0] += 0.0001  # of which a stand-in's model took 0.1 ms
+    loop.end(SimpleNamespace(read_wall_s=0.0085))
     assert loop.compute_s == pytest.approx(0.0005)
     assert loop.cpu_s == pytest.approx(0.0004)
     assert loop.samples == [(pytest.approx(0.0004), pytest.approx(0.0005))]
     message = loop.telemetry()
     assert message["compute_ms"] == pytest.approx(0.5) and message["missed"] == 0
+
+
+def test_cpu_time_is_measured_only_when_recording(monkeypatch):
+    clock = Clock(monkeypatch)
+    calls = []
+    monkeypatch.setattr(timing.time, "thread_time", lambda: calls.append(1) or clock.cpu)
+    loop = LoopTiming(DT, 1.0)
+    run_period(0.0, clock, loop, work=0.001)
+    assert calls == [] and loop.cpu_s == 0.0 and "cpu_ms" not in loop.telemetry()
 
 
 def test_a_loop_on_schedule_is_never_late(monkeypatch):
