@@ -20,6 +20,7 @@ import threading
 import tomllib
 from importlib import import_module
 from pathlib import Path
+from types import ModuleType
 
 import pytest
 import zenoh
@@ -27,7 +28,7 @@ from repo_paths import FAKE_RCPY, REPO, TESTS_DIR
 from zenoh_fixtures import loopback_endpoint
 
 from balancebot.controller.node.link import telemetry_key
-from balancebot.controller.robot.install import LAPTOP_ONLY, ROBOT_IMPORTS
+from balancebot.controller.robot.install import LAPTOP_ONLY, ROBOT_IMPORTS, foreign_modules
 from balancebot.transport import zconfig
 
 LIGHT_ENV = TESTS_DIR / "light_env"
@@ -257,3 +258,18 @@ def test_the_laptop_only_libraries_are_laptop_dependencies(name):
     distributions = {"fcl": "python-fcl", "llvmlite": "numba"}
     project = tomllib.loads(Path(REPO / "pyproject.toml").read_text())["project"]
     assert distributions.get(name, name) in requirement_names(project["dependencies"])
+
+
+def test_foreign_modules_names_what_the_robot_lacks():
+    def module(name: str, file: str | None = "/x.py") -> ModuleType:
+        m = ModuleType(name)
+        m.__file__ = file
+        return m
+
+    loaded = {
+        name: module(name)
+        for name in ("json", "numpy", "numpy.linalg", "shapely.geometry", "_distutils_hack")
+    }
+    loaded["cython_runtime"] = module("cython_runtime", None)
+    loaded["sitecustomize"] = module("sitecustomize")
+    assert foreign_modules(loaded) == ["shapely"]
