@@ -5,8 +5,9 @@ The robot (a BeagleBone, 32-bit ARM, Debian 12) runs ``balancebot control --plan
 python3-numpy, python3-yaml, python3-zstandard and python3-lz4, pip's eclipse-zenoh and mcap
 (``requirements-robot.txt``), rcpy, and this package installed with ``--no-deps``
 (``docs/robot.md``). None of the laptop's planning, simulation or plotting libraries (OMPL,
-FCL, shapely, numba, SciPy, matplotlib, rich) has a 32-bit ARM wheel, so nothing the robot
-runs may import them.
+FCL, shapely, numba, SciPy, matplotlib, rich, toppra; the viewer's foxglove-sdk, the
+certificates' cryptography) is in it, most have no 32-bit ARM wheel, so nothing the robot runs
+may import them.
 """
 
 from __future__ import annotations
@@ -31,8 +32,11 @@ LAPTOP_ONLY: tuple[str, ...] = (
     "scipy",
     "matplotlib",
     "rich",
+    "toppra",
+    "foxglove",
+    "cryptography",
 )
-"""The laptop's heavy dependencies (with numba's llvmlite): never on the robot."""
+"""The laptop's dependencies (with numba's llvmlite): never imported by what the robot runs."""
 
 
 def foreign_modules(modules: Mapping[str, ModuleType] | None = None) -> list[str]:

@@ -36,6 +36,7 @@ import numpy as np
 from numba import njit
 
 from balancebot.controller.params import GRAVITY, RobotParams
+from balancebot.controller.sim import motor
 from balancebot.controller.sim.linear import (
     N_STATES,
     PITCH,
@@ -49,7 +50,6 @@ from balancebot.controller.sim.linear import (
     Y,
     wheel_radii,
 )
-from balancebot.controller.sim.motor import motor_torque_raw
 
 # Indices into the flat parameter vector the compiled kernels take.
 _M, _MW, _R, _W, _L, _G, _JP, _JX, _JZ, _JW, _JD, _JG = range(12)
@@ -86,6 +86,9 @@ def pack_params(params: RobotParams) -> np.ndarray:
     )
 
 
+_motor_torque_raw = njit(cache=True)(motor.motor_torque_raw)
+
+
 @njit(cache=True)
 def derivatives_raw(state, inputs, p, armed, out):
     """Write d(state)/dt into ``out``; ``inputs`` are the terminal voltages (V_l, V_r)."""
@@ -98,8 +101,8 @@ def derivatives_raw(state, inputs, p, armed, out):
     wrel_r = (v + 0.5 * track * r) / rad - dpsi
     drive = 1.0 if armed else 0.0
     # Free spin: no current, so neither drive torque nor back-EMF braking; friction remains.
-    tau_l = drive * motor_torque_raw(inputs[0], wrel_l, p[_KL], p[_RL], 0.0) - p[_BL] * wrel_l
-    tau_r = drive * motor_torque_raw(inputs[1], wrel_r, p[_KR], p[_RR], 0.0) - p[_BR] * wrel_r
+    tau_l = drive * _motor_torque_raw(inputs[0], wrel_l, p[_KL], p[_RL], 0.0) - p[_BL] * wrel_l
+    tau_r = drive * _motor_torque_raw(inputs[1], wrel_r, p[_KR], p[_RR], 0.0) - p[_BR] * wrel_r
     m_vv = mb + 2.0 * mw + 2.0 * (p[_JW] + jg) / rad**2
     m_vp = mb * ell * cp - 2.0 * jg / rad
     m_pp = mb * ell**2 + p[_JP] + 2.0 * jg

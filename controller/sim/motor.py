@@ -3,18 +3,18 @@
 τ = K (V − K ω_rel)/R − b ω_rel: the back-EMF acts on the wheel speed *relative to the body*,
 because the motor is bolted to the body. The electrical time constant (L/R ≈ 1 ms) is far
 below the 10 ms control period, so the current is taken as quasi-static.
+
+Plain Python (no numba): the drive limits (``controller/limits.py``) use it too, and the
+simulator's compiled kernels compile :func:`motor_torque_raw` themselves (``dynamics.py``).
 """
 
 from __future__ import annotations
 
 import math
 
-from numba import njit
-
 from balancebot.controller.params import MotorParams
 
 
-@njit(cache=True)
 def motor_torque_raw(
     voltage: float, omega_rel: float, k: float, resistance: float, friction: float
 ) -> float:

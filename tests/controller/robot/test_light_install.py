@@ -35,6 +35,7 @@ LIGHT_ENV = TESTS_DIR / "light_env"
 
 ROBOT_PACKAGES = (
     "balancebot.controller.control",
+    "balancebot.controller.mission",
     "balancebot.controller.tracking",
     "balancebot.controller.robot",
     "balancebot.controller.node",
@@ -45,10 +46,9 @@ ROBOT_PACKAGES = (
 included, unless listed in LAPTOP_MODULES."""
 ROBOT_MODULES = (
     "balancebot.errors",
-    "balancebot.controller.mission.options",
-    "balancebot.controller.mission.runner",
-    "balancebot.controller.mission.report",
     "balancebot.controller.sim.linear",
+    "balancebot.controller.sim.motor",
+    "balancebot.planner_service.trajectory.model",
     "balancebot.planner_service.api",
     "balancebot.planner_service.service.client",
     "balancebot.cli.main",
@@ -59,7 +59,11 @@ ROBOT_MODULES = (
 )
 LAPTOP_MODULES = {
     "balancebot.controller.control.tuning": "SciPy's optimiser on the simulator (balancebot tune)",
+    "balancebot.controller.mission.experiments": "the simulators' rig (numba)",
+    "balancebot.controller.mission.tasks": "the simulated tasks, scored with shapely",
+    "balancebot.controller.mission.gates_task": "task gates: plans in-process (OMPL, shapely)",
     "balancebot.scenario.checks": "shapely: the planning service checks a scenario's geometry",
+    "balancebot.transport.certs": "cryptography: certificates are made on the laptop (certs)",
 }
 
 
@@ -146,7 +150,8 @@ class Telemetry:
             self.messages.append(json.loads(sample.payload.to_bytes()))
             self._cond.notify_all()
 
-    def wait_for(self, predicate, timeout: float = 60.0) -> dict:
+    def wait_for(self, predicate, what, timeout: float = 60.0) -> dict:
+        """The first message that satisfies ``predicate``; ``what()`` explains a time-out."""
         found: list[dict] = []
 
         def match() -> bool:
@@ -154,7 +159,8 @@ class Telemetry:
             return bool(found)
 
         with self._cond:
-            assert self._cond.wait_for(match, timeout), f"no such telemetry: {self.messages[-1:]}"
+            if not self._cond.wait_for(match, timeout):
+                raise AssertionError(f"no such telemetry: {self.messages[-1:]}\n{what()}")
         return found[0]
 
     def close(self) -> None:
@@ -182,7 +188,9 @@ def test_the_controller_runs_on_the_robot_install(router_endpoint, planning_serv
         )
     try:
         # The plan came from the service through the router (the fake robot is never armed).
-        message = telemetry.wait_for(lambda m: m["waypoints"] > 0)
+        message = telemetry.wait_for(
+            lambda m: m["waypoints"] > 0, what=lambda: (tmp_path / "err").read_text()
+        )
         assert message["pose_true"] is None and message["duty_left"] == 0.0
         assert set(message["loop"]) >= {"compute_ms", "late_ms", "missed"}
         proc.send_signal(signal.SIGTERM)
@@ -255,7 +263,7 @@ def test_the_robot_requirements_agree_with_pyproject():
 @pytest.mark.parametrize("name", LAPTOP_ONLY)
 def test_the_laptop_only_libraries_are_laptop_dependencies(name):
     """Everything the robot lacks is still installed on the laptop by plain `pip install .`."""
-    distributions = {"fcl": "python-fcl", "llvmlite": "numba"}
+    distributions = {"fcl": "python-fcl", "llvmlite": "numba", "foxglove": "foxglove-sdk"}
     project = tomllib.loads(Path(REPO / "pyproject.toml").read_text())["project"]
     assert distributions.get(name, name) in requirement_names(project["dependencies"])
 
