@@ -104,7 +104,12 @@ def _finite(obj: Any) -> Any:
 
 def encode_message(message: dict) -> bytes:
     """The UTF-8 JSON of ``message`` with non-finite numbers as null."""
-    return json.dumps(_finite(message), allow_nan=False, separators=(",", ":")).encode()
+    try:
+        return json.dumps(message, allow_nan=False, separators=(",", ":")).encode()
+    except ValueError:
+        # A NaN or an infinity somewhere (rare): walk the message only then, since the walk
+        # costs the robot's 100 Hz loop as much as the encoding itself.
+        return json.dumps(_finite(message), allow_nan=False, separators=(",", ":")).encode()
 
 
 def _nanoseconds(t: float) -> int:
