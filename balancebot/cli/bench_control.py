@@ -14,8 +14,7 @@ not slow down. Fails (exit 1) if anything outside the robot's install was import
 from __future__ import annotations
 
 from balancebot.cli.common import add_json_flag, emit_json, formatter
-from balancebot.controller.mission.options import TRACKERS
-from balancebot.controller.node.budget import LINKS, BudgetOptions, run_budget
+from balancebot.controller.node.budget import LINKS, TRACKERS, BudgetOptions, run_budget
 from balancebot.errors import BalanceBotError, ErrorCode
 
 

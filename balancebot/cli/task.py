@@ -20,8 +20,8 @@ from balancebot.controller.mission.gates_task import (
     run_gates,
     trajectory_rows,
 )
-from balancebot.controller.mission.plots import plot_trajectory
 from balancebot.controller.mission.options import TRACKERS, TaskOptions
+from balancebot.controller.mission.plots import plot_trajectory
 from balancebot.controller.mission.tasks import (
     LINE_OPTIONS,
     post_disks,

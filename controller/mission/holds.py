@@ -6,7 +6,7 @@ from __future__ import annotations
 import math
 
 from balancebot.controller.control.cascade import PoseLoops
-from balancebot.controller.mission.tasks import TaskOptions
+from balancebot.controller.mission.options import TaskOptions
 
 
 class Deadman:

@@ -52,6 +52,8 @@ from balancebot.errors import BalanceBotError, ErrorCode
 from balancebot.transport import zconfig
 
 LINKS = ("ok", "stalled", "none")
+TRACKERS = ("rtr", "pursuit")
+"""The trackers that drive a waypoint plan (the square has no timed trajectory to follow)."""
 SQUARE_SIDE_M = 1.0
 LAP_S = 12.0
 """Robot seconds RTR needs for one lap of the square at the default speed (a bound)."""

@@ -19,8 +19,8 @@ from balancebot.controller.mission.pose_score import estimator_stats, pose_sourc
 from balancebot.controller.mission.report import MissionMetrics
 from balancebot.controller.mission.runner import MissionRunner, MissionState
 from balancebot.controller.node.loop import ControlLoop
-from balancebot.controller.sim.mocap import MocapFaults, MocapStandIn
 from balancebot.controller.robot.metrics import RobotMetrics
+from balancebot.controller.sim.mocap import MocapFaults, MocapStandIn
 from balancebot.errors import BalanceBotError, ErrorCode
 from balancebot.scenario.model import Scenario
 

@@ -62,6 +62,7 @@ LAPTOP_MODULES = {
     "balancebot.controller.mission.experiments": "the simulators' rig (numba)",
     "balancebot.controller.mission.tasks": "the simulated tasks, scored with shapely",
     "balancebot.controller.mission.gates_task": "task gates: plans in-process (OMPL, shapely)",
+    "balancebot.controller.mission.plots": "plots of the simulators' runs (numba, matplotlib)",
     "balancebot.scenario.checks": "shapely: the planning service checks a scenario's geometry",
     "balancebot.transport.certs": "cryptography: certificates are made on the laptop (certs)",
 }
