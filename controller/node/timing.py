@@ -49,6 +49,7 @@ class LoopTiming:
         self.late_s = 0.0
         """How late the current period began, s (0 when on time or unpaced)."""
         self.max_late_s = 0.0
+        self.max_compute_s = 0.0
         self.missed = 0
         """Periods missed so far."""
         self.samples: list[tuple[float, float]] | None = [] if record else None
@@ -87,6 +88,7 @@ class LoopTiming:
         wall0, cpu0 = self._begin
         wall = time.perf_counter() - wall0 - getattr(plant, "read_wall_s", 0.0)
         self.compute_s = max(0.0, wall)
+        self.max_compute_s = max(self.max_compute_s, self.compute_s)
         if self.samples is not None:
             self.cpu_s = max(0.0, self._cpu() - cpu0)
             self.samples.append((self.cpu_s, self.compute_s))
@@ -112,4 +114,8 @@ class LoopTiming:
 
     def summary(self) -> dict:
         """The run's totals for the controller's summary."""
-        return {"missed": self.missed, "max_late_ms": self.max_late_s * 1e3}
+        return {
+            "missed": self.missed,
+            "max_late_ms": self.max_late_s * 1e3,
+            "max_compute_ms": self.max_compute_s * 1e3,
+        }
