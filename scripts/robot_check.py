@@ -142,6 +142,11 @@ def host_tools() -> Path:
 
 def debootstrap(interpreter: Path) -> None:
     if ROOTFS.exists():
+        # A run killed mid-way leaves /proc and the host's /dev mounted inside: removing the
+        # tree through them would delete the host's device nodes.
+        unmount_all()
+        if mounts_inside():
+            raise SystemExit(f"robot-check: {ROOTFS} still has mounts inside; unmount them first")
         shutil.rmtree(ROOTFS)
     ROOTFS.parent.mkdir(parents=True, exist_ok=True)
     run(
@@ -166,9 +171,14 @@ def put_interpreter(interpreter: Path) -> None:
     shutil.copy2(interpreter.resolve(), target)
 
 
-def unmount_all() -> None:
+def mounts_inside() -> list[str]:
+    """Mount points under the root file system, deepest first."""
     mounts = [line.split()[1] for line in Path("/proc/mounts").read_text().splitlines()]
-    for point in sorted((m for m in mounts if m.startswith(str(ROOTFS) + "/")), reverse=True):
+    return sorted((m for m in mounts if m.startswith(str(ROOTFS) + "/")), reverse=True)
+
+
+def unmount_all() -> None:
+    for point in mounts_inside():
         subprocess.run(["umount", "-l", point], check=False)
 
 
