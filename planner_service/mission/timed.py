@@ -28,7 +28,7 @@ from balancebot.planner_service.mission import shaping
 from balancebot.planner_service.mission.postprocess import polyline_length
 from balancebot.planner_service.mission.sequencing import LegSpec
 from balancebot.planner_service.trajectory.mission import time_mission
-from balancebot.planner_service.trajectory.model import Trajectory
+from balancebot.planner_service.trajectory.model import Repeat, Trajectory, concat, from_rows
 from balancebot.planner_service.trajectory.stops import time_polyline_with_stops
 from balancebot.planner_service.trajectory.timing import time_path
 
@@ -109,10 +109,31 @@ def _part(legs: list[tuple[LegSpec, tuple[Point, ...]]]) -> Part:
 
 
 def _with_stops(route, limits: DriveLimits) -> Trajectory:
-    """The length plan's trajectory: its polyline as RTR drives it, stopping at every corner."""
-    start = route.scenario.start
-    drive = [(w.x, w.y) for w in route.plan.waypoints]
-    return time_polyline_with_stops(np.asarray(drive, dtype=float), limits, start.theta)
+    """The length plan's trajectory: its polyline as RTR drives it, stopping at every corner.
+    Every lap from the second starts and ends at rest at the same point, so one is timed and
+    the others are declared as its repeats (a long mission's reply stays small)."""
+    theta = route.scenario.start.theta
+    points = np.asarray([(w.x, w.y) for w in route.plan.waypoints], dtype=float)
+    block = route.plan.lap_block
+    if block is None or block.count < 1:
+        return time_polyline_with_stops(points, limits, theta)
+    (wa, wb), count = block.waypoints, block.count
+    head = time_polyline_with_stops(points[:wb], limits, theta)
+    heading = float(head.theta[-1])
+    junction = points[wb - 1 : wb]
+    lap = time_polyline_with_stops(np.vstack([junction, points[wa:wb]]), limits, heading)
+    parts = [head, *[lap] * count]
+    rest = points[wb + count * (wb - wa) :]
+    if len(rest):
+        parts.append(time_polyline_with_stops(np.vstack([junction, rest]), limits, heading))
+    whole = concat(parts)
+    # The first timed lap after ``head`` is the block; the copies after it repeat it (one
+    # sample at least must follow the copies).
+    start, size = len(head), len(lap) - 1
+    copies = count - 1 if start + count * size < len(whole) else count - 2
+    if copies < 1:
+        return whole
+    return from_rows(whole.rows(), whole.dt_s, limits, Repeat(start, start + size, copies))
 
 
 def _fastest(route, limits: DriveLimits) -> tuple[Plan, Trajectory]:

@@ -29,8 +29,9 @@ from balancebot.errors import BalanceBotError, ErrorCode
 COLUMNS: tuple[str, ...] = ("t", "x", "y", "theta", "v", "omega")
 MAX_DT_S = 0.05
 """The contract's largest sample period, s."""
-MAX_ROWS = 20_000
-"""Default bound on the rows of one reply (about 0.9 MB of JSON)."""
+MAX_ROWS = 10_000
+"""Default bound on the rows of one reply (about 0.45 MB of JSON: a reply carries waypoints
+and legs too, and must stay within the wire's 1 MiB)."""
 MAX_EXPANDED_ROWS = 2_000_000
 """Bound on the rows :func:`from_wire` expands to (1000 laps of 40 s at 0.02 s), 96 MB."""
 _DECIMALS = (3, 4, 4, 4, 4, 4)

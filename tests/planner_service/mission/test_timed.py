@@ -130,3 +130,17 @@ def test_the_objective_travels_on_the_wire_and_bad_ones_are_refused():
         with pytest.raises(Exception) as caught:
             wire.parse_request(payload)
         assert "objective" in str(caught.value)
+
+
+@pytest.mark.parametrize("objective", ["length", "time"])
+@pytest.mark.parametrize("laps", [10, 20])
+def test_every_lap_count_fits_the_wire(objective, laps):
+    scenario = replace(load_scenario("task4-gates-3laps"), laps=laps)
+    plan = plan_mission(scenario, PlanOptions(objective=objective, clearance_m=0.05))
+    payload = replies.ok_reply(plan.to_json())
+    assert len(payload) <= wire.MAX_PAYLOAD_BYTES
+    sent = replies.decode_reply(payload, is_error=False)["plan"]
+    traj = from_wire(sent["trajectory"])
+    assert check(traj, tol=CONSISTENT) == []
+    assert traj.duration_s == pytest.approx(plan.extra["trajectory"]["duration_s"])
+    assert [w["kind"] for w in sent["waypoints"]] == [w.kind for w in plan.waypoints]
