@@ -5,13 +5,16 @@ the service's health), steps the :class:`MissionRunner`, records the metrics and
 telemetry when it is due. A simulated robot waits, unstepped, until the plan arrives (so the run
 does not depend on how long the service took), and then runs ``rate`` simulated seconds per wall
 second; the real robot is paced by its IMU. On the way out, normal or not, the last telemetry
-message is published, the log finalised and the session closed. Around each period the
-:class:`~balancebot.controller.node.mocap_link.MocapLink` hands the external poses that arrived
-to the rig's estimator, and (``mocap``, a simulated plant) publishes the stand-in's captures.
+message is published, the log finalised and the session closed, each even if another failed
+(a log that fails, disk full, is said once and stops; the loop never stops for it). Around each
+period the :class:`~balancebot.controller.node.mocap_link.MocapLink` hands the external poses
+that arrived to the rig's estimator, and (``mocap``, a simulated plant) publishes the
+stand-in's captures.
 """
 
 from __future__ import annotations
 
+import contextlib
 import time
 from pathlib import Path
 
@@ -109,42 +112,40 @@ class ControlLoop:
     def run(
         self, *, config, listen, namespace: str, request, plan_timeout_s: float, log_path
     ) -> None:
-        log = _open_log(log_path, namespace)
-        try:
+        # Every resource is closed on every way out, each even if closing another failed.
+        with contextlib.ExitStack() as resources:
+            log = _open_log(log_path, namespace)
+            if log is not None:
+                resources.callback(log.close)
             session = zconfig.open_session(config, what="the controller's Zenoh session")
-        except BalanceBotError:
-            if log is not None:
-                log.close()
-            raise
-        link = ControlLink(session, namespace)
-        if self.scenario is not None:
-            self._share = PlanShare(session, namespace, self.scenario, log)
-        mocap = MocapLink(session, namespace, simulated=self.simulated, standin=self.mocap)
-        info(
-            f"balancebot control: telemetry on {telemetry_key(namespace)} "
-            f"(listen: {', '.join(listen) or 'Zenoh default'}; "
-            f"connect: {', '.join(zconfig.endpoints(config, 'connect')) or 'none'})"
-        )
-        try:
-            fetch = None
-            if request is not None:
-                where = ", ".join(zconfig.endpoints(config, "connect")) or "no endpoint"
-                fetch = PlanFetch(link.planner(), request, plan_timeout_s, time.monotonic(), where)
-            self._drive(link, log, fetch, mocap)
-        finally:
-            # The last message first: stopping the health thread may wait for its query.
-            self._publish(link, log, force=True)
-            self.mocap_stats = mocap.stats()
-            mocap.close()
-            if self._monitor is not None:
-                self._monitor.stop()
-            self.published = link.published
-            if log is not None:
-                log.close()
-            if self._share is not None:
-                self._share.close()
-            link.close()
-            _close(session)
+            resources.callback(_close, session)
+            link = ControlLink(session, namespace)
+            resources.callback(link.close)
+            if self.scenario is not None:
+                self._share = PlanShare(session, namespace, self.scenario, log)
+                resources.callback(self._share.close)
+            mocap = MocapLink(session, namespace, simulated=self.simulated, standin=self.mocap)
+            resources.callback(mocap.close)
+            info(
+                f"balancebot control: telemetry on {telemetry_key(namespace)} "
+                f"(listen: {', '.join(listen) or 'Zenoh default'}; "
+                f"connect: {', '.join(zconfig.endpoints(config, 'connect')) or 'none'})"
+            )
+            try:
+                fetch = None
+                if request is not None:
+                    where = ", ".join(zconfig.endpoints(config, "connect")) or "no endpoint"
+                    fetch = PlanFetch(
+                        link.planner(), request, plan_timeout_s, time.monotonic(), where
+                    )
+                self._drive(link, log, fetch, mocap)
+            finally:
+                # The last message first: stopping the health thread may wait for its query.
+                self._publish(link, log, force=True)
+                self.mocap_stats = mocap.stats()
+                if self._monitor is not None:
+                    self._monitor.stop()
+                self.published = link.published
 
     def _drive(self, link: ControlLink, log, fetch: PlanFetch | None, mocap: MocapLink) -> None:
         runner, rig = self.runner, self.rig
@@ -275,8 +276,13 @@ def _close(session) -> None:
 def _open_log(path, namespace: str) -> TelemetryLog | None:
     if path is None:
         return None
+
+    def failed(exc: OSError) -> None:  # said once; the robot balances on without its log
+        reason = exc.strerror or str(exc)
+        info(f"balancebot control: the log {path} failed ({reason}): logging stopped, driving on")
+
     try:
-        return TelemetryLog(Path(path), namespace=namespace)
+        return TelemetryLog(Path(path), namespace=namespace, on_error=failed)
     except OSError as exc:
         raise BalanceBotError.of(
             ErrorCode.INVALID_REQUEST, f"cannot write the log {path}: {exc.strerror}", "--log"

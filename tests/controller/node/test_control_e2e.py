@@ -397,3 +397,26 @@ def test_a_shipped_scenario_goes_by_name_only_as_shipped():
 
 def replace_args(args: Namespace, **changes) -> Namespace:
     return Namespace(**{**vars(args), **changes})
+
+
+def test_a_full_disk_stops_the_log_not_the_robot(procs, listeners):
+    ns = namespace()
+    listener = listeners(ns)
+    control = procs.start(
+        *control_args(
+            ns, SCENARIO, "--manual", "--plant", "kinematic", connect=(listener.endpoint,)
+        ),
+        *("--log", "/dev/full", "--json"),
+    )
+    listener.wait_for(lambda m: m["state"] == "manual")
+    wait_until(lambda: "logging stopped" in procs.output(control)[1], 30.0, "the log's failure")
+    heard = len(listener.messages)
+    listener.wait_for(lambda m: True, since=heard + 25)  # a second more of telemetry
+    assert control.poll() is None
+    procs.signal(control, signal.SIGINT)
+    assert procs.finish(control) == 0
+    summary = summary_of(procs, control)
+    assert summary["interrupted"] and summary["state"] == "manual"
+    _, err = procs.output(control)
+    said = [line for line in err.splitlines() if "/dev/full" in line]
+    assert len(said) == 1 and "No space left" in said[0], err

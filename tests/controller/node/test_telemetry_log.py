@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import errno
 import json
 import math
 import os
@@ -9,6 +10,7 @@ import signal
 import subprocess
 import sys
 import textwrap
+import threading
 from pathlib import Path
 
 import pytest
@@ -22,6 +24,7 @@ from balancebot.controller.node.telemetry_log import (
     SCHEMA_NAME,
     TELEMETRY_SCHEMA,
     TELEMETRY_TOPIC,
+    DamagedLog,
     TelemetryLog,
     encode_message,
     read_telemetry,
@@ -126,25 +129,53 @@ def test_not_an_mcap_file_raises(tmp_path: Path) -> None:
 
 
 @pytest.fixture(scope="module")
-def flushed_log_bytes(tmp_path_factory: pytest.TempPathFactory) -> tuple[bytes, list[dict]]:
+def flushed_log_bytes(tmp_path_factory: pytest.TempPathFactory):
+    """A closed log's bytes, its messages, and (file size, messages in it) after each flush."""
     path = tmp_path_factory.mktemp("torn") / "full.mcap"
-    messages = write_log(path, 120, flush_every=10)
-    return path.read_bytes(), messages
+    messages = [telemetry(i) for i in range(120)]
+    flushed = []
+    with TelemetryLog(path) as log:
+        for i, message in enumerate(messages):
+            log.write(message, message["t"])
+            if (i + 1) % 10 == 0:
+                log.flush()
+                flushed.append((path.stat().st_size, i + 1))
+    return path.read_bytes(), messages, flushed
 
 
 @settings(max_examples=60, deadline=None)
 @given(fraction=st.floats(min_value=0.0, max_value=1.0))
-def test_any_truncation_reads_a_prefix(
-    flushed_log_bytes: tuple[bytes, list[dict]], fraction: float, tmp_path_factory
+def test_any_truncation_reads_every_message_flushed_before_the_cut(
+    flushed_log_bytes, fraction: float, tmp_path_factory
 ) -> None:
-    data, messages = flushed_log_bytes
+    data, messages, flushed = flushed_log_bytes
     cut = int(fraction * len(data))
     path = tmp_path_factory.mktemp("cut") / "cut.mcap"
     path.write_bytes(data[:cut])
     read = read_telemetry(path)
+    on_disk = max((count for size, count in flushed if size <= cut), default=0)
+    assert len(read) >= on_disk
     assert read == messages[: len(read)]
     if cut == len(data):
         assert len(read) == len(messages)
+
+
+def test_damage_inside_the_file_is_reported_not_taken_for_a_torn_tail(
+    flushed_log_bytes, tmp_path
+) -> None:
+    data, _, flushed = flushed_log_bytes
+    # A byte inside the second chunk's compressed records: the chunk is complete (more
+    # chunks follow), so its CRC or decompression fails where a torn tail would not.
+    damaged = bytearray(data)
+    damaged[(flushed[0][0] + flushed[1][0]) // 2] ^= 0xFF
+    path = tmp_path / "damaged.mcap"
+    path.write_bytes(bytes(damaged))
+    with pytest.raises(DamagedLog, match="damaged after 10 messages"):
+        read_telemetry(path)
+    # The same damage in a file cut short still is damage, not a tail.
+    path.write_bytes(bytes(damaged[: flushed[5][0] + 5]))
+    with pytest.raises(DamagedLog):
+        read_telemetry(path)
 
 
 CHILD = textwrap.dedent(
@@ -166,31 +197,34 @@ CHILD = textwrap.dedent(
         t = time.monotonic() - start
         log.write({"version": 1, "t": t, "i": i}, t)
         i += 1
-        if t >= 1.5 and not marked:
-            print("MARK", repr(t), flush=True)
+        if t >= 1.5 and log.durable > 0 and not marked:
+            # t of the message just written; messages already on disk (a kill keeps them)
+            print("MARK", repr(t), log.durable, flush=True)
             marked = True
         time.sleep(0.005)
     """
 )
 
 
-def run_child_until_mark(path: Path) -> tuple[subprocess.Popen, float]:
-    """Start the writer; return it and its time at the marker (after >= 1.5 s of writing)."""
+def run_child_until_mark(path: Path) -> tuple[subprocess.Popen, float, int]:
+    """Start the writer; return it, its time at the marker (after >= 1.5 s of writing) and the
+    messages it had on disk then."""
     child = subprocess.Popen(
         [sys.executable, "-c", CHILD, str(path)], stdout=subprocess.PIPE, text=True
     )
     line = child.stdout.readline()
     assert line.startswith("MARK"), f"child ended early: {line!r}"
-    return child, float(line.split()[1])
+    _, t, durable = line.split()
+    return child, float(t), int(durable)
 
 
 def assert_contiguous(messages: list[dict]) -> None:
     assert [m["i"] for m in messages] == list(range(len(messages)))
 
 
-def test_sigkill_leaves_everything_but_the_last_second(tmp_path: Path) -> None:
+def test_sigkill_keeps_every_message_already_flushed(tmp_path: Path) -> None:
     path = tmp_path / "killed.mcap"
-    child, t_mark = run_child_until_mark(path)
+    child, _, durable = run_child_until_mark(path)
     child.send_signal(signal.SIGKILL)
     child.wait()
     child.stdout.close()
@@ -199,13 +233,13 @@ def test_sigkill_leaves_everything_but_the_last_second(tmp_path: Path) -> None:
         make_reader(stream).get_summary()
     messages = read_telemetry(path)
     assert_contiguous(messages)
-    assert messages[-1]["t"] >= t_mark - 1.0
+    assert len(messages) >= durable
     assert all(m["version"] == 1 for m in messages)
 
 
 def test_sigterm_handler_closes_the_log(tmp_path: Path) -> None:
     path = tmp_path / "terminated.mcap"
-    child, t_mark = run_child_until_mark(path)
+    child, t_mark, _ = run_child_until_mark(path)
     child.send_signal(signal.SIGTERM)
     assert child.wait() == 0
     child.stdout.close()
@@ -218,19 +252,54 @@ def test_sigterm_handler_closes_the_log(tmp_path: Path) -> None:
     assert os.path.getsize(path) > 0
 
 
-def test_a_failed_background_flush_is_reported_by_the_next_write(
+def test_a_failed_flush_is_said_once_and_stops_the_log_without_raising(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     def disk_full(fd: int) -> None:
         raise OSError(28, "No space left on device")
 
-    log = TelemetryLog(tmp_path / "full.mcap", flush_interval_s=0.01)
+    said = []
+    log = TelemetryLog(tmp_path / "full.mcap", flush_interval_s=0.01, on_error=said.append)
     monkeypatch.setattr(telemetry_log.os, "fsync", disk_full)
     log.write(telemetry(0), 0.0)
     log._flusher.join(timeout=30.0)  # the flusher stops at its first error
     assert not log._flusher.is_alive()
-    with pytest.raises(OSError, match="No space"):
-        log.write(telemetry(1), 0.01)
-    monkeypatch.undo()
+    for i in range(1, 5):  # the loop writes on: nothing raises, nothing is kept
+        log.write(telemetry(i), 0.01 * i)
     log.close()
+    assert [e.errno for e in said] == [28] and log.error is said[0]
+    monkeypatch.undo()
     assert read_telemetry(tmp_path / "full.mcap") == [telemetry(0)]
+
+
+def test_a_full_disk_never_raises_from_write_or_close() -> None:
+    said = []
+    log = TelemetryLog("/dev/full", flush_interval_s=0.01, on_error=said.append)
+    for i in range(200):
+        log.write(telemetry(i), 0.01 * i)
+    log.close()  # the footer cannot be written either: said already, not raised
+    assert len(said) == 1 and said[0].errno == errno.ENOSPC
+
+
+def test_write_never_waits_for_a_flush_in_progress(tmp_path: Path) -> None:
+    log = TelemetryLog(tmp_path / "slow.mcap", flush_interval_s=0.01)
+    entered, release = threading.Event(), threading.Event()
+    flush = log._writer.flush
+
+    def slow_flush() -> None:  # compression and the disk, stuck
+        entered.set()
+        release.wait(60.0)
+        flush()
+
+    log._writer.flush = slow_flush
+    log.write(telemetry(0), 0.0)
+    try:
+        assert entered.wait(30.0), "the flusher never flushed"
+        writer = threading.Thread(target=lambda: log.write(telemetry(1), 0.01))
+        writer.start()
+        writer.join(30.0)
+        assert not writer.is_alive(), "write() waited for the flush"
+    finally:
+        release.set()
+    log.close()
+    assert read_telemetry(tmp_path / "slow.mcap") == [telemetry(0), telemetry(1)]
