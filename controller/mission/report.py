@@ -9,8 +9,7 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
-
+from balancebot.controller.mission.gate_scoring import GateScorer
 from balancebot.controller.mission.pose_score import odometry_pose, pose_fields
 from balancebot.controller.mission.runner import MissionRunner
 
@@ -53,16 +52,26 @@ class MissionMetrics:
     """Running totals for the mission's summary, fed the rig after every period.
 
     Lengths, clearance and the lap count use the true path when the rig has one (the
-    simulators), else the odometry path (the real robot). ``path`` keeps a sample every
-    ``sample_period_s`` of rig time: (t, odometry x, y, theta, true x, y, theta or NaN).
+    simulators), else the odometry path. Nothing grows with the run: the obstacle geometry is
+    built once (``path_metrics.ClearanceField``), the clearance is brought up to date a batch
+    of ``batch`` periods at a time (a query of only the geometry that could beat
+    the least so far: about a millisecond with the loader's 1000 obstacles), laps are scored
+    (:class:`GateScorer`) on a sample every ``sample_period_s`` of rig time as it comes, and
+    only the last sample (t, odometry x, y, theta, true x, y, theta or NaN) is kept, for the
+    drift.
     """
 
     def __init__(self, scenario, sample_period_s: float = 0.02, batch: int = 256):
         self.scenario = scenario
         self.sample_period_s = sample_period_s
-        self.path: list[tuple[float, ...]] = []
+        self.last_sample: tuple[float, ...] | None = None
         self.driven_length_m = 0.0
         self.max_abs_pitch = 0.0
+        # shapely: the simulators' metrics (the robot keeps RobotMetrics, without it).
+        from balancebot.controller.mission.path_metrics import ClearanceField
+
+        self._clearance = ClearanceField(scenario)
+        self._laps = GateScorer.for_scenario(scenario) if scenario.gates else None
         self._min_clearance = math.inf
         self._batch: list[tuple[float, float]] = []
         self._batch_size = batch
@@ -84,14 +93,14 @@ class MissionMetrics:
         if rig.t - self._last_sample >= self.sample_period_s - 1e-9:
             self._last_sample = rig.t
             true = (truth.x, truth.y, truth.theta) if truth is not None else (math.nan,) * 3
-            self.path.append((rig.t, *odom, *true))
+            self.last_sample = (rig.t, *odom, *true)
+            if self._laps is not None:  # on the true path, else the odometry's
+                lap_xy = true[:2] if truth is not None else odom[:2]
+                self._laps.update(rig.t, float(lap_xy[0]), float(lap_xy[1]))
 
     def _flush(self) -> None:
-        from balancebot.controller.mission.tasks import min_clearance
-
         if self._batch:
-            points = np.asarray(self._batch, dtype=float)
-            self._min_clearance = min(self._min_clearance, min_clearance(points, self.scenario))
+            self._min_clearance = self._clearance.min_over(self._batch, self._min_clearance)
             self._batch.clear()
 
     @property
@@ -105,15 +114,12 @@ class MissionMetrics:
         return self.min_clearance_m < 0.0
 
     def summary(self) -> dict:
-        """Driven length, clearance, |pitch|, odometry drift and laps of the recorded path."""
-        from balancebot.controller.mission.gates_task import laps_completed
-
-        path = np.asarray(self.path, dtype=float).reshape(-1, 7)
-        has_truth = len(path) > 0 and bool(np.all(np.isfinite(path[:, 4:6])))
-        xy = path[:, 4:6] if has_truth else path[:, 1:3]
-        drift = float(np.hypot(*(path[-1, 4:6] - path[-1, 1:3]))) if has_truth else None
+        """Driven length, clearance, |pitch|, odometry drift and laps of the path so far."""
+        last = self.last_sample
+        has_truth = last is not None and math.isfinite(last[4]) and math.isfinite(last[5])
+        drift = math.hypot(last[4] - last[1], last[5] - last[2]) if has_truth else None
         return {
-            "laps_completed": laps_completed(xy, self.scenario) if len(xy) > 1 else 0,
+            "laps_completed": 0 if self._laps is None else self._laps.laps,
             "driven_length_m": self.driven_length_m,
             "min_clearance_m": self.min_clearance_m,
             "contact": self.contact,

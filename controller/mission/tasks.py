@@ -16,11 +16,9 @@ turns by 1 % (scrub on the spot turns, the report's explanation of its Fig. 8).
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field, replace
 
 import numpy as np
-import shapely
 
 from balancebot.controller.control.odometry import OdometryParams
 from balancebot.controller.control.umbmark import UmbmarkCorrection, calibrate
@@ -28,10 +26,11 @@ from balancebot.controller.mission.experiments import Rig
 from balancebot.controller.mission.fused_pose import FusedPose
 from balancebot.controller.mission.guard import guarded_step
 from balancebot.controller.mission.options import TaskOptions, make_tracker, nominal_odometry
+from balancebot.controller.mission.path_metrics import min_clearance, post_disks
 from balancebot.controller.mission.pose_score import PoseScore, pose_report
 from balancebot.controller.tracking.pursuit import PurePursuitTracker
-from balancebot.scenario.model import CircleObstacle, PolygonObstacle, Scenario
 
+__all__ = ["min_clearance", "post_disks"]  # their home: path_metrics
 HOLD_S = 1.0
 """Seconds the robot keeps balancing after the last waypoint (a fall then still counts)."""
 
@@ -197,28 +196,6 @@ def run_line(options: TaskOptions, length: float = 11.0) -> LineResult:
         realtime_factor=result.rig.realtime_factor,
         drive=result,
     )
-
-
-def post_disks(scenario: Scenario) -> np.ndarray:
-    """(cx, cy, r) of every post and circle obstacle."""
-    disks = [(*p, g.post_radius) for g in scenario.gates for p in (g.left, g.right)]
-    disks += [(*o.center, o.radius) for o in scenario.obstacles if isinstance(o, CircleObstacle)]
-    return np.asarray(disks, dtype=float).reshape(-1, 3)
-
-
-def min_clearance(xy: np.ndarray, scenario: Scenario) -> float:
-    """Least distance, m, from the footprint disk at any of ``xy`` to a post or an obstacle."""
-    radius = scenario.robot.radius
-    best = math.inf
-    disks = post_disks(scenario)
-    if len(disks):
-        d = np.hypot(xy[:, None, 0] - disks[None, :, 0], xy[:, None, 1] - disks[None, :, 1])
-        best = float(np.min(d - disks[None, :, 2]))
-    points = shapely.points(xy)
-    for ob in scenario.obstacles:
-        if isinstance(ob, PolygonObstacle):
-            best = min(best, float(np.min(shapely.distance(shapely.Polygon(ob.vertices), points))))
-    return best - radius
 
 
 def run_umbmark(

@@ -61,6 +61,7 @@ LAPTOP_MODULES = {
     "balancebot.controller.control.tuning": "SciPy's optimiser on the simulator (balancebot tune)",
     "balancebot.controller.mission.experiments": "the simulators' rig (numba)",
     "balancebot.controller.mission.tasks": "the simulated tasks, scored with shapely",
+    "balancebot.controller.mission.path_metrics": "the simulators' clearance, with shapely",
     "balancebot.controller.mission.gates_task": "task gates: plans in-process (OMPL, shapely)",
     "balancebot.controller.mission.plots": "plots of the simulators' runs (numba, matplotlib)",
     "balancebot.scenario.checks": "shapely: the planning service checks a scenario's geometry",
