@@ -5,8 +5,8 @@ the service's health, none of which ever blocks the control loop.
   ``NS/robot/cmd_vel`` and ``NS/robot/estop``. Their callbacks run on Zenoh's threads and only
   leave the latest set-point (with its arrival time) and the estop flag for the loop to take.
 - :class:`PlanFetch` asks for the plan and re-asks, :data:`RETRY_S` apart, while requests end
-  without a reply (no service yet, or one that died), until its deadline; an error reply (a bad
-  scenario, no path) ends it at once.
+  without a reply (no service yet, or one that died) or with a malformed one (said, then asked
+  again), until its deadline; an error reply (a bad scenario, no path) ends it at once.
 - :class:`HealthMonitor` queries ``NS/planner/health`` every :data:`HEALTH_PERIOD_S` on its own
   thread; the service counts as lost when a query gets no reply within
   :data:`HEALTH_TIMEOUT_S`.
@@ -19,8 +19,10 @@ import time
 
 import zenoh
 
+from balancebot.cli.common import info
 from balancebot.errors import BalanceBotError, ErrorCode
 from balancebot.planner_service.service.client import NoReply, PlannerClient
+from balancebot.planner_service.service.replies import MalformedReply
 from balancebot.transport.payload import versioned_numbers
 
 RETRY_S = 1.0
@@ -141,6 +143,8 @@ class PlanFetch:
         self.timeout_s = timeout_s
         self.where = where
         self.attempts = 0
+        self.malformed: str | None = None
+        """What was wrong with the last malformed reply, if one came."""
         self._handle = None
         self._next_try = now
 
@@ -164,10 +168,21 @@ class PlanFetch:
         except NoReply:
             self._next_try = now + RETRY_S
             return None
+        except MalformedReply as exc:  # not an answer: say so, keep balancing, ask again
+            self.malformed = exc.message
+            info(f"balancebot control: {exc.message}; asking again in {RETRY_S:g} s")
+            self._next_try = now + RETRY_S
+            return None
 
     def _gave_up(self) -> BalanceBotError:
         ns = self.client.namespace
         tries = "1 request" if self.attempts == 1 else f"{self.attempts} requests"
+        if self.malformed is not None:
+            return NoReply.of(
+                ErrorCode.TIMEOUT,
+                f"no valid plan came on {ns} within {self.timeout_s:g} s ({tries}); the last "
+                f"reply: {self.malformed}",
+            )
         return NoReply.of(
             ErrorCode.TIMEOUT,
             f"no planning service answered on {ns} ({self.where}) within {self.timeout_s:g} s "
@@ -176,7 +191,9 @@ class PlanFetch:
 
 
 class HealthMonitor:
-    """Queries the service's health on a thread; ``alive`` is the last query's verdict."""
+    """Queries the service's health on a thread; ``alive`` is the last query's verdict: an
+    instance answered ok (it has a worker ready). Any failure of the query counts as lost and
+    the thread goes on asking."""
 
     def __init__(self, client: PlannerClient) -> None:
         self.client = client
@@ -192,9 +209,10 @@ class HealthMonitor:
     def _run(self) -> None:
         while not self._stop.is_set():
             try:
-                self._alive = bool(self.client.health(HEALTH_TIMEOUT_S))
-            except zenoh.ZError:
-                self._alive = False  # the session is closing
+                answers = self.client.health(HEALTH_TIMEOUT_S)
+                self._alive = any(h.get("ok") is True for h in answers)
+            except Exception:  # a closing session, a bug: the service counts as lost, never dead
+                self._alive = False
             self._stop.wait(HEALTH_PERIOD_S)
 
     def stop(self) -> None:

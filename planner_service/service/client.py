@@ -212,7 +212,8 @@ class PlannerClient:
         return handle
 
     def health(self, timeout: float = 2.0) -> list[dict]:
-        """The health object of every instance that answers within ``timeout`` seconds."""
+        """The health object of every instance that answers within ``timeout`` seconds (its
+        ``ok`` is false while it has no worker ready)."""
         # Every instance replies on the same key: without NONE, Zenoh would keep only one.
         answers = self.session.get(
             health_key(self.namespace),
@@ -225,13 +226,13 @@ class PlannerClient:
             if reply.ok is None:
                 continue
             try:
-                found.append(replies.decode_reply(reply.ok.payload.to_bytes(), is_error=False))
+                found.append(replies.decode_health(reply.ok.payload.to_bytes()))
             except BalanceBotError:
                 continue
         return found
 
     def wait_for_service(self, count: int = 1, timeout: float = 30.0) -> list[dict]:
-        """Wait until ``count`` instances are live and answer health; their health objects.
+        """Wait until ``count`` instances are live and answer health ok; their health objects.
         NoReply if they are not there within ``timeout`` seconds."""
         deadline = time.monotonic() + timeout
         enough = self.selector.wait_until(lambda ids: len(ids) >= count, timeout)
@@ -240,12 +241,12 @@ class PlannerClient:
                 ErrorCode.TIMEOUT,
                 f"fewer than {count} planning services on {self.namespace} after {timeout:g} s",
             )
-        found = self.health(max(0.1, deadline - time.monotonic()))
+        found = [h for h in self.health(max(0.1, deadline - time.monotonic())) if h["ok"]]
         if len(found) < count:
             raise NoReply.of(
                 ErrorCode.TIMEOUT,
                 f"only {len(found)} of {count} planning "
-                f"services on {self.namespace} answered health",
+                f"services on {self.namespace} answered health ok",
             )
         return found
 

@@ -1,5 +1,6 @@
 """The planning service's replies (CONTRACT section 4): success, error and health payloads, and
-the client's strict reading of them. The requests are :mod:`.wire`'s."""
+the client's strict reading of them (the plan's fields: :mod:`.plan_check`). The requests are
+:mod:`.wire`'s."""
 
 from __future__ import annotations
 
@@ -8,7 +9,10 @@ import json
 from balancebot.errors import BalanceBotError, ErrorCode, Problem
 from balancebot.planner_service.api import PLANNER_IDS, expand_plan
 from balancebot.planner_service.service import strict_json
+from balancebot.planner_service.service.plan_check import MalformedReply, check_plan
 from balancebot.planner_service.service.wire import MAX_DEPTH, MAX_PAYLOAD_BYTES, WIRE_VERSION
+
+__all__ = ["MalformedReply", "decode_health", "decode_reply", "error_reply", "ok_reply"]
 
 
 def ok_reply(plan: dict, instance: str | None = None) -> bytes:
@@ -34,11 +38,12 @@ def health_reply(
     worker_pids: list[int],
 ) -> bytes:
     """The health payload: the contract's fields, plus the instance's id, its workers ready and
-    busy, requests waiting, and the process ids of the service and its workers."""
+    busy, requests waiting, and the process ids of the service and its workers. ``ok`` is true
+    only while at least one worker is ready to plan."""
     return _dump(
         {
             "version": WIRE_VERSION,
-            "ok": True,
+            "ok": ready > 0,
             "workers": workers,
             "planners": list(PLANNER_IDS),
             "instance": instance,
@@ -52,26 +57,43 @@ def health_reply(
 
 
 def decode_reply(payload: bytes | None, *, is_error: bool) -> dict:
-    """A reply object; raises the service's error as BalanceBotError (INTERNAL if malformed)."""
+    """A plan reply object, its plan's ``repeat`` block written out (``expand_plan``) and the
+    plan checked (:mod:`.plan_check`); raises the service's error as BalanceBotError, and
+    MalformedReply (INTERNAL) for a reply that breaks the contract."""
+    data = _envelope(payload)
+    if is_error or data.get("ok") is not True:
+        raise _error_from(data.get("error"))
+    plan = data.get("plan")
+    if isinstance(plan, dict) and "repeat" in plan:
+        try:
+            plan = expand_plan(plan)
+        except (ValueError, TypeError, KeyError, AttributeError) as exc:
+            raise MalformedReply.of(
+                ErrorCode.INTERNAL,
+                f"the service sent a malformed plan: plan.repeat: {exc}",
+                "plan.repeat",
+            ) from None
+    data["plan"] = check_plan(plan)
+    return data
+
+
+def decode_health(payload: bytes | None) -> dict:
+    """A health reply object (``ok`` true or false); MalformedReply if it is not one."""
+    data = _envelope(payload)
+    if not isinstance(data.get("ok"), bool) or not isinstance(data.get("instance"), str):
+        raise MalformedReply.of(ErrorCode.INTERNAL, "the service sent a malformed health reply")
+    return data
+
+
+def _envelope(payload: bytes | None) -> dict:
     try:
         data = _loads(payload, "reply")
     except BalanceBotError as exc:
-        raise BalanceBotError.of(
+        raise MalformedReply.of(
             ErrorCode.INTERNAL, f"the service sent a malformed reply: {exc.message}"
         ) from None
     if not isinstance(data, dict) or data.get("version") != WIRE_VERSION:
-        raise BalanceBotError.of(ErrorCode.INTERNAL, "the service sent a malformed reply")
-    if is_error or data.get("ok") is not True:
-        raise _error_from(data.get("error"))
-    if not isinstance(data.get("plan", {}), dict):
-        raise BalanceBotError.of(ErrorCode.INTERNAL, "the service sent a malformed plan")
-    if "plan" in data:
-        try:
-            data["plan"] = expand_plan(data["plan"])
-        except (ValueError, TypeError, KeyError) as exc:
-            raise BalanceBotError.of(
-                ErrorCode.INTERNAL, f"the service sent a malformed plan: {exc}"
-            ) from None
+        raise MalformedReply.of(ErrorCode.INTERNAL, "the service sent a malformed reply")
     return data
 
 

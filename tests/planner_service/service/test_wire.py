@@ -246,8 +246,12 @@ PLAN = {
     "scenario": "s",
     "length_m": 1.5,
     "planning_time_s": 0.01,
-    "waypoints": [],
-    "legs": [],
+    "waypoints": [
+        {"x": 0.0, "y": 0.0, "kind": "start", "gate": None},
+        {"x": 0.5, "y": 0.0, "kind": "enter", "gate": "g1"},
+        {"x": 1.5, "y": 0.0, "kind": "goal", "gate": None},
+    ],
+    "legs": [{"from": "start", "to": "g1.enter", "length_m": 0.5, "planning_time_s": 0.01}],
 }
 
 
@@ -289,6 +293,108 @@ def test_a_malformed_reply_is_an_internal_error(payload):
     with pytest.raises(BalanceBotError) as caught:
         replies.decode_reply(payload, is_error=False)
     assert caught.value.code == ErrorCode.INTERNAL
+
+
+def _without(obj: dict, path: tuple) -> dict:
+    copy = json.loads(json.dumps(obj))
+    *parents, last = path
+    target = copy
+    for key in parents:
+        target = target[key]
+    del target[last]
+    return copy
+
+
+def _with(obj: dict, path: tuple, value) -> dict:
+    copy = json.loads(json.dumps(obj))
+    *parents, last = path
+    target = copy
+    for key in parents:
+        target = target[key]
+    target[last] = value
+    return copy
+
+
+REQUIRED = [
+    ("planner",),
+    ("scenario",),
+    ("length_m",),
+    ("planning_time_s",),
+    ("waypoints",),
+    ("legs",),
+    ("waypoints", 1, "x"),
+    ("waypoints", 1, "y"),
+    ("waypoints", 1, "kind"),
+    ("waypoints", 1, "gate"),
+    ("legs", 0, "from"),
+    ("legs", 0, "to"),
+    ("legs", 0, "length_m"),
+    ("legs", 0, "planning_time_s"),
+]
+
+
+def _field(path: tuple) -> str:
+    return "plan" + "".join(f"[{p}]" if isinstance(p, int) else f".{p}" for p in path)
+
+
+@pytest.mark.parametrize("path", REQUIRED, ids=_field)
+def test_a_plan_without_a_field_the_controller_uses_is_malformed(path):
+    reply = {"version": 1, "ok": True, "plan": _without(PLAN, path)}
+    with pytest.raises(replies.MalformedReply) as caught:
+        replies.decode_reply(encode(reply), is_error=False)
+    assert caught.value.code == ErrorCode.INTERNAL and caught.value.field == _field(path)
+
+
+@pytest.mark.parametrize(
+    ("path", "value"),
+    [
+        (("planner",), 3),
+        (("length_m",), -1.0),
+        (("length_m",), True),
+        (("planning_time_s",), "fast"),
+        (("waypoints",), {"x": 0}),
+        (("waypoints",), [{"x": 0.0, "y": 0.0, "kind": "start", "gate": None}]),
+        (("waypoints", 1), [0.5, 0.0]),
+        (("waypoints", 1, "x"), "0.5"),
+        (("waypoints", 1, "y"), 10**400),
+        (("waypoints", 1, "kind"), "teleport"),
+        (("waypoints", 1, "gate"), 7),
+        (("legs",), None),
+        (("legs", 0), "start-g1"),
+        (("legs", 0, "to"), None),
+        (("legs", 0, "length_m"), -0.5),
+        (("trajectory",), [1, 2]),
+    ],
+)
+def test_a_plan_with_a_wrong_field_is_malformed_and_names_it(path, value):
+    reply = {"version": 1, "ok": True, "plan": _with(PLAN, path, value)}
+    with pytest.raises(replies.MalformedReply) as caught:
+        replies.decode_reply(encode(reply), is_error=False)
+    assert caught.value.field.startswith(_field(path[:2]))
+
+
+def test_a_plan_with_fields_added_passes_them_through():
+    plan = {
+        **PLAN,
+        "objective": "time",
+        "trajectory": {"dt_s": 0.02, "samples": []},
+        "optimal_length_m": 1.4,
+        "waypoints": [*PLAN["waypoints"][:2], {**PLAN["waypoints"][2], "kind": "cross"}],
+    }
+    reply = replies.decode_reply(encode({"version": 1, "ok": True, "plan": plan}), is_error=False)
+    assert reply["plan"] == plan
+
+
+def test_health_is_ok_only_with_a_worker_ready():
+    def health(ready: int) -> dict:
+        payload = replies.health_reply(
+            workers=2, instance="i", ready=ready, busy=0, queued=0, pid=10, worker_pids=[]
+        )
+        return replies.decode_health(payload)
+
+    assert health(0)["ok"] is False and health(1)["ok"] is True and health(2)["ok"] is True
+    with pytest.raises(replies.MalformedReply):
+        replies.decode_health(encode({"version": 1, "ok": "yes", "instance": "i"}))
 
 
 def test_health_carries_the_contract_fields():
