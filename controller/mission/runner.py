@@ -13,11 +13,22 @@ States (:class:`MissionState`):
 - ``driving``: the tracker (RTR or pursuit) follows the plan on the odometry pose.
 - ``holding``: the planning service is lost; the robot balances in place at the pose it had
   then, and goes on driving (the tracker rebuilt from where it stands) when the service is back.
-- ``manual``: a ``cmd_vel`` set-point has arrived; set-points replace the plan for the rest of
-  the mission. Deadman: the set-point falls back to zero ``deadman_s`` after the last message.
+- ``manual``: ``cmd_vel`` set-points drive (deadman: the set-point falls back to zero
+  ``deadman_s`` after the last message). With ``manual=True`` (``control --manual``) the whole
+  run is manual. Otherwise it is a take-over: the operator drives while the messages keep
+  coming, from any state but the final ones; when they stop for ``deadman_s`` the operator has
+  released the robot and it goes to ``released``.
+- ``released``: the robot brakes to a stop and balances there for ``release_hold_s``, then
+  goes back to the state
+  the take-over interrupted (driving on from where it stands, the tracker rebuilt; or waiting
+  for the plan, holding, done). A new set-point takes over again.
 - ``estopped``: the estop arrived; the cascade and the plant are disarmed at once. Final.
 - ``fallen``: the robot fell. Final.
 - ``done``: the tracker reached the last waypoint; the robot balances there.
+
+Who sets the references is in every telemetry message as ``control``: ``plan`` (the tracker),
+``operator`` (``cmd_vel``), ``hold`` (balancing in place: no plan yet, service lost, released,
+done) or ``off`` (estopped, fallen).
 
 Gates and laps are counted on the plan's progress: a gate is passed when the tracker reaches
 its ``exit`` waypoint, and a lap ends with the pass of the last gate in the plan's order. A
@@ -51,6 +62,7 @@ class MissionState(StrEnum):
     DRIVING = "driving"
     HOLDING = "holding"
     MANUAL = "manual"
+    RELEASED = "released"
     ESTOPPED = "estopped"
     FALLEN = "fallen"
     DONE = "done"
@@ -71,6 +83,8 @@ class MissionParams:
     max_turn_accel: slew limit of the turning reference, rad/s^2.
     settle_s: simulated seconds the robot balances at the goal before the mission counts as
         finished (a fall then still counts).
+    release_hold_s: seconds the robot balances in place, once stopped, after the operator
+        released a take-over, before it goes back to the plan.
     """
 
     deadman_s: float = 0.5
@@ -79,6 +93,7 @@ class MissionParams:
     max_accel: float = 1.0
     max_turn_accel: float = 10.0
     settle_s: float = 1.0
+    release_hold_s: float = 1.0
 
 
 def plan_waypoints(plan: dict) -> list[Waypoint]:
@@ -117,7 +132,11 @@ class MissionRunner:
         self.options = options if options is not None else TaskOptions()
         self.params = params if params is not None else MissionParams()
         self.deadman = Deadman(self.params.deadman_s)
+        self.manual = manual
         self.state = MissionState.MANUAL if manual else MissionState.WAITING_FOR_PLAN
+        self._resume = self.state
+        """The state a take-over interrupted, returned to when the operator releases."""
+        self._released_at = math.inf
         self.message = "manual driving" if manual else "waiting for the plan"
         self.waypoints: list[Waypoint] = []
         self.reached = 0
@@ -166,7 +185,8 @@ class MissionRunner:
             self._tracker = None
 
     def command(self, linear: float, angular: float, now: float) -> None:
-        """A ``cmd_vel`` set-point (m/s, rad/s) received at ``now`` (s): manual from now on."""
+        """A ``cmd_vel`` set-point (m/s, rad/s) received at ``now`` (s): the operator drives
+        until ``deadman_s`` pass without one (for good with ``manual``)."""
         if self.state in FINAL_STATES or not (math.isfinite(linear) and math.isfinite(angular)):
             return
         p = self.params
@@ -177,9 +197,11 @@ class MissionRunner:
         )
         if self.started_at is None and self._ready():
             self.started_at = self.rig.t  # driving by hand starts with the first command
+        if self.state not in (MissionState.MANUAL, MissionState.RELEASED):
+            self._resume = self.state
         if self.state != MissionState.MANUAL:
             self.state = MissionState.MANUAL
-            self.message = "manual driving: cmd_vel replaces the plan"
+            self.message = "operator took over: cmd_vel drives until it stops"
 
     def estop(self, reason: str = "estop") -> None:
         """Disarm now: the cascade's duties are zero and the plant is disarmed at once."""
@@ -233,6 +255,7 @@ class MissionRunner:
             self._v.reset()
             self._omega.reset()
             return 0.0, 0.0
+        self._hand_over(now)
         if self.state == MissionState.WAITING_FOR_PLAN and self.waypoints:
             self._begin_driving()
         dt = self.rig.dt
@@ -248,6 +271,27 @@ class MissionRunner:
         else:
             v, omega = self._hold.step(dt, self.rig.pose)
         return self._v.step(dt, v), self._omega.step(dt, omega)
+
+    def _hand_over(self, now: float) -> None:
+        """The take-over's ends: released when the set-points stop, back once stopped."""
+        t = self.rig.t
+        if self.state == MissionState.MANUAL and not self.manual and self.deadman.expired(now):
+            self._enter_hold("operator released: stopping at ({:.2f}, {:.2f})")
+            self.state, self._released_at = MissionState.RELEASED, math.inf
+        elif self.state == MissionState.RELEASED and self._hold.pose is not None:
+            self._released_at = min(self._released_at, t)  # stopped: the hold's clock starts
+            if t - self._released_at >= self.params.release_hold_s - 1e-9:
+                self.state, self._tracker = self._resume, None  # driving rebuilds the tracker
+                self.message = f"operator released: back to {self.state}"
+
+    @property
+    def control(self) -> str:
+        """Who sets the references: ``plan``, ``operator``, ``hold`` or ``off``."""
+        if self.state in FINAL_STATES:
+            return "off"
+        return {MissionState.DRIVING: "plan", MissionState.MANUAL: "operator"}.get(
+            self.state, "hold"
+        )
 
     def _ready(self) -> bool:
         return bool(getattr(self.rig, "ready", True))
@@ -361,6 +405,7 @@ class MissionRunner:
             "laps": self.laps,
             "plan_gates_passed": self.gates_passed,
             "plan_laps": self.laps,
+            "control": self.control,
             "message": self.message,
         }
         if self.guard is not None:

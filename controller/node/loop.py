@@ -204,13 +204,11 @@ class ControlLoop:
         command = link.inbox.take_command()
         if command is not None:
             runner.command(*command)
-        if fetch is not None and runner.state == MissionState.WAITING_FOR_PLAN:
+        if fetch is not None and not runner.waypoints:  # also while an operator has taken over
             plan = fetch.poll(now)
             if plan is not None:
                 self._got_plan(link, plan, fetch.attempts)
                 fetch = None
-        elif fetch is not None:
-            fetch = None  # manual driving took over: the plan is no longer needed
         if self._monitor is not None:
             runner.service(self._monitor.alive)
         return fetch

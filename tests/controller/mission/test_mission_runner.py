@@ -135,28 +135,48 @@ def test_a_plan_that_arrives_while_the_service_is_lost_waits_in_place():
     assert math.dist(runner.rig.pose[:2], (0.0, 0.0)) < 0.01
 
 
-def test_cmd_vel_replaces_the_plan_and_the_deadman_stops_the_robot():
+def _operator_turns(runner: MissionRunner, seconds: float) -> None:
+    """Set-points at 10 Hz, turning on the spot, for ``seconds``; the wall clock is the rig's."""
+    for _ in range(round(10 * seconds)):
+        runner.command(0.0, 1.0, runner.rig.t)
+        for _ in range(10):
+            runner.step(runner.rig.t)
+
+
+def test_cmd_vel_takes_over_and_the_plan_resumes_when_the_operator_lets_go():
     runner = MissionRunner(make_rig(), TaskOptions(plant="kinematic"))
     runner.set_plan(two_laps())
     run_until(runner, lambda: runner.state == MissionState.DRIVING, 1.0)
-    now = runner.rig.t
-    for _ in range(20):  # 2 s of set-points at 10 Hz, turning on the spot
-        runner.command(0.0, 1.0, now)
-        for _ in range(10):
-            runner.step(now)
-            now += runner.rig.dt
-    assert runner.state == MissionState.MANUAL
+    assert runner.progress()["control"] == "plan"
+    _operator_turns(runner, 2.0)
+    assert runner.state == MissionState.MANUAL and runner.progress()["control"] == "operator"
     assert runner.rig.truth.omega == pytest.approx(1.0, abs=0.05)
-    last = now - 10 * runner.rig.dt
-    while now < last + 0.5 - 1e-9:
-        assert runner.deadman.setpoint(now) == (0.0, 1.0)
-        runner.step(now)
-        now += runner.rig.dt
-    run_until(
-        runner, lambda: abs(runner.rig.truth.omega) < 1e-3, 3.0, clock=lambda: now + runner.rig.t
-    )
+    reached = runner.reached
+    # No zero command: the deadman ends the take-over, the robot stops, then drives the plan.
+    run_until(runner, lambda: runner.state == MissionState.RELEASED, 1.0)
+    assert runner.progress()["control"] == "hold"
+    released = runner.rig.t
+    run_until(runner, lambda: runner.state == MissionState.DRIVING, 5.0)
+    assert runner.rig.t - released >= runner.params.release_hold_s
+    assert runner.reached == reached  # nothing was skipped while the operator drove
+    run_until(runner, lambda: runner.state == MissionState.DONE, 120.0)
+    assert runner.laps == 2 and runner.reached == len(two_laps())
+
+
+def test_a_plan_that_arrives_during_a_take_over_is_driven_after_it():
+    runner = MissionRunner(make_rig(), TaskOptions(plant="kinematic"))
+    _operator_turns(runner, 0.5)
+    runner.set_plan(two_laps())
     assert runner.state == MissionState.MANUAL
-    assert runner.reached < 3  # the plan was abandoned, not driven
+    run_until(runner, lambda: runner.state == MissionState.DRIVING, 5.0)
+    assert runner.started_at is not None
+
+
+def test_manual_mode_stays_manual_when_the_set_points_stop():
+    runner = MissionRunner(make_rig(), manual=True)
+    _operator_turns(runner, 1.0)
+    run_until(runner, lambda: abs(runner.rig.truth.omega) < 1e-3, 3.0)
+    assert runner.state == MissionState.MANUAL and runner.progress()["control"] == "operator"
 
 
 def test_manual_set_points_are_clamped_and_non_finite_ones_ignored():
