@@ -22,6 +22,7 @@ from balancebot.controller.node.loop import ControlLoop
 from balancebot.controller.robot.metrics import RobotMetrics
 from balancebot.controller.sim.mocap import MocapFaults, MocapStandIn
 from balancebot.errors import BalanceBotError, ErrorCode
+from balancebot.planner_service.service.node import check_namespace
 from balancebot.scenario.model import Scenario
 
 
@@ -75,7 +76,8 @@ def run_controller(
     scenario: Scenario, options: TaskOptions, setup: NodeSetup, config, request: dict | None
 ) -> ControllerRun:
     """Drive ``scenario`` until the mission ends, a signal stops it or it fails; the motors are
-    disarmed on every way out."""
+    disarmed on every way out. A bad namespace is refused before anything is opened."""
+    check_namespace(setup.namespace)
     rig = make_rig(setup.plant, scenario, options)
     # After RobotPlant: importing rcpy installs handlers of its own.
     stop = stop_on_signals(rig)

@@ -420,3 +420,16 @@ def test_a_full_disk_stops_the_log_not_the_robot(procs, listeners):
     _, err = procs.output(control)
     said = [line for line in err.splitlines() if "/dev/full" in line]
     assert len(said) == 1 and "No space left" in said[0], err
+
+
+@pytest.mark.parametrize("bad", ["bad/*", "a//b"])
+def test_a_bad_namespace_is_refused_before_anything_opens(procs, tmp_path, bad):
+    log = tmp_path / "never.mcap"
+    control = procs.start(
+        "control", SCENARIO, "--manual", "--plant", "kinematic", "--namespace", bad,
+        *("--listen", "tcp/127.0.0.1:0", "--log", str(log), "--json"),
+    )  # fmt: skip
+    assert procs.finish(control, timeout=60.0) == 2
+    out, err = procs.output(control)
+    assert json.loads(out)["error"]["field"] == "--namespace" and "Traceback" not in err
+    assert not log.exists()  # nothing opened, so nothing is left unfinalised
