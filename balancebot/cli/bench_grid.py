@@ -23,7 +23,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from balancebot.cli.common import add_json_flag, emit_json, formatter, info
+from balancebot.cli.common import add_json_flag, bounded_int, emit_json, formatter, info
 from balancebot.errors import BalanceBotError, ErrorCode
 from balancebot.planner_service.bench.movingai import GridMap, ScenRow, read_map, read_scen
 from balancebot.planner_service.planners.grid_astar import GridAStar
@@ -44,7 +44,11 @@ def register(sub) -> None:
     parser.add_argument("map", metavar="MAP", help="MovingAI .map file")
     parser.add_argument("scen", metavar="SCEN", help="its .map.scen file")
     parser.add_argument(
-        "--limit", type=int, default=None, metavar="N", help="only the first N rows (None: all)"
+        "--limit",
+        type=bounded_int(1, 10_000_000),
+        default=None,
+        metavar="N",
+        help="only the first N rows (None: all)",
     )
     parser.add_argument("--no-peer", action="store_true", help=f"do not run the peer ({PEER_NAME})")
     add_json_flag(parser)

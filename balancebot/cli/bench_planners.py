@@ -16,7 +16,14 @@ from contextlib import contextmanager
 from pathlib import Path
 
 from balancebot.cli import bench_output
-from balancebot.cli.common import add_json_flag, emit_json, formatter, info
+from balancebot.cli.common import (
+    add_json_flag,
+    bounded_float,
+    bounded_int,
+    emit_json,
+    formatter,
+    info,
+)
 from balancebot.cli.zenoh_args import add_zenoh_arguments
 from balancebot.errors import BalanceBotError, ErrorCode
 from balancebot.planner_service.api import PLANNER_IDS
@@ -71,14 +78,14 @@ def register(sub) -> None:
     )
     parser.add_argument(
         "--runs",
-        type=int,
+        type=bounded_int(1, 10_000),
         default=_DEFAULTS.runs,
         metavar="N",
         help="runs per planner and scenario, with seeds 0..N-1",
     )
     parser.add_argument(
         "--time-limit",
-        type=float,
+        type=bounded_float(0.0, 60.0, open_lo=True),
         default=_DEFAULTS.time_limit_s,
         metavar="S",
         help="seconds per leg",
@@ -147,21 +154,21 @@ def register(sub) -> None:
     )
     parser.add_argument(
         "--instances",
-        type=int,
+        type=bounded_int(1, 64),
         default=1,
         metavar="N",
         help="with --via-service, wait until this many instances answer",
     )
     parser.add_argument(
         "--in-flight",
-        type=int,
+        type=bounded_int(1, 1024),
         metavar="N",
         help="with --via-service, runs sent at once "
         "(default: all the instances' workers)%(default).0s",
     )
     parser.add_argument(
         "--timeout",
-        type=float,
+        type=bounded_float(0.0, 600.0, open_lo=True),
         default=10.0,
         metavar="S",
         help="with --via-service, seconds to wait for a plan beyond its time budget",

@@ -25,7 +25,14 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from balancebot.cli.common import add_json_flag, emit_json, formatter, info
+from balancebot.cli.common import (
+    add_json_flag,
+    bounded_float,
+    bounded_int,
+    emit_json,
+    formatter,
+    info,
+)
 from balancebot.errors import BalanceBotError, ErrorCode
 from balancebot.planner_service.api import PLANNER_IDS
 from balancebot.planner_service.service import wire
@@ -45,22 +52,30 @@ def register(sub) -> None:
     )
     parser.add_argument(
         "--clients",
-        type=int,
+        type=bounded_int(1, 64),
         default=1,
         metavar="N",
         help="client threads sending requests back to back",
     )
     parser.add_argument(
-        "--seconds", type=float, default=5.0, metavar="S", help="how long the clients run"
+        "--seconds",
+        type=bounded_float(0.0, 3600.0, open_lo=True),
+        default=5.0,
+        metavar="S",
+        help="how long the clients run",
     )
     parser.add_argument(
-        "--workers", type=int, default=1, metavar="W", help="worker processes of the service"
+        "--workers",
+        type=bounded_int(1, 64),
+        default=1,
+        metavar="W",
+        help="worker processes of the service",
     )
     parser.add_argument("--planner", default="astar", choices=PLANNER_IDS, help="planner id")
     parser.add_argument("--scenario", default="seed-gates-x10", help="a shipped scenario")
     parser.add_argument(
         "--time-limit",
-        type=float,
+        type=bounded_float(0.0, wire.MAX_TIME_LIMIT_S, open_lo=True),
         default=wire.DEFAULT_TIME_LIMIT_S,
         metavar="S",
         help="time_limit_s of each request",

@@ -16,7 +16,7 @@ from __future__ import annotations
 import datetime as dt
 from pathlib import Path
 
-from balancebot.cli.common import add_json_flag, emit_json, formatter
+from balancebot.cli.common import add_json_flag, bounded_int, emit_json, formatter
 from balancebot.errors import BalanceBotError, ErrorCode
 from balancebot.transport import certs
 
@@ -49,7 +49,7 @@ def register(sub) -> None:
     )
     parser.add_argument(
         "--days",
-        type=int,
+        type=bounded_int(1, 36_500),
         default=certs.DEFAULT_DAYS,
         metavar="N",
         help=f"days the identities' certificates are valid (a new CA: {certs.CA_DAYS} days)",

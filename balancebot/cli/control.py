@@ -23,7 +23,19 @@ from __future__ import annotations
 import math
 from dataclasses import replace
 
-from balancebot.cli.common import add_json_flag, emit_json, formatter
+from balancebot.cli.common import (
+    CLEARANCE,
+    LAPS,
+    RATE,
+    ROBOT_TIME,
+    SEED,
+    SPEED,
+    WAIT,
+    add_json_flag,
+    bounded_float,
+    emit_json,
+    formatter,
+)
 from balancebot.cli.guard_args import add_guard_argument, guard_modes
 from balancebot.cli.mocap_args import add_mocap_arguments, mocap_faults
 from balancebot.cli.zenoh_args import add_zenoh_arguments, peer_config_from_args
@@ -66,11 +78,15 @@ def register(sub) -> None:
     parser.add_argument("--namespace", default=DEFAULT_NAMESPACE, metavar="NS", help="key prefix")
     parser.add_argument("--planner", choices=PLANNER_IDS, default="astar", help="planner id")
     parser.add_argument(
-        "--time-limit", type=float, default=5.0, metavar="S", help="the planner's time budget"
+        "--time-limit",
+        type=bounded_float(0.0, wire.MAX_TIME_LIMIT_S, open_lo=True),
+        default=5.0,
+        metavar="S",
+        help="the planner's time budget",
     )
     parser.add_argument(
         "--plan-timeout",
-        type=float,
+        type=WAIT,
         default=30.0,
         metavar="S",
         help="seconds to get the plan; requests without a reply are re-sent every second",
@@ -79,14 +95,17 @@ def register(sub) -> None:
         "--clearance",
         "--margin",
         dest="margin",
-        type=float,
+        type=CLEARANCE,
         default=DEFAULT_MARGIN,
         metavar="M",
         help="metres of room the plan keeps from obstacles where it fits, for tracking error "
         "(the planner's clearance_m; lowered to fit narrow gates)",
     )
     parser.add_argument(
-        "--laps", type=int, metavar="N", help="laps to drive (default: the scenario's)%(default).0s"
+        "--laps",
+        type=LAPS,
+        metavar="N",
+        help="laps to drive (default: the scenario's)%(default).0s",
     )
     parser.add_argument(
         "--objective",
@@ -100,7 +119,7 @@ def register(sub) -> None:
         default=None,
         help="path tracker; when omitted trajectory for objective time, else rtr%(default).0s",
     )
-    parser.add_argument("--speed", type=float, default=0.6, metavar="V", help="cruise speed, m/s")
+    parser.add_argument("--speed", type=SPEED, default=0.6, metavar="V", help="cruise speed, m/s")
     parser.add_argument(
         "--heading",
         choices=HEADING_SOURCES,
@@ -108,10 +127,10 @@ def register(sub) -> None:
         help="odometry heading source (the gyro keeps the heading over laps; the encoders "
         "over-read turns by 1 %% in the simulator, as on the report's robot)",
     )
-    parser.add_argument("--seed", type=int, default=0, metavar="N", help="simulator seed")
+    parser.add_argument("--seed", type=SEED, default=0, metavar="N", help="simulator seed")
     parser.add_argument(
         "--rate",
-        type=float,
+        type=RATE,
         default=1.0,
         metavar="R",
         help="simulated seconds per wall second (0: as fast as possible); the robot runs at 1",
@@ -123,7 +142,7 @@ def register(sub) -> None:
     )
     parser.add_argument(
         "--max-time",
-        type=float,
+        type=ROBOT_TIME,
         metavar="S",
         help="stop after this many seconds of driving (robot time) if not done%(default).0s",
     )

@@ -36,7 +36,16 @@ from rich.live import Live
 from rich.text import Text
 
 from balancebot.cli import demo_report
-from balancebot.cli.common import add_json_flag, emit_json, formatter
+from balancebot.cli.common import (
+    LAPS,
+    PORT,
+    RATE,
+    ROBOT_TIME,
+    SEED,
+    add_json_flag,
+    emit_json,
+    formatter,
+)
 from balancebot.cli.demo_viewer import viz_args, wait_for_viewer
 from balancebot.cli.mocap_args import add_mocap_arguments, mocap_argv, mocap_faults
 from balancebot.errors import BalanceBotError, ErrorCode
@@ -73,15 +82,15 @@ def register(sub) -> None:
         formatter_class=formatter,
     )
     parser.add_argument("--out", default="out/demo", metavar="DIR", help="output directory")
-    parser.add_argument("--laps", type=int, default=3, metavar="N", help="laps to drive")
+    parser.add_argument("--laps", type=LAPS, default=3, metavar="N", help="laps to drive")
     parser.add_argument(
         "--rate",
-        type=float,
+        type=RATE,
         default=3.0,
         metavar="R",
         help="simulated seconds per wall second (0: as fast as possible)",
     )
-    parser.add_argument("--seed", type=int, default=0, metavar="N", help="simulator seed")
+    parser.add_argument("--seed", type=SEED, default=0, metavar="N", help="simulator seed")
     parser.add_argument(
         "--objective",
         choices=OBJECTIVES,
@@ -90,14 +99,14 @@ def register(sub) -> None:
         "shortest path, driven by RTR",
     )
     parser.add_argument(
-        "--max-time", type=float, default=600.0, metavar="S", help="mission budget, robot time"
+        "--max-time", type=ROBOT_TIME, default=600.0, metavar="S", help="mission budget, robot time"
     )
     parser.add_argument("--no-viz", action="store_true", help="do not start the live viewer")
     parser.add_argument(
-        "--foxglove-port", type=int, default=8765, metavar="P", help="the viewer's Foxglove port"
+        "--foxglove-port", type=PORT, default=8765, metavar="P", help="the viewer's Foxglove port"
     )
     parser.add_argument(
-        "--http-port", type=int, default=8080, metavar="P", help="the viewer's console port"
+        "--http-port", type=PORT, default=8080, metavar="P", help="the viewer's console port"
     )
     add_mocap_arguments(parser)
     add_json_flag(parser)

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from balancebot.cli.common import Parser, add_json_flag, emit_json, formatter, info
+from balancebot.cli.common import SEED, Parser, add_json_flag, emit_json, formatter, info
 from balancebot.controller.control.gains import load_profile
 from balancebot.controller.mission.experiments import LOOPS, PLANTS, run_impulse
 from balancebot.controller.mission.plots import plot_impulse
@@ -36,7 +36,7 @@ def register(sub) -> None:
         metavar="NAME|FILE",
         help="gain profile name or a JSON file from 'balancebot tune --save'",
     )
-    impulse.add_argument("--seed", type=int, default=0, metavar="N", help="simulator seed")
+    impulse.add_argument("--seed", type=SEED, default=0, metavar="N", help="simulator seed")
     impulse.add_argument("--plot", metavar="FILE.png", help="draw the response to this PNG")
     add_json_flag(impulse)
     impulse.set_defaults(func=run)

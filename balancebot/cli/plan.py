@@ -9,7 +9,16 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from balancebot.cli.common import add_json_flag, emit_json, formatter, info
+from balancebot.cli.common import (
+    CLEARANCE,
+    RESOLUTION,
+    SEED,
+    add_json_flag,
+    bounded_float,
+    emit_json,
+    formatter,
+    info,
+)
 from balancebot.errors import BalanceBotError, ErrorCode
 from balancebot.planner_service.api import OBJECTIVES, PLANNER_IDS, Plan, PlanOptions
 from balancebot.planner_service.mission.planner import plan_mission, warm_up
@@ -37,28 +46,28 @@ def register(sub) -> None:
     )
     parser.add_argument(
         "--time-limit",
-        type=float,
+        type=bounded_float(0.0, 60.0, open_lo=True),
         default=_DEFAULTS.time_limit_s,
         metavar="S",
         help="seconds per leg (OMPL's optimising planners use all of it)",
     )
     parser.add_argument(
         "--seed",
-        type=int,
+        type=SEED,
         default=_DEFAULTS.seed,
         metavar="N",
         help="random seed of the OMPL planners (same seed, same samples)",
     )
     parser.add_argument(
         "--resolution",
-        type=float,
+        type=RESOLUTION,
         default=_DEFAULTS.resolution_m,
         metavar="M",
         help="grid cell size in metres for astar",
     )
     parser.add_argument(
         "--clearance",
-        type=float,
+        type=CLEARANCE,
         default=_DEFAULTS.clearance_m,
         metavar="M",
         help="extra room in metres to keep from obstacles where it fits (0: shortest path)",

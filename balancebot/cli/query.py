@@ -7,7 +7,15 @@ contract's ``{"ok": true, "plan": ...}``.
 
 from __future__ import annotations
 
-from balancebot.cli.common import add_json_flag, emit_json, formatter
+from balancebot.cli.common import (
+    RESOLUTION,
+    SEED,
+    WAIT,
+    add_json_flag,
+    bounded_float,
+    emit_json,
+    formatter,
+)
 from balancebot.cli.zenoh_args import add_zenoh_arguments
 from balancebot.errors import BalanceBotError, ErrorCode
 from balancebot.planner_service.api import OBJECTIVES, PLANNER_IDS
@@ -38,23 +46,23 @@ def register(sub) -> None:
     )
     parser.add_argument(
         "--time-limit",
-        type=float,
+        type=bounded_float(0.0, wire.MAX_TIME_LIMIT_S, open_lo=True),
         default=wire.DEFAULT_TIME_LIMIT_S,
         metavar="S",
         help="seconds the service may take for the whole plan",
     )
     parser.add_argument(
         "--timeout",
-        type=float,
+        type=WAIT,
         metavar="S",
         help="seconds to wait for the reply (default: the time limit + 1 s)%(default).0s",
     )
     parser.add_argument(
-        "--seed", type=int, default=0, metavar="N", help="seed of the planner's random choices"
+        "--seed", type=SEED, default=0, metavar="N", help="seed of the planner's random choices"
     )
     parser.add_argument(
         "--resolution",
-        type=float,
+        type=RESOLUTION,
         metavar="M",
         help="grid cell size in metres for astar (default: the planner's)%(default).0s",
     )

@@ -8,10 +8,20 @@ from pathlib import Path
 
 import yaml
 
-from balancebot.cli.common import Parser, add_json_flag, emit_json, formatter, info
+from balancebot.cli.common import (
+    LAPS,
+    SEED,
+    Parser,
+    add_json_flag,
+    bounded_float,
+    bounded_int,
+    emit_json,
+    formatter,
+    info,
+)
 from balancebot.errors import BalanceBotError
 from balancebot.scenario import catalog
-from balancebot.scenario.generate import LayoutOptions, generate_layout
+from balancebot.scenario.generate import MAX_GENERATED_GATES, LayoutOptions, generate_layout
 from balancebot.scenario.loader import load_scenario
 from balancebot.scenario.resolved import resolved
 
@@ -58,11 +68,17 @@ def register(sub) -> None:
     p = inner.add_parser(
         "generate", help="a random, feasible gate layout", formatter_class=formatter
     )
-    p.add_argument("--seed", type=int, required=True, help="random seed (same seed, same layout)")
-    p.add_argument("--gates", type=int, required=True, help="number of gates")
-    p.add_argument("--obstacles", type=int, default=0, help="number of circle obstacles")
-    p.add_argument("--laps", type=int, default=1, help="laps of the mission")
-    p.add_argument("--max-width", type=float, default=0.245, help="robot width in metres")
+    p.add_argument("--seed", type=SEED, required=True, help="random seed (same seed, same layout)")
+    p.add_argument(
+        "--gates", type=bounded_int(0, MAX_GENERATED_GATES), required=True, help="number of gates"
+    )
+    p.add_argument(
+        "--obstacles", type=bounded_int(0, 200), default=0, help="number of circle obstacles"
+    )
+    p.add_argument("--laps", type=LAPS, default=1, help="laps of the mission")
+    p.add_argument(
+        "--max-width", type=bounded_float(0.0, 1.0), default=0.245, help="robot width in metres"
+    )
     p.add_argument("-o", "--output", metavar="FILE", help="write the YAML here (default stdout)")
     add_json_flag(p)
     p.set_defaults(func=run_generate)

@@ -13,7 +13,7 @@ import os
 import signal
 import threading
 
-from balancebot.cli.common import formatter, info
+from balancebot.cli.common import bounded_float, bounded_int, formatter, info
 from balancebot.cli.zenoh_args import add_zenoh_arguments
 from balancebot.errors import BalanceBotError, ErrorCode
 from balancebot.planner_service.service.node import (
@@ -52,14 +52,14 @@ def register(sub) -> None:
     )
     parser.add_argument(
         "--workers",
-        type=int,
+        type=bounded_int(1, MAX_WORKERS),
         default=DEFAULT_WORKERS,
         metavar="N",
         help="planning processes: requests planned at the same time",
     )
     parser.add_argument(
         "--grace",
-        type=float,
+        type=bounded_float(0.0, 3600.0),
         default=10.0,
         metavar="S",
         help="seconds running plans get to finish after SIGINT/SIGTERM",

@@ -8,7 +8,18 @@ from pathlib import Path
 
 import numpy as np
 
-from balancebot.cli.common import add_json_flag, emit_json, formatter, info
+from balancebot.cli.common import (
+    CLEARANCE,
+    LAPS,
+    SEED,
+    SPEED,
+    add_json_flag,
+    bounded_float,
+    bounded_int,
+    emit_json,
+    formatter,
+    info,
+)
 from balancebot.cli.guard_args import add_guard_argument, guard_modes
 from balancebot.cli.mocap_args import add_mocap_arguments, mocap_faults
 from balancebot.controller.control.gains import load_profile
@@ -65,7 +76,7 @@ def register(sub) -> None:
     )
     parser.add_argument(
         "--speed",
-        type=float,
+        type=SPEED,
         default=None,
         metavar="M/S",
         help="cruise speed; when omitted 0.6, or 1.35 for line",
@@ -76,15 +87,21 @@ def register(sub) -> None:
         metavar="NAME|FILE",
         help="gain profile name or a JSON file from 'balancebot tune --save'",
     )
-    parser.add_argument("--seed", type=int, default=0, metavar="N", help="simulator seed")
+    parser.add_argument("--seed", type=SEED, default=0, metavar="N", help="simulator seed")
     parser.add_argument(
         "--laps",
-        type=int,
+        type=LAPS,
         default=None,
         metavar="N",
         help="laps; when omitted 4 for square, the scenario's for gates",
     )
-    parser.add_argument("--length", type=float, default=11.0, metavar="M", help="line length")
+    parser.add_argument(
+        "--length",
+        type=bounded_float(0.0, 100.0, open_lo=True),
+        default=11.0,
+        metavar="M",
+        help="line length",
+    )
     parser.add_argument(
         "--scenario",
         default="task4-gates-3laps",
@@ -101,7 +118,7 @@ def register(sub) -> None:
     )
     parser.add_argument(
         "--margin",
-        type=float,
+        type=CLEARANCE,
         default=PLAN_MARGIN,
         metavar="M",
         help="gates: tracking margin the plan keeps from the posts",
@@ -109,7 +126,7 @@ def register(sub) -> None:
     add_guard_argument(parser)
     parser.add_argument(
         "--passes",
-        type=int,
+        type=bounded_int(1, 20),
         default=2,
         metavar="N",
         help="umbmark: calibration passes (each drives one CW and one CCW lap)",

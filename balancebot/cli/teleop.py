@@ -18,7 +18,7 @@ import argparse
 import os
 import sys
 
-from balancebot.cli.common import add_json_flag, emit_json
+from balancebot.cli.common import RangeHelpFormatter, add_json_flag, bounded_float, emit_json
 from balancebot.controller.node.teleop import drive_from_terminal
 from balancebot.controller.node.teleop_keys import (
     DEFAULT_SPEED,
@@ -35,7 +35,7 @@ DEFAULT_CONNECT = "tcp/127.0.0.1:7447"
 DEFAULT_NAMESPACE = "balancebot"
 
 
-class _HelpFormatter(argparse.ArgumentDefaultsHelpFormatter, argparse.RawDescriptionHelpFormatter):
+class _HelpFormatter(RangeHelpFormatter, argparse.RawDescriptionHelpFormatter):
     """Defaults shown, and the key map in the description kept as drawn."""
 
 
@@ -76,14 +76,14 @@ def register(sub) -> None:
     )
     parser.add_argument(
         "--speed",
-        type=float,
+        type=bounded_float(0.0, limits.max_speed, open_lo=True),
         default=DEFAULT_SPEED,
         metavar="V",
         help=f"initial linear speed, m/s (at most {limits.max_speed})",
     )
     parser.add_argument(
         "--turn",
-        type=float,
+        type=bounded_float(0.0, limits.max_turn, open_lo=True),
         default=DEFAULT_TURN,
         metavar="W",
         help=f"initial angular speed, rad/s (at most {limits.max_turn})",

@@ -6,7 +6,7 @@ import argparse
 import json
 from pathlib import Path
 
-from balancebot.cli.common import add_json_flag, emit_json, formatter, info
+from balancebot.cli.common import SEED, add_json_flag, bounded_int, emit_json, formatter, info
 from balancebot.controller.control.gains import load_profile
 from balancebot.controller.control.tuning import TUNED_GAINS, gain_value, tune
 from balancebot.controller.mission.experiments import LOOPS
@@ -31,12 +31,12 @@ def register(sub) -> None:
     )
     parser.add_argument(
         "--evaluations",
-        type=int,
+        type=bounded_int(1, 10_000),
         default=120,
         metavar="N",
         help="cost evaluations (each runs the three pushes)",
     )
-    parser.add_argument("--seed", type=int, default=0, metavar="N", help="simulator seed")
+    parser.add_argument("--seed", type=SEED, default=0, metavar="N", help="simulator seed")
     parser.add_argument(
         "--quick", action="store_true", help="short records and 6 evaluations (a smoke test)"
     )

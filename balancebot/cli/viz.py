@@ -15,7 +15,7 @@ servers are up.
 
 from __future__ import annotations
 
-from balancebot.cli.common import add_json_flag, emit_json, formatter, info
+from balancebot.cli.common import PORT, add_json_flag, emit_json, formatter, info
 from balancebot.cli.zenoh_args import add_zenoh_arguments
 from balancebot.errors import BalanceBotError, ErrorCode
 from balancebot.planner_service.service.node import DEFAULT_NAMESPACE
@@ -48,14 +48,14 @@ def register(sub) -> None:
     )
     parser.add_argument(
         "--foxglove-port",
-        type=int,
+        type=PORT,
         default=DEFAULT_FOXGLOVE_PORT,
         metavar="P",
         help="Foxglove WebSocket port (0: a free one)",
     )
     parser.add_argument(
         "--http-port",
-        type=int,
+        type=PORT,
         default=DEFAULT_HTTP_PORT,
         metavar="P",
         help="web console port (0: a free one)",

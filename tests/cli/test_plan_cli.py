@@ -71,8 +71,8 @@ def test_plan_help_shows_the_defaults(capsys) -> None:
         (["seed-gates-x10", "--planner", "rrt-sharp"], "UNKNOWN_PLANNER", "planner"),
         (["no-such-scenario"], "INVALID_SCENARIO", None),
         (["seed-table5"], "GATE_TOO_NARROW", "gates[0]"),
-        (["seed-gates-x10", "--time-limit", "-1"], "INVALID_REQUEST", "time_limit_s"),
-        (["seed-gates-x10", "--seed", "one"], "INVALID_REQUEST", None),
+        (["seed-gates-x10", "--time-limit", "-1"], "INVALID_REQUEST", "--time-limit"),
+        (["seed-gates-x10", "--seed", "one"], "INVALID_REQUEST", "--seed"),
     ],
 )
 def test_plan_errors_are_one_line_and_contract_json(capsys, argv, code, field) -> None:
