@@ -11,6 +11,7 @@ object; any other scenario is planned by the real planner, so one service answer
 - ``fake-hold``: {"dir"}: mark arrival in ``dir`` and wait for a file ``release`` there.
 - ``fake-sleep``: sleep far past any time limit (the service must kill the worker).
 - ``fake-crash``: the worker process exits at once.
+- ``fake-hang-up``: the worker closes its connection to the service and lives on (an hour).
 - ``fake-raise``: a planner bug (RuntimeError).
 """
 
@@ -18,6 +19,7 @@ from __future__ import annotations
 
 import json
 import os
+import sys
 import time
 import uuid
 from pathlib import Path
@@ -44,6 +46,9 @@ def plan(scenario: Scenario, options: PlanOptions) -> Plan:
         time.sleep(3600)
     elif behaviour == "crash":
         os._exit(3)
+    elif behaviour == "hang-up":
+        os.close(int(sys.argv[sys.argv.index("--fd") + 1]))
+        time.sleep(3600)
     elif behaviour == "raise":
         raise RuntimeError("a fake planner bug")
     return _line(scenario, options)

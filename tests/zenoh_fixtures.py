@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import os
 import signal
+import socket
 import subprocess
 import sys
 import tempfile
@@ -21,13 +22,20 @@ import pytest
 import zenoh
 from zenoh.handlers import Callback
 
-from balancebot.cli.bench_service import free_port
 from balancebot.planner_service.service.client import PlannerClient
 from balancebot.transport import zconfig
 
 TESTS_DIR = Path(__file__).resolve().parent
 FAKE_PLANNER = "fake_planners:plan"
 START_TIMEOUT_S = 120.0
+
+
+def free_port() -> int:
+    """A TCP port on 127.0.0.1 that nothing listens on right now (a test's own processes
+    take it at once; the product never picks a port before binding it)."""
+    with socket.socket() as sock:
+        sock.bind(("127.0.0.1", 0))
+        return sock.getsockname()[1]
 
 
 def loopback_endpoint() -> str:

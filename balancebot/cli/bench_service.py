@@ -1,6 +1,8 @@
 """``balancebot bench service``: latency and throughput of the planning service on loopback.
 
-Starts ``balancebot serve`` with W workers on a free loopback port, waits for its health reply,
+Opens a Zenoh peer on tcp/127.0.0.1:0 (the kernel picks the port as it binds), starts
+``balancebot serve`` with W workers connected to it (a child that dies with the benchmark,
+whatever ends it), waits for its health reply,
 then runs N client threads for S seconds, each sending its next request as soon as the last one
 ended. Counts ``replies`` (plans), ``errors`` (error replies) and ``lost`` (no reply by the
 request's deadline); ``throughput_per_s`` is replies per second; latency percentiles are over
@@ -14,9 +16,7 @@ from __future__ import annotations
 import contextlib
 import os
 import signal
-import socket
 import subprocess
-import sys
 import tempfile
 import threading
 import time
@@ -37,6 +37,7 @@ from balancebot.errors import BalanceBotError, ErrorCode
 from balancebot.planner_service.api import PLANNER_IDS
 from balancebot.planner_service.service import wire
 from balancebot.planner_service.service.client import NoReply, PlannerClient
+from balancebot.processes import subcommand
 from balancebot.transport import zconfig
 
 START_TIMEOUT_S = 180.0
@@ -112,17 +113,18 @@ class Tally:
 def run(args) -> int:
     _check(args)
     request = wire.build_request(args.scenario, planner=args.planner, time_limit_s=args.time_limit)
-    endpoint = f"tcp/127.0.0.1:{free_port()}"
     namespace = f"bench-{uuid.uuid4().hex[:8]}"
-    with tempfile.TemporaryFile() as log, _service(endpoint, namespace, args.workers, log) as proc:
-        config = zconfig.build_config(mode="client", connect=[endpoint])
-        client = _connect(config, namespace, proc, log)
-        try:
-            for _ in range(WARMUP_REQUESTS * args.workers):
-                client.plan(request).result()
-            tally, elapsed = _drive(client, request, args.clients, args.seconds)
-        finally:
-            client.close()
+    config = zconfig.reporting_locators(zconfig.peer_config([], ["tcp/127.0.0.1:0"]))
+    with contextlib.closing(zconfig.open_session(config, what="the benchmark")) as session:
+        (endpoint,) = zconfig.listening_locators(session)
+        with tempfile.TemporaryFile() as log, _service(endpoint, namespace, args.workers, log) as p:
+            client = _connect(session, namespace, p, log)
+            try:
+                for _ in range(WARMUP_REQUESTS * args.workers):
+                    client.plan(request).result()
+                tally, elapsed = _drive(client, request, args.clients, args.seconds)
+            finally:
+                client.close()
     result = _report(args, tally, elapsed)
     if args.json:
         emit_json(result)
@@ -146,27 +148,11 @@ def _check(args) -> None:
         )
 
 
-def free_port() -> int:
-    """A TCP port on 127.0.0.1 that nothing listens on right now."""
-    with socket.socket() as sock:
-        sock.bind(("127.0.0.1", 0))
-        return sock.getsockname()[1]
-
-
 @contextlib.contextmanager
 def _service(endpoint: str, namespace: str, workers: int, log):
-    command = [
-        sys.executable,
-        "-m",
-        "balancebot.cli.main",
-        "serve",
-        "--listen",
-        endpoint,
-        "--namespace",
-        namespace,
-        "--workers",
-        str(workers),
-    ]
+    command = subcommand(
+        ["serve", "--connect", endpoint, "--namespace", namespace, "--workers", str(workers)]
+    )
     proc = subprocess.Popen(
         command, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=log
     )
@@ -184,23 +170,17 @@ def _service(endpoint: str, namespace: str, workers: int, log):
             info(f"balancebot bench service: the service exited with status {status}")
 
 
-def _connect(config, namespace: str, proc: subprocess.Popen, log) -> PlannerClient:
+def _connect(session, namespace: str, proc: subprocess.Popen, log) -> PlannerClient:
+    client = PlannerClient(session, namespace)
     deadline = time.monotonic() + START_TIMEOUT_S
     while True:
-        # In client mode the session opens only once the service listens.
         try:
-            client = PlannerClient(config, namespace)
-            break
+            client.wait_for_service(1, 1.0)
+            return client
         except BalanceBotError:
             if proc.poll() is not None or time.monotonic() > deadline:
+                client.close()
                 raise _start_failure(proc, log) from None
-            time.sleep(0.05)
-    try:
-        client.wait_for_service(1, max(1.0, deadline - time.monotonic()))
-    except BalanceBotError:
-        client.close()
-        raise _start_failure(proc, log) from None
-    return client
 
 
 def _start_failure(proc: subprocess.Popen, log) -> BalanceBotError:

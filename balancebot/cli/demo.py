@@ -2,17 +2,22 @@
 
 Starts the planning service (``balancebot serve``) and the controller (``balancebot control``)
 as two processes that find each other over Zenoh on loopback (peer mode, explicit
-tcp/127.0.0.1 endpoints on free ports, multicast scouting off), drives seed-gates-x10 on the
+tcp/127.0.0.1 endpoints, multicast scouting off), drives seed-gates-x10 on the
 dynamic simulator, shows the progress from the telemetry, prints a summary table and writes
 plan.png, trajectory.png, telemetry.mcap and summary.json under --out. It also starts the live
 viewer (``balancebot viz``, unless --no-viz) and prints its two addresses before the run: the
 Foxglove WebSocket and the web console (--rate 1 lets a person watch in real time). A default
 port already in use is replaced by a free one.
 
+Ports: the demo listens on tcp/127.0.0.1:0 (the kernel picks a free port as it binds) and reads
+the port from its own Zenoh session; the service and the controller connect to it, listen on
+port 0 themselves, and find each other through it. No port is chosen before it is bound.
+
 No process is left behind: the children run in their own process groups, get SIGTERM when the
 demo ends (normally, by Ctrl-C, SIGTERM or SIGHUP, or an error; the kernel sends it too if the
-demo is killed) and SIGKILL after a grace period. Exit status 0 when every lap was completed
-without a fall, 3 when the mission failed, 130 when interrupted.
+demo is killed) and SIGKILL after a grace period. A signal that comes while a child is being
+started is acted on once the child is registered, so no interrupt can orphan one. Exit status 0
+when every lap was completed without a fall, 3 when the mission failed, 130 when interrupted.
 """
 
 from __future__ import annotations
@@ -22,7 +27,6 @@ import contextlib
 import json
 import os
 import signal
-import socket
 import subprocess
 import sys
 import tempfile
@@ -51,6 +55,7 @@ from balancebot.cli.mocap_args import add_mocap_arguments, mocap_argv, mocap_fau
 from balancebot.errors import BalanceBotError, ErrorCode
 from balancebot.planner_service.api import OBJECTIVES
 from balancebot.planner_service.service.client import PlannerClient
+from balancebot.processes import subcommand
 from balancebot.scenario.loader import load_scenario
 from balancebot.transport import zconfig
 
@@ -61,17 +66,8 @@ SERVICE_START_S = 120.0
 GRACE_S = 10.0
 """Seconds a child gets to stop after SIGTERM before SIGKILL."""
 MISSION_FAILED = 3
-
-# Runs a subcommand in a child that gets SIGTERM when the demo dies (PR_SET_PDEATHSIG = 1); it
-# quits at once if the demo is already gone by the time the request is in place.
-_CHILD = (
-    "import ctypes, os, signal, sys\n"
-    "ctypes.CDLL(None).prctl(1, signal.SIGTERM)\n"
-    "if os.getppid() != int(sys.argv[1]): sys.exit(1)\n"
-    "from balancebot.cli.main import main\n"
-    "sys.argv = ['balancebot', *sys.argv[2:]]\n"
-    "sys.exit(main())\n"
-)
+ANY_PORT = "tcp/127.0.0.1:0"
+"""Listen on loopback, on whatever port the kernel gives as the socket binds."""
 
 
 def register(sub) -> None:
@@ -118,21 +114,45 @@ class _Interrupted(Exception):
 
 
 class Children:
-    """Child processes in their own process groups, stopped by :meth:`stop_all`."""
+    """Child processes in their own process groups, stopped by :meth:`stop_all`; each dies
+    with the demo (:func:`balancebot.processes.subcommand`)."""
 
     def __init__(self, logs: Path) -> None:
         self.logs = logs
         self.procs: dict[str, subprocess.Popen] = {}
+        self._signal: int | None = None
+        self._starting = False
+        self._deferred = False
+
+    def on_signal(self, signum, _frame) -> None:
+        """The first signal unwinds the demo (:class:`_Interrupted`), once the child being
+        started, if any, is registered; any later one, during the clean-up, kills them all."""
+        if self._signal is not None:
+            self.kill_all()
+            return
+        self._signal = signum
+        if self._starting:
+            self._deferred = True
+            return
+        raise _Interrupted(signal.Signals(signum).name)
 
     def start(self, name: str, args: list[str]) -> subprocess.Popen:
-        command = [sys.executable, "-c", _CHILD, str(os.getpid()), *args]
         err_path, out_path = self.logs / f"{name}.err", self.logs / f"{name}.out"
-        with open(err_path, "wb") as err, open(out_path, "wb") as out:
-            proc = subprocess.Popen(
-                command, stdin=subprocess.DEVNULL, stdout=out, stderr=err, start_new_session=True
-            )
-        self.procs[name] = proc
-        return proc
+        self._starting = True
+        try:
+            with open(err_path, "wb") as err, open(out_path, "wb") as out:
+                self.procs[name] = subprocess.Popen(
+                    subcommand(args),
+                    stdin=subprocess.DEVNULL,
+                    stdout=out,
+                    stderr=err,
+                    start_new_session=True,
+                )
+        finally:
+            self._starting = False
+        if self._deferred:
+            raise _Interrupted(signal.Signals(self._signal).name)
+        return self.procs[name]
 
     def stop(self, name: str) -> None:
         proc = self.procs.get(name)
@@ -169,12 +189,6 @@ class Children:
 def _signal_group(proc: subprocess.Popen, sig: int) -> None:
     with contextlib.suppress(ProcessLookupError, PermissionError):
         os.killpg(proc.pid, sig)
-
-
-def free_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 class Progress:
@@ -246,49 +260,37 @@ def run(args) -> int:
 
 
 def _install_handlers(children: Children) -> dict:
-    """The first signal unwinds the demo (children stopped gracefully); any later one, during
-    that clean-up, kills them at once."""
-    interrupted = threading.Event()
-
-    def handler(signum, _frame):
-        if interrupted.is_set():
-            children.kill_all()
-            return
-        interrupted.set()
-        raise _Interrupted(signal.Signals(signum).name)
-
+    """:meth:`Children.on_signal` for SIGINT, SIGTERM and SIGHUP; the handlers it replaced."""
     return {
-        sig: signal.signal(sig, handler) for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
+        sig: signal.signal(sig, children.on_signal)
+        for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
     }
 
 
 def _demo(args, out: Path, children: Children) -> int:
     console = Console(stderr=True)
     began = time.monotonic()
-    service_ep, control_ep, demo_ep, viz_ep = (f"tcp/127.0.0.1:{free_port()}" for _ in range(4))
     log_path = out / "telemetry.mcap"
-    children.start(
-        "serve",
-        ["serve", "--listen", service_ep, "--namespace", NAMESPACE, "--workers", "1"],
-    )
-    if not args.no_viz:
-        children.start("viz", viz_args(args, viz_ep, NAMESPACE))
     progress = Progress(args.laps)
-    # The demo listens and the controller connects to it, so no telemetry is missed.
-    session = zconfig.open_session(zconfig.peer_config([service_ep], [demo_ep]), what="the demo")
+    # The demo listens and both children connect to it, so no telemetry is missed; they find
+    # each other through it (Zenoh's gossip) and talk directly.
+    config = zconfig.reporting_locators(zconfig.peer_config([], [ANY_PORT]))
+    session = zconfig.open_session(config, what="the demo")
     try:
+        (demo_ep,) = zconfig.listening_locators(session)
         subscriber = session.declare_subscriber(f"{NAMESPACE}/robot/telemetry", progress.on_sample)
+        serve = ["serve", "--listen", ANY_PORT, "--connect", demo_ep, "--namespace", NAMESPACE]
+        children.start("serve", [*serve, "--workers", "1"])
+        if not args.no_viz:
+            children.start("viz", [*viz_args(args, ANY_PORT, NAMESPACE), "--connect", demo_ep])
         with console.status("starting the planning service…"):
             _wait_for_service(session, children)
-        console.print(f"planning service up on {service_ep}", style="green")
-        connect = [service_ep, demo_ep]
+        console.print(f"planning service up, via {demo_ep}", style="green")
         if not args.no_viz:
             urls = wait_for_viewer(children, _check_alive)
             console.print(f"live view: Foxglove {urls['foxglove']}", style="green")
             console.print(f"live view: console  {urls['console']}", style="green")
-            connect.append(viz_ep)
-        control_args = _control_args(args, connect, control_ep, log_path)
-        control = children.start("control", control_args)
+        control = children.start("control", _control_args(args, [demo_ep], ANY_PORT, log_path))
         with Live(progress.render("starting the controller"), console=console) as live:
             while control.poll() is None:
                 _check_alive(children, "serve")

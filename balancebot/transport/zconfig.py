@@ -127,3 +127,25 @@ def _load(path: str | Path) -> zenoh.Config:
             f"the Zenoh config file {path} is not valid: {error_text(exc)}",
             "--zenoh-config",
         ) from None
+
+
+def reporting_locators(config: zenoh.Config) -> zenoh.Config:
+    """``config`` with the session's own admin space readable, so :func:`listening_locators`
+    can tell where it listens: a listener on port 0 gets a free port from the kernel when it
+    binds, with no gap in which another process could take it."""
+    config.insert_json5("adminspace", '{"enabled": true, "permissions": {"read": true}}')
+    return config
+
+
+def listening_locators(session: zenoh.Session, timeout_s: float = 5.0) -> list[str]:
+    """The locators ``session`` listens on (it needs :func:`reporting_locators`' config)."""
+    for reply in session.get(f"@/{session.zid()}/*", timeout=timeout_s):
+        if reply.ok is None:
+            continue
+        try:
+            locators = json.loads(reply.ok.payload.to_bytes()).get("locators")
+        except (ValueError, AttributeError):
+            continue
+        if locators:
+            return list(locators)
+    raise BalanceBotError.of(ErrorCode.INTERNAL, "the Zenoh session reported no listening locator")

@@ -20,6 +20,7 @@ from multiprocessing.connection import Connection
 
 from balancebot.errors import BalanceBotError, ErrorCode, Problem
 from balancebot.planner_service.service.wire import PlanRequest
+from balancebot.processes import die_with_parent
 
 DEFAULT_PLAN_FUNCTION = "balancebot.planner_service.mission.planner:plan_mission"
 
@@ -66,20 +67,10 @@ def run_job(plan: Callable, request: PlanRequest, *, quiet: bool = False) -> tup
         return "error", [Problem(ErrorCode.INTERNAL, message).to_json()]
 
 
-def _die_with_parent(parent: int) -> None:
-    if sys.platform.startswith("linux"):
-        import ctypes
-
-        pr_set_pdeathsig = 1
-        ctypes.CDLL(None, use_errno=True).prctl(pr_set_pdeathsig, signal.SIGKILL)
-    if os.getppid() != parent:  # the parent died before the line above
-        os._exit(0)
-
-
 def worker_main(conn: Connection, parent: int, plan_function: str) -> None:
     # Ctrl-C reaches the whole process group; the service decides when its workers stop.
     signal.signal(signal.SIGINT, signal.SIG_IGN)
-    _die_with_parent(parent)
+    die_with_parent(parent, signal.SIGKILL)
     try:
         plan = resolve_plan_function(plan_function)
     except BalanceBotError as exc:

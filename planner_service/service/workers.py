@@ -32,8 +32,6 @@ from balancebot.planner_service.service.worker_process import DEFAULT_PLAN_FUNCT
 
 STOP_WAIT_S = 5.0
 """Seconds a worker gets to exit after being asked before it is killed."""
-CRASH_WAIT_S = 1.0
-"""Seconds to wait for a worker whose connection broke to exit, to report its status."""
 
 Outcome = dict | BalanceBotError
 """What a job ends with: the plan's JSON object, or the error to reply with."""
@@ -183,12 +181,14 @@ class WorkerPool:
     def _step(self) -> bool:
         """One round: hand out jobs, wait for news or the next deadline, handle it."""
         with self._lock:
-            finished = self._assign()
+            finished, handed = self._assign()
             if self._stopping and not any(w.job for w in self._workers):
                 return False
+        self._finish(finished)
+        self._send(handed)
+        with self._lock:
             timeout = self._timeout()
             conns = [w.conn for w in self._workers]
-        self._finish(finished)
         ready = wait([*conns, self._wake_r], timeout)
         if self._wake_r in ready:
             with contextlib.suppress(BlockingIOError):
@@ -199,9 +199,10 @@ class WorkerPool:
         self._expire()
         return True
 
-    def _assign(self) -> list[tuple[_Job, Outcome]]:
-        """Send queued jobs to idle workers (lock held); jobs that cannot be sent are returned."""
-        failed = []
+    def _assign(self) -> tuple[list[tuple[_Job, Outcome]], list[_Worker]]:
+        """Give queued jobs to idle workers (lock held): the jobs already past their deadline
+        (to fail) and the workers whose job is to be sent (by :meth:`_send`, unlocked)."""
+        failed, handed = [], []
         now = time.monotonic()
         while self._queue and (
             idle := next((w for w in self._workers if w.ready and w.job is None), None)
@@ -210,14 +211,21 @@ class WorkerPool:
             if job.deadline <= now:
                 failed.append((job, _timeout_error(job)))
                 continue
-            try:
-                idle.conn.send((job.job_id, job.request))
-            except (OSError, ValueError):
-                self._queue.appendleft(job)  # never started: it may run on another worker
-                self._replace(idle)
-                continue
             idle.job = job
-        return failed
+            handed.append(idle)
+        return failed, handed
+
+    def _send(self, handed: list[_Worker]) -> None:
+        """Send each worker its job, without the lock: a pickle of up to 1 MiB must not keep
+        health (:meth:`stats`) or :meth:`submit` waiting."""
+        for worker in handed:
+            try:
+                worker.conn.send((worker.job.job_id, worker.job.request))
+            except (OSError, ValueError):
+                with self._lock:  # never started: it may run on another worker
+                    job, worker.job = worker.job, None
+                    self._queue.appendleft(job)
+                self._replace(worker)
 
     def _timeout(self) -> float | None:
         deadlines = [w.job.deadline for w in self._workers if w.job is not None]
@@ -252,10 +260,11 @@ class WorkerPool:
 
     def _crashed(self, worker: _Worker) -> None:
         job = worker.job
-        try:
-            how = f"exit status {worker.process.wait(CRASH_WAIT_S)}"
-        except subprocess.TimeoutExpired:
-            how = "it closed its connection"
+        # Its connection is gone, so it is done for whatever it still does: kill it rather
+        # than wait for it (the monitor serves every other worker). A process that had already
+        # exited keeps its own status; one still running shows the kill (-9).
+        _kill(worker)
+        how = f"exit status {worker.process.returncode}"
         if not worker.ready:
             # Replacing a worker that cannot even start would loop forever: stop instead.
             self._startup_error = f"a planning worker stopped before it was ready ({how})"

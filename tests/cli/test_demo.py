@@ -1,4 +1,5 @@
-"""``balancebot demo`` as a user runs it: a short mission's files, and nothing left running.
+"""``balancebot demo`` as a user runs it: a short mission's files, and nothing left running;
+and the children of ``demo`` and ``bench service``, which die with them whatever ends them.
 
 Every process the demo starts inherits a marker in its environment, which is how the tests find
 them (the service's workers included) without knowing their ids.
@@ -15,9 +16,11 @@ import time
 import uuid
 from pathlib import Path
 
+import pytest
 from mcap.reader import make_reader
 from repo_paths import REPO
 
+from balancebot.cli import demo
 from balancebot.controller.node.telemetry_log import read_telemetry
 
 ROOT = REPO
@@ -102,3 +105,56 @@ def test_ctrl_c_stops_every_process_and_finalises_the_log(tmp_path):
     wait_until(lambda: marked(mark) == [], 15.0, "every child of the demo to end")
     with open(out / "telemetry.mcap", "rb") as stream:
         assert make_reader(stream).get_summary() is not None  # finalised, not torn
+
+
+def test_a_signal_while_a_child_starts_never_orphans_it(tmp_path, monkeypatch):
+    children = demo.Children(tmp_path)
+    started: list[subprocess.Popen] = []
+    real = subprocess.Popen
+
+    def popen(command, **kwargs):
+        proc = real(["sleep", "60"], **kwargs)
+        started.append(proc)
+        os.kill(os.getpid(), signal.SIGINT)  # Ctrl-C lands before start() has registered it
+        return proc
+
+    monkeypatch.setattr(subprocess, "Popen", popen)
+    previous = demo._install_handlers(children)
+    try:
+        with pytest.raises(demo._Interrupted):
+            children.start("serve", ["serve"])
+        children.stop_all()
+        orphans = [p.pid for p in started if p.poll() is None]
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+        for proc in started:
+            if proc.poll() is None:
+                proc.kill()
+                proc.wait()
+    assert started and orphans == []
+
+
+def test_bench_service_killed_by_sigkill_takes_its_service_with_it():
+    mark = uuid.uuid4().hex
+    bench = subprocess.Popen(
+        [sys.executable, "-m", "balancebot.cli.main", "bench", "service", "--seconds", "600"],
+        stdin=subprocess.DEVNULL,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+        env={**os.environ, MARK: mark},
+        cwd=ROOT,
+    )
+    try:
+        # Killed once its service has a planning worker: everything is running by then.
+        wait_until(
+            lambda: any(b"worker_process" in command_line(p) for p in marked(mark)),
+            180.0,
+            "the benchmark's service and its worker",
+        )
+        bench.kill()
+        bench.wait()
+        wait_until(lambda: marked(mark) == [], 60.0, "the service to die with the benchmark")
+    finally:
+        for pid in marked(mark):
+            os.kill(pid, signal.SIGKILL)

@@ -233,11 +233,11 @@ def test_sigterm_answers_the_query_in_flight_and_exits_cleanly(router_endpoint):
         wait_health(client, pid, lambda h: h["busy"] == 1)
         workers = children_of(pid)
         service.proc.send_signal(signal.SIGTERM)
+        # The plan is let go only once the service is stopping (its token withdrawn): a
+        # running plan finishes, and its answer is the plan itself.
+        assert client.selector.wait_until(lambda ids: service.instance not in ids, 30.0)
         Path(folder, "release").touch()
-        try:
-            assert handle.result()["scenario"] == "fake-hold"
-        except BalanceBotError as exc:  # an error reply is also an answer; silence is not
-            assert not isinstance(exc, NoReply)
+        assert handle.result()["scenario"] == "fake-hold"
         assert service.proc.wait(30) == 0, service.stderr()
         assert workers and set(workers) >= set(service.health["worker_pids"])
         wait_gone(workers)
