@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 
@@ -10,8 +11,8 @@ import pytest
 
 from balancebot.cli.main import main
 from balancebot.controller.control.gains import DEFAULT
-from balancebot.controller.control.tuning import itae, tune
-from balancebot.controller.mission.experiments import PUSHES, impulse_metrics, run_impulse
+from balancebot.controller.control.tuning import evaluate, itae, quick_specs, tune
+from balancebot.controller.mission.experiments import LOOPS, PUSHES, impulse_metrics, run_impulse
 
 CONTRACT_KEYS = {"ok", "loop", "overshoot", "settling_time_s", "peak", "fell", "plant"}
 
@@ -61,15 +62,31 @@ def test_kinematic_pulses_follow_the_plant_lag(loop):
 
 
 def test_itae_is_infinite_for_a_fall_and_positive_otherwise():
-    result = run_impulse("turn", "dynamic", DEFAULT, seed=0)
-    assert 0.0 < itae(result) < math.inf
+    caught = run_impulse("turn", "dynamic", DEFAULT, seed=0)
+    assert not caught.fell and 0.0 < itae(caught) < math.inf
+    # A kick of 15 rad/s in pitch rate, which no balancer recovers from (8 rad/s it does).
+    kick = dataclasses.replace(PUSHES["pitch"], amplitude=15.0)
+    fallen = run_impulse("pitch", "dynamic", DEFAULT, seed=0, spec=kick)
+    assert fallen.fell and itae(fallen) == math.inf
 
 
-def test_quick_tuning_never_returns_a_worse_profile():
-    result = tune(DEFAULT, max_evaluations=4, quick=True)
-    assert result.after.cost <= result.before.cost
-    assert result.evaluations >= 4
-    assert result.profile.name == "default-tuned"
+def test_quick_tuning_improves_a_detuned_profile_and_reports_what_it_returns():
+    # The pitch loop's damping halved: the search's first steps (each gain scaled by e^0.4 in
+    # turn, pitch.kd third) find a strictly better profile.
+    pitch = DEFAULT.loop("pitch")
+    start = DEFAULT.with_loop("pitch", dataclasses.replace(pitch, kd=0.5 * pitch.kd))
+    result = tune(start, max_evaluations=4, quick=True)
+    assert result.after.cost < result.before.cost
+    assert result.profile.loop("pitch").kd > start.loop("pitch").kd
+    # The cost reported is the returned profile's, measured afresh (the weights are the
+    # start's ITAE per loop, so at the start the weighted cost is the plain one).
+    weights = {
+        loop: result.before.cost / (len(LOOPS) * itae(r))
+        for loop, r in result.before.results.items()
+    }
+    again = evaluate(result.profile, 0, quick_specs(), weights)
+    assert again.cost == pytest.approx(result.after.cost, rel=1e-12)
+    assert result.evaluations >= 4 and result.profile.name == f"{start.name}-tuned"
 
 
 def test_experiment_cli_json(capsys, tmp_path):

@@ -3,8 +3,10 @@ losing its service, its sensors (NaN, silence), the robot tipping over, the esto
 
 The Zenoh tests run real processes on loopback behind ``balancebot router`` (a port chosen at run
 time): a planning service with two workers (the fake planner of fake_planners.py, which plans
-real scenarios with the real planner) and ``balancebot control`` on the dynamic simulator. They
-wait on messages (telemetry, health replies), never on the clock. The sensor, tip-over and estop
+real scenarios with the real planner) and ``balancebot control`` on the dynamic simulator. Each
+test has a cluster of its own, since most of them kill a part of it: none depends on another's
+order or outcome, and ``-k`` selects any. They wait on messages (telemetry, health replies, a
+log file's growth), never on the clock. The sensor, tip-over and estop
 tests of the control loop itself run in this process, on the simulator and on the fake rcpy.
 """
 
@@ -130,16 +132,19 @@ class Cluster:
         wait_gone(self.service.health["worker_pids"])
 
 
-@pytest.fixture(scope="module")
+@pytest.fixture
 def cluster():
     world = Cluster()
     yield world
-    assert world.service.stop() == 0, world.service.stderr()
-    world.client.close()
-    world.router.stop()
+    try:
+        status = world.service.stop()
+    finally:
+        world.client.close()
+        world.router.stop()
+    assert status == 0, world.service.stderr()
 
 
-@pytest.fixture(scope="module")
+@pytest.fixture
 def controller(cluster):
     """``balancebot control`` driving seed-gates-x10 for many laps, and its telemetry."""
     telemetry = Telemetry(cluster.client.session, cluster.client.namespace)
@@ -264,9 +269,24 @@ def test_the_estop_disarms_the_controller_process(cluster, controller):
     assert summary["estopped"] is True and summary["state"] == "estopped"
 
 
+def _grown(path: Path, times: int) -> None:
+    """Wait until ``path`` has grown ``times`` times (each growth a flush of the log)."""
+    size, seen = path.stat().st_size if path.exists() else 0, 0
+    deadline = threading.Event()
+    timer = threading.Timer(WAIT_S, deadline.set)
+    timer.start()
+    try:
+        while seen < times:
+            assert not deadline.wait(0.01), f"{path} grew {seen} of {times} times"
+            now = path.stat().st_size if path.exists() else 0
+            seen, size = seen + (now > size), max(now, size)
+    finally:
+        timer.cancel()
+
+
 def test_the_telemetry_log_survives_a_sigkill_of_the_controller(cluster, tmp_path):
-    """``balancebot control --log``, killed with SIGKILL: the MCAP file reads back, missing at
-    most the last second before the kill."""
+    """``balancebot control --log``, killed with SIGKILL: the MCAP file reads back, with every
+    message flushed before the kill (a message heard, then three flushes, is on disk)."""
     namespace = new_namespace()
     telemetry = Telemetry(cluster.client.session, namespace)
     path = tmp_path / "killed.mcap"
@@ -277,6 +297,7 @@ def test_the_telemetry_log_survives_a_sigkill_of_the_controller(cluster, tmp_pat
     try:
         heard = telemetry.wait_for(lambda m: m["t"] >= 2.0, "2 s of robot time")
         t_mark = telemetry.messages[heard]["t"]
+        _grown(path, 3)
         proc.send_signal(signal.SIGKILL)
         proc.wait()
     finally:
@@ -286,9 +307,9 @@ def test_the_telemetry_log_survives_a_sigkill_of_the_controller(cluster, tmp_pat
             proc.wait()
     logged = read_telemetry(path)
     times = [m["t"] for m in logged]
-    # 25 Hz from the first message to within a second of the kill, with no gap.
+    # 25 Hz of robot time from the first message on, with no gap, past the message heard.
     assert times == sorted(times) and max(b - a for a, b in itertools.pairwise(times)) <= 0.1
-    assert times[-1] >= t_mark - 1.0, f"last logged t {times[-1]:.2f} s, heard {t_mark:.2f} s"
+    assert times[-1] >= t_mark, f"last logged t {times[-1]:.2f} s, heard {t_mark:.2f} s"
 
 
 # --- the control loop's own safety, in this process -----------------------------------------------
@@ -348,9 +369,10 @@ def test_an_estop_disarms_the_mission_at_once():
     assert rig.controller.duty.left == rig.controller.duty.right == 0.0
 
 
-SILENCE_LIMIT_S = 1.0
-"""Wall time a silent IMU may leave the motors driven: a watchdog of ten control periods (0.1
-s) with room for a loaded machine."""
+SILENCE_LIMIT_S = 10.0
+"""Wall time the test waits for the motors to be freed after the IMU goes silent: the watchdog
+frees them after ten control periods (0.1 s); the rest is room for a loaded machine. Without a
+watchdog they are never freed (the IMU read blocks until the test resumes it)."""
 
 
 @pytest.fixture

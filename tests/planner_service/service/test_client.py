@@ -80,23 +80,29 @@ def test_excluded_and_removed_instances_are_not_chosen():
 def test_the_chosen_instance_never_has_more_outstanding_than_another(ops):
     selector = InstanceSelector()
     held: list[str] = []
+    model: dict[str, int] = {}  # the live instances and the requests outstanding on each
     for op, name in ops:
         if op == "add":
             selector.add(name)
+            model.setdefault(name, 0)
         elif op == "remove":
             selector.remove(name)
+            model.pop(name, None)
         elif op == "release" and name in held:
             held.remove(name)
             selector.release(name)
+            if model.get(name, 0) > 0:  # a request to an instance that left counts nowhere
+                model[name] -= 1
         elif op == "acquire":
-            counts = {i: selector.outstanding(i) for i in selector.instances()}
             chosen = selector.acquire()
-            if counts:
-                assert counts[chosen] == min(counts.values())
+            if model:
+                assert model[chosen] == min(model.values())
+                model[chosen] += 1
                 held.append(chosen)
             else:
                 assert chosen is None
-    assert all(selector.outstanding(i) >= 0 for i in selector.instances())
+        assert selector.instances() == sorted(model)
+        assert {i: selector.outstanding(i) for i in model} == model
 
 
 # --- the client against fake instances ---------------------------------------------------------
