@@ -172,4 +172,4 @@ def test_task_cli_square_and_line(capsys, tmp_path):
 def test_task_cli_rejects_bad_numbers(capsys):
     assert main(["task", "square", "--laps", "0", "--json"]) == 2
     obj = json.loads(capsys.readouterr().out)
-    assert obj["ok"] is False and obj["error"]["field"] == "laps"
+    assert obj["ok"] is False and obj["error"]["field"] == "--laps"  # refused at parse time

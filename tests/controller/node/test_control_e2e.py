@@ -219,16 +219,20 @@ def test_a_mission_completes_and_its_log_reads_back(procs, listeners, tmp_path):
     assert logged[-1]["state"] == "done"
     driving = [m["t"] for m in logged if m["state"] == "driving"]
     assert max(b - a for a, b in itertools.pairwise(driving)) <= 0.05  # >= 20 Hz
-    # The service's error reply ends the run at once, as one line (here: a time limit over the
-    # service's 30 s).
+    # The service's error reply ends the run at once, as one line (here: a wall across the
+    # arena between start and goal; the command line refuses a bad time limit itself).
+    walled = tmp_path / "walled.yaml"
+    walled.write_text(
+        "version: 1\nname: walled\narena: {xmin: -1.0, xmax: 1.0, ymin: -1.0, ymax: 1.0}\n"
+        "robot: {max_width: 0.2}\nstart: {x: -0.7, y: 0.0}\ngoal: {x: 0.7, y: 0.0}\n"
+        "obstacles:\n  - polygon: [[-0.05, -1.0], [0.05, -1.0], [0.05, 1.0], [-0.05, 1.0]]\n"
+    )
     refused = procs.start(
-        *control_args(
-            ns, SCENARIO, "--time-limit", "45", "--plant", "kinematic", connect=(service_ep,)
-        )
+        *control_args(ns, str(walled), "--plant", "kinematic", connect=(service_ep,))
     )
     assert procs.finish(refused) == 2
     _, err = procs.output(refused)
-    assert "LIMIT_EXCEEDED" in err.strip().splitlines()[-1] and "Traceback" not in err
+    assert "NO_VALID_PATH" in err.strip().splitlines()[-1] and "Traceback" not in err
 
 
 def test_the_simulated_capture_system_is_fused_over_zenoh(procs, listeners):
