@@ -42,6 +42,8 @@ class PoseHold:
 
     def __init__(self, options: TaskOptions):
         self.pose: tuple[float, float, float] | None = None
+        self.held = 0.0
+        """Seconds of steps since the pose was latched."""
         self._last: tuple[float, float, float] | None = None
         self._loops = PoseLoops(options.profile)
 
@@ -54,6 +56,7 @@ class PoseHold:
             if last is None or math.dist(pose[:2], last[:2]) / dt >= HOLD_STOPPED_SPEED:
                 return 0.0, 0.0
             self.pose = pose
+        self.held += dt
         x, y, theta = pose
         hx, hy, htheta = self.pose
         along = (hx - x) * math.cos(theta) + (hy - y) * math.sin(theta)

@@ -13,22 +13,14 @@ States (:class:`MissionState`):
 - ``driving``: the tracker (RTR or pursuit) follows the plan on the odometry pose.
 - ``holding``: the planning service is lost; the robot balances in place at the pose it had
   then, and goes on driving (the tracker rebuilt from where it stands) when the service is back.
-- ``manual``: ``cmd_vel`` set-points drive (deadman: the set-point falls back to zero
-  ``deadman_s`` after the last message). With ``manual=True`` (``control --manual``) the whole
-  run is manual. Otherwise it is a take-over: the operator drives while the messages keep
-  coming, from any state but the final ones; when they stop for ``deadman_s`` the operator has
-  released the robot and it goes to ``released``.
-- ``released``: the robot brakes to a stop and balances there for ``release_hold_s``, then
-  goes back to the state
-  the take-over interrupted (driving on from where it stands, the tracker rebuilt; or waiting
-  for the plan, holding, done). A new set-point takes over again.
+- ``manual``: ``cmd_vel`` set-points drive (:class:`Deadman`). With ``manual=True`` the whole
+  run is; otherwise it is a take-over from any non-final state, released when the set-points
+  stop for ``deadman_s``.
+- ``released``: the robot stops, holds ``release_hold_s``, and goes back to the state the
+  take-over interrupted (``control`` in the telemetry says who drives: :attr:`control`).
 - ``estopped``: the estop arrived; the cascade and the plant are disarmed at once. Final.
 - ``fallen``: the robot fell. Final.
 - ``done``: the tracker reached the last waypoint; the robot balances there.
-
-Who sets the references is in every telemetry message as ``control``: ``plan`` (the tracker),
-``operator`` (``cmd_vel``), ``hold`` (balancing in place: no plan yet, service lost, released,
-done) or ``off`` (estopped, fallen).
 
 Gates and laps are counted on the plan's progress: a gate is passed when the tracker reaches
 its ``exit`` waypoint, and a lap ends with the pass of the last gate in the plan's order. A
@@ -83,8 +75,7 @@ class MissionParams:
     max_turn_accel: slew limit of the turning reference, rad/s^2.
     settle_s: simulated seconds the robot balances at the goal before the mission counts as
         finished (a fall then still counts).
-    release_hold_s: seconds the robot balances in place, once stopped, after the operator
-        released a take-over, before it goes back to the plan.
+    release_hold_s: seconds a released robot holds still before it goes back to the plan.
     """
 
     deadman_s: float = 0.5
@@ -134,9 +125,7 @@ class MissionRunner:
         self.deadman = Deadman(self.params.deadman_s)
         self.manual = manual
         self.state = MissionState.MANUAL if manual else MissionState.WAITING_FOR_PLAN
-        self._resume = self.state
-        """The state a take-over interrupted, returned to when the operator releases."""
-        self._released_at = math.inf
+        self._resume = self.state  # the state a take-over interrupted, returned to on release
         self.message = "manual driving" if manual else "waiting for the plan"
         self.waypoints: list[Waypoint] = []
         self.reached = 0
@@ -274,19 +263,17 @@ class MissionRunner:
 
     def _hand_over(self, now: float) -> None:
         """The take-over's ends: released when the set-points stop, back once stopped."""
-        t = self.rig.t
         if self.state == MissionState.MANUAL and not self.manual and self.deadman.expired(now):
             self._enter_hold("operator released: stopping at ({:.2f}, {:.2f})")
-            self.state, self._released_at = MissionState.RELEASED, math.inf
-        elif self.state == MissionState.RELEASED and self._hold.pose is not None:
-            self._released_at = min(self._released_at, t)  # stopped: the hold's clock starts
-            if t - self._released_at >= self.params.release_hold_s - 1e-9:
-                self.state, self._tracker = self._resume, None  # driving rebuilds the tracker
-                self.message = f"operator released: back to {self.state}"
+            self.state = MissionState.RELEASED
+        elif self.state == MissionState.RELEASED and self._hold.held >= self.params.release_hold_s:
+            self.state, self._tracker = self._resume, None  # driving rebuilds the tracker
+            self.message = f"operator released: back to {self.state}"
 
     @property
     def control(self) -> str:
-        """Who sets the references: ``plan``, ``operator``, ``hold`` or ``off``."""
+        """Who sets the references: ``plan`` (the tracker), ``operator`` (``cmd_vel``), ``hold``
+        (balancing in place: no plan yet, service lost, released, done) or ``off``."""
         if self.state in FINAL_STATES:
             return "off"
         return {MissionState.DRIVING: "plan", MissionState.MANUAL: "operator"}.get(
