@@ -23,9 +23,8 @@ from pathlib import Path
 
 import zenoh
 from repo_paths import REPO
-from zenoh_fixtures import _env
+from zenoh_fixtures import _env, free_port
 
-from balancebot.cli.bench_service import free_port
 from balancebot.transport import certs, zconfig
 
 SECURE = REPO / "configs" / "zenoh-secure"

@@ -25,8 +25,8 @@ from secure_network import (
     start_child,
     stop_child,
 )
+from zenoh_fixtures import free_port
 
-from balancebot.cli.bench_service import free_port
 from balancebot.controller.node.telemetry_log import encode_message
 from balancebot.planner_service.service.client import PlannerClient
 from balancebot.transport import zconfig
