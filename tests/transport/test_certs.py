@@ -140,7 +140,7 @@ def test_the_command_writes_the_identities_asked_for(tmp_path, capsys):
         (["--host=-bad-.local"], "--host"),
         (["--host", "under_score.local"], "--host"),
         (["--days", "0"], "--days"),
-        (["--identity", "mallory"], None),
+        (["--identity", "mallory"], "--identity"),  # argparse names the option
     ],
 )
 def test_bad_input_is_refused_with_the_field(tmp_path, capsys, args, field):
