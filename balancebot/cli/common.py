@@ -89,6 +89,8 @@ CLEARANCE = bounded_float(0.0, 0.5)
 """Metres of room kept from the posts (the planner's MAX_CLEARANCE_M)."""
 RESOLUTION = bounded_float(0.0, 1.0, open_lo=True)
 """A grid cell, m."""
+ANGLE = bounded_float(-2 * math.pi, 2 * math.pi)
+"""An angle, rad: a turn either way at most."""
 PORT = bounded_int(0, 65_535)
 """A TCP port (0: one the kernel picks)."""
 

@@ -13,7 +13,15 @@ from __future__ import annotations
 
 import math
 
-from balancebot.cli.common import add_json_flag, emit_json, formatter, info
+from balancebot.cli.common import (
+    ANGLE,
+    ROBOT_TIME,
+    add_json_flag,
+    bounded_float,
+    emit_json,
+    formatter,
+    info,
+)
 from balancebot.cli.zenoh_args import add_zenoh_arguments, peer_config_from_args
 from balancebot.errors import BalanceBotError, ErrorCode
 from balancebot.mocap.bridge import SYSTEMS, BridgeSetup, run_bridge, stop_on_signals
@@ -51,7 +59,7 @@ def register(sub) -> None:
     )
     parser.add_argument(
         "--origin",
-        type=float,
+        type=bounded_float(-1000.0, 1000.0),
         nargs=2,
         default=(0.0, 0.0),
         metavar=("X", "Y"),
@@ -59,26 +67,34 @@ def register(sub) -> None:
     )
     parser.add_argument(
         "--yaw-offset",
-        type=float,
+        type=ANGLE,
         default=0.0,
         metavar="RAD",
         help="turns the frame onto the arena",
     )
     parser.add_argument(
         "--body-yaw",
-        type=float,
+        type=ANGLE,
         default=0.0,
         metavar="RAD",
         help="the robot's forward, counter-clockwise from the rigid body's +x",
     )
     parser.add_argument(
-        "--rate", type=float, default=120.0, metavar="HZ", help="poses per second, at most"
+        "--rate",
+        type=bounded_float(0.0, 1000.0, open_lo=True),
+        default=120.0,
+        metavar="HZ",
+        help="poses per second, at most",
     )
     parser.add_argument(
-        "--latency", type=float, default=0.0, metavar="S", help="capture-to-arrival delay"
+        "--latency",
+        type=bounded_float(0.0, 10.0),
+        default=0.0,
+        metavar="S",
+        help="capture-to-arrival delay",
     )
     parser.add_argument(
-        "--duration", type=float, metavar="S", help="stop after this long%(default).0s"
+        "--duration", type=ROBOT_TIME, metavar="S", help="stop after this long%(default).0s"
     )
     parser.add_argument(
         "--raw", action="store_true", help="print the mapped pose twice a second; publish nothing"

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import math
 
+from balancebot.cli.common import bounded_float
 from balancebot.controller.sim.mocap import MocapFaults
 from balancebot.errors import BalanceBotError, ErrorCode
 
@@ -21,21 +22,21 @@ def add_mocap_arguments(parser) -> None:
     )
     group.add_argument(
         "--mocap",
-        type=float,
+        type=bounded_float(0.0, 1000.0, open_lo=True),
         default=None,
         metavar="RATE",
         help="capture rate in Hz (default: no motion capture, odometry alone)",
     )
     group.add_argument(
         "--mocap-latency",
-        type=float,
+        type=bounded_float(0.0, 0.4),
         default=DEFAULTS.latency_s,
         metavar="S",
         help="seconds from capture to delivery",
     )
     group.add_argument(
         "--mocap-dropout-every",
-        type=float,
+        type=bounded_float(0.0, 3600.0),
         default=DEFAULTS.dropout_every_s,
         metavar="S",
         help="the body is lost for --mocap-dropout seconds once in every window this long "
@@ -43,14 +44,14 @@ def add_mocap_arguments(parser) -> None:
     )
     group.add_argument(
         "--mocap-dropout",
-        type=float,
+        type=bounded_float(0.0, 3600.0),
         default=DEFAULTS.dropout_s,
         metavar="S",
         help="seconds each dropout lasts",
     )
     group.add_argument(
         "--mocap-outliers",
-        type=float,
+        type=bounded_float(0.0, 1.0),
         default=DEFAULTS.outlier_probability,
         metavar="P",
         help=f"chance that a capture is an outlier ({DEFAULTS.outlier_m:g} m off, heading wrong)",

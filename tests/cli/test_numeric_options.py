@@ -60,6 +60,13 @@ def _id(option) -> str:
     return " ".join([*words, action.option_strings[-1]])
 
 
+def _given(flag: str, text: str, nargs) -> list[str]:
+    """The option with ``text`` as its value (every one of its values, for ``nargs=N``)."""
+    if isinstance(nargs, int):
+        return [flag, *[text] * nargs]
+    return [f"{flag}={text}"]
+
+
 def test_the_walk_reaches_every_subcommand_and_numeric_option():
     names = {" ".join(words) for words, _ in LEAVES}
     assert {"plan", "control", "task", "bench service", "scenario generate", "demo"} <= names
@@ -77,7 +84,8 @@ def test_each_value_is_refused_naming_the_option_or_parsed_as_given(option, caps
     words, parser, action = option
     bounds = action.type
     flag = action.option_strings[-1]
-    assert action.default is None or bounds.contains(action.default), "default out of range"
+    defaults = action.default if isinstance(action.default, list | tuple) else [action.default]
+    assert all(d is None or bounds.contains(d) for d in defaults), "default out of range"
     assert bounds.range_text in " ".join(parser.format_help().split())  # documented
     for text in PROBES:
         try:
@@ -90,13 +98,16 @@ def test_each_value_is_refused_naming_the_option_or_parsed_as_given(option, caps
             fits = text.lstrip("-").isdigit() and bounds.contains(value)
         if fits:
             try:
-                parsed, _ = parser.parse_known_args([f"{flag}={text}"])
+                parsed, _ = parser.parse_known_args(_given(flag, text, action.nargs))
             except UsageError as exc:  # a positional missing, say: never this option
                 assert flag not in exc.message, exc.message
             else:
-                assert getattr(parsed, action.dest) == bounds.kind(text)
+                value = getattr(parsed, action.dest)
+                parts = value if isinstance(action.nargs, int) else [value]
+                assert all(v == bounds.kind(text) for v in parts)
         else:
-            assert main([*words, f"{flag}={text}", "--json"]) == 2, f"{flag}={text} accepted"
+            argv = [*words, *_given(flag, text, action.nargs), "--json"]
+            assert main(argv) == 2, f"{flag}={text} accepted"
             out, err = capsys.readouterr()
             assert flag in err and "Traceback" not in err and len(err.splitlines()) == 1, err
             assert json.loads(out)["error"]["field"] in action.option_strings
