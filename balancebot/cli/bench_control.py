@@ -13,7 +13,7 @@ not slow down. Fails (exit 1) if anything outside the robot's install was import
 
 from __future__ import annotations
 
-from balancebot.cli.common import add_json_flag, emit_json, formatter
+from balancebot.cli.common import add_json_flag, bounded_float, emit_json, formatter
 from balancebot.controller.node.budget import LINKS, TRACKERS, BudgetOptions, run_budget
 from balancebot.errors import BalanceBotError, ErrorCode
 
@@ -27,7 +27,7 @@ def register(sub) -> None:
     )
     parser.add_argument(
         "--seconds",
-        type=float,
+        type=bounded_float(0.1, 3600.0),
         default=30.0,
         metavar="S",
         help="robot seconds of driving after arming (100 periods a second)",
