@@ -64,14 +64,6 @@ class Shaped:
     last: np.ndarray
     crossings: tuple[tuple[tuple[int, str], ...], ...]
 
-    def length_m(self, count: int) -> float:
-        length = _length(self.first) + _length(self.last)
-        return length + (count * _length(self.lap) if self.lap is not None else 0.0)
-
-
-def _length(xy: np.ndarray | None) -> float:
-    return 0.0 if xy is None or len(xy) < 2 else float(np.sum(np.hypot(*np.diff(xy, axis=0).T)))
-
 
 class _Sets:
     """The sets of closed gates the shaped points are checked against, each by its index."""

@@ -23,7 +23,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from balancebot.controller.limits import DriveLimits, default_limits
-from balancebot.planner_service.api import Plan, PlanOptions, Waypoint
+from balancebot.planner_service.api import Plan, PlanOptions
 from balancebot.planner_service.mission import shaping
 from balancebot.planner_service.mission.postprocess import polyline_length
 from balancebot.planner_service.mission.sequencing import LegSpec
@@ -160,8 +160,3 @@ def _fastest(route, limits: DriveLimits) -> tuple[Plan, Trajectory]:
         extra={**route.plan.extra, "route_length_m": route.plan.length_m},
     )
     return plan, traj
-
-
-def cross_waypoints(plan: Plan) -> list[Waypoint]:
-    """The plan's gate crossings (kind ``cross``), in driving order."""
-    return [w for w in plan.waypoints if w.kind == "cross"]
