@@ -107,3 +107,47 @@ def make_gate(spec: GateSpec, robot_radius: float) -> Gate:
         enter=(cx - s * nx, cy - s * ny),
         exit=(cx + s * nx, cy + s * ny),
     )
+
+
+def line_crossings(xy, gate: Gate) -> list[tuple[int, int]]:
+    """Where the polyline ``xy`` ((n, 2), m) crosses ``gate``'s line between its post centres:
+    ``(step, direction)`` per crossing, ``step`` the segment ``xy[step] -> xy[step + 1]`` and
+    ``direction`` +1 along the gate's normal, -1 against it (a wrong-way pass).
+
+    Judged as the gate scorer judges a pose sequence (docs/interface.md, Gate scoring): a point
+    exactly on the line keeps the side it had, and a change of side beyond a post is driving
+    round the gate, not through it.
+    """
+    import numpy as np
+
+    p = np.asarray(xy, dtype=float).reshape(-1, 2)
+    if len(p) < 2:
+        return []
+    s = (p - gate.right) @ np.asarray(gate.normal)
+    off = np.flatnonzero(s != 0.0)
+    if len(off) < 2:
+        return []
+    a, b = off[:-1], off[1:]
+    flips = np.flatnonzero(np.sign(s[a]) != np.sign(s[b]))
+    out: list[tuple[int, int]] = []
+    right, tangent = np.asarray(gate.right), np.subtract(gate.left, gate.right)
+    for k in flips:
+        i, j = int(a[k]), int(b[k])
+        f = s[i] / (s[i] - s[j])
+        point = p[i] + f * (p[j] - p[i])
+        along = float((point - right) @ tangent) / gate.width**2
+        if 0.0 <= along <= 1.0:
+            out.append((j - 1, 1 if s[j] > 0.0 else -1))
+    return out
+
+
+def wrong_way_passes(xy, gates) -> list[tuple[str, int]]:
+    """``(gate name, step)`` of every pass of the polyline ``xy`` against a gate's direction
+    between its posts (:func:`line_crossings`), whether or not the gate was passed before:
+    the gate rule forbids each one (docs/interface.md, Gate scoring)."""
+    return [
+        (gate.name, step)
+        for gate in gates
+        for step, direction in line_crossings(xy, gate)
+        if direction < 0
+    ]

@@ -7,8 +7,9 @@ A polyline passes when:
 - it starts at the start, ends at the goal and visits the scenario's waypoints in order, lap by lap;
 - the footprint (a disk of the robot's radius) stays clear of every post, obstacle and wall, and
   of every gate bar that is closed at that moment;
-- each gate segment it crosses is crossed along the gate's normal, and only on the gate's own
-  pass (the next gate of the lap) or after the gate has opened in the current lap; a pass spans
+- each gate segment it crosses is crossed along the gate's normal (never against it, whether
+  or not the gate was passed before: a wrong-way pass), and only on the gate's own pass (the
+  next gate of the lap) or after the gate has opened in the current lap; a pass spans
   the segments whose footprint touches the gate's bar right before and after its crossing (on a
   densely sampled path, several: the enter and exit points of a polyline are clear of it), so
   the lap's last pass closes the gates again only once the robot is clear of that gate;
@@ -164,9 +165,11 @@ def _gate_problems(scenario: Scenario, points) -> list[str]:
                     laps_done += 1
                     if laps_done < scenario.laps:
                         is_open, next_gate = set(), 0
+            elif not forward:
+                # A gate has a direction: crossing it back is wrong, open or not.
+                problems.append(f"segment {i} crosses gate {gate.name} the wrong way")
             elif gate.name not in is_open:
-                way = "along" if forward else "against"
-                problems.append(f"segment {i} crosses closed gate {gate.name} ({way} its normal)")
+                problems.append(f"segment {i} crosses closed gate {gate.name} (along its normal)")
         problems += _closed_bar_problems(gates, is_open | opened_here, seg, i, r)
     if laps_done < scenario.laps:
         problems.append(f"only {laps_done} of {scenario.laps} laps through all gates were driven")

@@ -15,7 +15,8 @@ cascade (--guard); gates are scored from the pose in every mode (gates_passed, l
 lap_times_s, next_gate, wrong_way in the telemetry and the summary).
 
 Exit status: 0 mission complete or stopped by a signal; 2 bad input, no service or no plan;
-3 the robot fell, was estopped or touched a post or obstacle (contact).
+3 the robot fell, was estopped, touched a post or obstacle (contact) or crossed a gate the
+wrong way.
 """
 
 from __future__ import annotations

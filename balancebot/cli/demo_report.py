@@ -129,10 +129,10 @@ def demo_summary(control: dict, *, laps: int, wall_time_s: float, rate: float, f
     """summary.json: the controller's results that the demo reports, and whether it succeeded."""
     result = {key: control.get(key) for key in SUMMARY_KEYS}
     # The controller's own verdict (laps by plan and by the true path, at the goal, no fall,
-    # no contact), and the demo's laps on top of it.
+    # no contact, no wrong-way pass), and the demo's laps on top of it.
     success = bool(control.get("ok")) and (control.get("laps_completed") or 0) >= laps
     return {
-        "ok": success and not control.get("contact"),
+        "ok": success and not control.get("contact") and not control.get("wrong_way"),
         "scenario": control.get("scenario"),
         "laps_requested": laps,
         **result,

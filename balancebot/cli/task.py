@@ -242,7 +242,8 @@ def _gates(args, options: TaskOptions) -> dict:
             f"gates: {result.laps_completed}/{scenario.laps} laps in {result.duration_s:.1f} "
             f"s (planned {result.planned_time_s or 0:.1f} s), min clearance "
             f"{100 * result.min_clearance_m:.1f} cm, contact={result.contact}, "
-            f"fell={result.fell}, {result.realtime_factor:.0f}x real time"
+            f"wrong_way={result.wrong_way}, fell={result.fell}, "
+            f"{result.realtime_factor:.0f}x real time"
         )
         if options.mocap is not None:
             pose = result.pose

@@ -3,25 +3,25 @@
 Pure (no Zenoh, no clock of its own): :class:`GateScorer` is fed the robot's position after
 every control period and tells which gate it crossed, how, and where the mission stands.
 
-A *crossing* is the robot's centre going from one side of a gate's line to the other between
-its two post centres (a change of side beyond a post is driving round the gate, not through
-it). It is judged against the gate rule of CONTRACT section 2:
+A *crossing* is the robot's centre going from one side of a gate's line to the other between its
+two post centres (a change of side beyond a post is driving round the gate, not through it). It
+is judged against the gate rule of CONTRACT section 2:
 
 - ``counted``: along the gate's normal, and the gate is the next one in the scenario's order;
 - ``wrong_way``: against the normal (whichever gate it is);
 - ``out_of_order``: along the normal through a gate that is not the next one (a gate already
   passed in this lap, or one further on).
 
-A crossing of a gate already passed in this lap is ``open``: the gate rule allows it (a plan
-may cut back through an open gate), so an ``open`` wrong-way crossing breaks no rule, though
-it is still reported. Only ``counted`` crossings advance the mission: the pass of the last
-gate ends a lap, and the next lap starts at the first gate again. Laps go on being scored past
-the scenario's ``laps`` (``complete`` says when those are done). A crossing is ``grazed`` when
-the footprint at the crossing point overlaps a post: it still counts (the mission's
-``contact`` says it touched).
+A crossing of a gate already passed in this lap is ``open``. A gate has a direction: a wrong-way
+crossing breaks the gate rule whether or not the gate is open (passed before), and a mission
+with one fails (docs/interface.md, Gate scoring). Only ``counted`` crossings advance the
+mission: the pass of the last gate ends a lap, and the next lap starts at the first gate again.
+Laps go on being scored past the scenario's ``laps`` (``complete`` says when those are done). A
+crossing is ``grazed`` when the footprint at the crossing point overlaps a post: it still counts
+(the mission's ``contact`` says it touched).
 
-Sides are remembered per gate, and a position exactly on a gate's line keeps the side it had,
-so a robot that stops on a line and goes back has not crossed it.
+Sides are remembered per gate, and a position exactly on a gate's line keeps the side it had, so
+a robot that stops on a line and goes back has not crossed it.
 """
 
 from __future__ import annotations

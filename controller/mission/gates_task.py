@@ -25,15 +25,22 @@ from balancebot.controller.mission.tasks import (
 from balancebot.scenario.model import Scenario
 
 
-def laps_completed(xy: np.ndarray, scenario: Scenario) -> int:
-    """Laps of the true path: every gate crossed between its posts, in its direction, in order
-    (scored as :class:`~balancebot.controller.mission.gate_scoring.GateScorer` scores them)."""
+def true_path_score(xy: np.ndarray, scenario: Scenario) -> tuple[int, int]:
+    """``(laps, wrong-way passes)`` of the true path: a lap is every gate crossed between its
+    posts, in its direction, in order; a wrong-way pass any crossing against a gate's direction
+    between its posts (scored as
+    :class:`~balancebot.controller.mission.gate_scoring.GateScorer` scores them)."""
     if not scenario.gates:
-        return 0
+        return 0, 0
     scorer = GateScorer.for_scenario(scenario)
     for i, (x, y) in enumerate(xy):
         scorer.update(float(i), float(x), float(y))
-    return scorer.laps
+    return scorer.laps, scorer.wrong_way
+
+
+def laps_completed(xy: np.ndarray, scenario: Scenario) -> int:
+    """Laps of the true path (:func:`true_path_score`)."""
+    return true_path_score(xy, scenario)[0]
 
 
 @dataclass(frozen=True)
@@ -41,7 +48,8 @@ class GatesResult:
     """Task 4's score. ``mission_time_s``: from the start until the tracker has stopped at the
     goal (its ``duration_s`` too); ``planned_time_s``: the plan's trajectory duration (None
     without one); ``contact``: the true footprint touched a post or an obstacle at some moment.
-    A mission succeeds when every lap is done with neither a fall nor a contact."""
+    A mission succeeds when every lap is done with neither a fall, a contact nor a wrong-way
+    pass (``true_wrong_way`` on the true path, the guard's ``wrong_way`` from the pose)."""
 
     scenario: str
     planner: str
@@ -61,6 +69,8 @@ class GatesResult:
     """The guard's summary (gates scored from the pose, its interventions), if it ran."""
     pose: dict = field(default_factory=dict, compare=False)
     """The pose score (``pose_score.pose_report``): mean_diff of the pose steered by, ..."""
+    true_wrong_way: int = 0
+    """Passes of the true path against a gate's direction between its posts."""
 
     @property
     def contact(self) -> bool:
@@ -69,7 +79,12 @@ class GatesResult:
     @property
     def ok(self) -> bool:
         laps_done = self.laps_completed >= self.laps_requested
-        return laps_done and not self.fell and not self.contact
+        return laps_done and not self.fell and not self.contact and not self.wrong_way
+
+    @property
+    def wrong_way(self) -> int:
+        """Wrong-way passes: the true path's or the pose's, whichever saw more."""
+        return max(self.true_wrong_way, int((self.guard or {}).get("wrong_way", 0)))
 
     def to_json(self) -> dict:
         return {
@@ -91,6 +106,7 @@ class GatesResult:
             "plan_length_m": self.plan_length_m,
             "plan_margin_m": self.plan_margin_m,
             **(self.guard or {}),
+            "wrong_way": self.wrong_way,
             **self.pose,
         }
 
@@ -157,6 +173,7 @@ def run_gates(
     rig = task_rig(options, start)
     result = drive(rig, tracker, timeout + 3.0 * len(waypoints), mission_guard)
     xy = result.rig.trace.array("truth")[:, :2]
+    laps, wrong_way = true_path_score(np.vstack([start[:2], xy]), scenario)
     traj = plan.extra.get("trajectory")
     return GatesResult(
         scenario=scenario.name,
@@ -165,7 +182,7 @@ def run_gates(
         tracker=options.tracker,
         laps_requested=scenario.laps,
         planned_time_s=None if traj is None else traj["duration_s"],
-        laps_completed=laps_completed(np.vstack([start[:2], xy]), scenario),
+        laps_completed=laps,
         fell=result.fell,
         min_clearance_m=min_clearance(xy, scenario),
         duration_s=result.duration_s,
@@ -175,4 +192,5 @@ def run_gates(
         drive=result,
         guard=mission_guard.summary(rig.started_at, rig.dt),
         pose=pose_report(result.rig),
+        true_wrong_way=wrong_way,
     )

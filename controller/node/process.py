@@ -218,9 +218,11 @@ def _mission_time(runner: MissionRunner) -> float | None:
 
 def _succeeded(result: dict, manual: bool, gates: bool) -> bool:
     """Every lap driven (by the plan and by the true path where there is one; laps are counted
-    at the gates), at the goal, with no fall, estop, contact, time-out or interruption; by
-    hand: no fall, estop or contact."""
+    at the gates), at the goal, with no fall, estop, contact, wrong-way pass (scored from the
+    pose, docs/interface.md Gate scoring), time-out or interruption; by hand: no fall, estop,
+    contact or wrong-way pass."""
     failed = result["fell"] or result["estopped"] or result["contact"]
+    failed = failed or bool(result.get("wrong_way"))
     if manual:
         return not failed
     laps = result["laps_requested"] if gates else 0

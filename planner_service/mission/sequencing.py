@@ -1,18 +1,21 @@
 """Gate sequencing (CONTRACT section 2): a scenario becomes the ordered legs of its mission.
 
 Each lap visits the waypoints in order, then passes every gate in order: a leg to the gate's
-enter point, the straight pass from enter to exit, and on to the next. At the start of a lap every
-gate is closed; a gate opens for its own pass and stays open for the rest of that lap. After the
-last lap a final leg leads to the goal, with the last lap's gates still open.
+enter point, the straight pass from enter to exit, and on to the next. Every gate is closed (its
+bar an obstacle) except during its own pass: a gate passed before must not be crossed again,
+for crossing it back between its posts is a wrong-way pass (docs/interface.md, Gate scoring).
+After the last lap a final leg leads to the goal, every gate closed but those whose bar the
+footprint at the goal would touch (a goal just past a gate's line is reached through it).
 
 Pure functions of the scenario: no planning, no state.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
-from balancebot.geometry.gates import make_gate
+from balancebot.geometry.gates import BAR_HALF_THICKNESS, make_gate
 from balancebot.scenario.model import Point, Scenario
 
 
@@ -61,13 +64,10 @@ def mission_legs(scenario: Scenario) -> tuple[LegSpec, ...]:
     all_gates = frozenset(g.name for g in scenario.gates)
     legs: list[LegSpec] = []
     here_label, here = "start", scenario.start.xy
-    closed = all_gates
     for lap in range(1, scenario.laps + 1):
-        closed = all_gates
         for target in _lap_targets(scenario):
-            # A gate opens for its own pass, which is the leg that ends at its exit point.
-            if target.opens is not None:
-                closed = closed - {target.opens}
+            # A gate opens for its own pass (the leg that ends at its exit point) alone.
+            closed = all_gates if target.opens is None else all_gates - {target.opens}
             legs.append(
                 LegSpec(
                     index=len(legs),
@@ -92,13 +92,27 @@ def mission_legs(scenario: Scenario) -> tuple[LegSpec, ...]:
             goal_label="goal",
             start=here,
             goal=scenario.goal.xy,
-            closed_gates=closed,
+            closed_gates=all_gates - _touched(scenario, scenario.goal.xy),
             goal_kind="goal",
             goal_gate=None,
             goal_field="goal",
         )
     )
     return tuple(legs)
+
+
+def _touched(scenario: Scenario, point: Point) -> frozenset[str]:
+    """The gates whose bar (post centre to post centre) a footprint at ``point`` would touch."""
+    r = scenario.robot.radius + BAR_HALF_THICKNESS
+    near = set()
+    for g in scenario.gates:
+        (lx, ly), (rx, ry) = g.left, g.right
+        ex, ey = lx - rx, ly - ry
+        u = ((point[0] - rx) * ex + (point[1] - ry) * ey) / (ex * ex + ey * ey)
+        u = min(1.0, max(0.0, u))
+        if math.hypot(point[0] - rx - u * ex, point[1] - ry - u * ey) <= r:
+            near.add(g.name)
+    return frozenset(near)
 
 
 def _lap_targets(scenario: Scenario) -> list[_Target]:

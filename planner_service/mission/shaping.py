@@ -3,30 +3,31 @@ between their posts, and verify the result exactly (the time objective, CONTRACT
 
 The route's parts (:class:`~.timed.RouteParts`) are smoothed by the elastic band of
 :mod:`balancebot.planner_service.trajectory.smoothing` against the posts, the obstacles and the
-walls; each gate's pass gets a middle vertex that may slide along the gate's clear width. The lap
-is smoothed as a closed loop; the first part is smoothed into the lap's first centimetres and the
-last part out of its last ones, held fixed, so the path is smooth at the junctions too. Smoothing
-strengths are tried in turn (:data:`TURN_RADII_M`).
+walls, and the bar of every gate but the one passed (near its pass, :data:`APPROACH_M`), so the
+shape sweeps round a post rather than back through a gate passed before; each gate's pass gets a
+middle vertex that may slide along the gate's clear width. The lap is smoothed as a closed loop;
+the first part is smoothed into the lap's first centimetres and the last part out of its last
+ones, held fixed, so the path is smooth at the junctions too. Smoothing strengths are tried in
+turn (:data:`TURN_RADII_M`).
 
 Every segment of the shaped path is then checked with the exact swept-disk test of the
-configuration space (FCL, as every planned leg is) with the gates closed by the gate rule at
-each point, and the path must cross each gate's segment only at its own crossing and in its
-direction: a shape that folds back through a gate, or cuts through one not yet due, is
-rejected. If no
-strength passes, the route itself is used (verified when it was planned).
+configuration space (FCL, as every planned leg is) with the same gates closed at each point as
+the smoother saw, and the path must cross each gate's segment only at its own crossing and never
+against a gate's direction (a wrong-way pass): a shape that folds back through a gate, or cuts
+through one not yet due, is rejected. If no strength passes, the route itself is used (verified
+when it was planned).
 """
 
 from __future__ import annotations
 
 import itertools
-from dataclasses import dataclass
+import math
+from dataclasses import dataclass, field
 
 import numpy as np
-import shapely
 
 from balancebot.controller.limits import DriveLimits
-from balancebot.geometry.gates import make_gate
-from balancebot.planner_service.api import Waypoint
+from balancebot.geometry.gates import BAR_HALF_THICKNESS, make_gate, wrong_way_passes
 from balancebot.planner_service.trajectory.obstacles import Obstacles
 from balancebot.planner_service.trajectory.path import densify
 from balancebot.planner_service.trajectory.smoothing import (
@@ -43,15 +44,12 @@ shape passes the checks is kept. 0.15 m gave the fastest lap on every shipped sc
 to 6 % over 0.5 m (the corridors between the posts are narrow); the others are fallbacks."""
 SPACING_M = 0.01
 """Spacing of the smoother's refined points, m."""
-WINDOW_SCALE = 2.0
-"""A gate opens this many footprint radii (along the path) before its crossing: where its pass
-begins, however obliquely the shaped path comes to it."""
-MARGIN_M = 0.004
-"""The smoother's own clearance margin beyond the footprint, m (for the gate windows' reach)."""
+APPROACH_M = 0.09
+"""Metres of the route before a gate's enter point and after its exit point over which the
+smoother leaves that gate's bar out: a path that comes in or leaves obliquely is near the gate's
+line there (the exact check verifies against the same bars)."""
 JOIN_POINTS = 25
 """Shaped-lap points (1 cm apart) held fixed on each side of a junction: a smooth join."""
-WAYPOINT_TOLERANCE_M = 0.01
-"""The time plan's waypoints follow its shaped path within this, m (for RTR and pursuit)."""
 
 
 @dataclass(frozen=True)
@@ -78,14 +76,23 @@ class _Sets:
         return self.closed.index(closed)
 
 
-def _obstacles(scenario: Scenario) -> Obstacles:
-    """What the smoother keeps clear of: posts, obstacles, walls (the closed gates' bars are
-    left to the exact check, which rejects a shape that cuts through one)."""
+def _obstacles(scenario: Scenario) -> dict[str | None, Obstacles]:
+    """What the smoother keeps clear of, by the gate whose own pass a stretch is (None: no
+    gate's): posts, obstacles, walls, and the bar of every other gate, so that a shape never
+    slides back through a gate passed before (a wrong-way pass) nor through one not yet due;
+    it sweeps round the post instead. The exact check verifies the result."""
     a = scenario.arena
     posts = [(*p, g.post_radius) for g in scenario.gates for p in (g.left, g.right)]
     circles = [(*o.center, o.radius) for o in scenario.obstacles if isinstance(o, CircleObstacle)]
     polygons = [o.vertices for o in scenario.obstacles if isinstance(o, PolygonObstacle)]
-    return Obstacles.build(posts + circles, (), polygons, (a.xmin, a.xmax, a.ymin, a.ymax))
+    box = (a.xmin, a.xmax, a.ymin, a.ymax)
+    bars = {g.name: (*g.left, *g.right, BAR_HALF_THICKNESS) for g in scenario.gates}
+    return {
+        own: Obstacles.build(
+            posts + circles, [b for n, b in bars.items() if n != own], polygons, box
+        )
+        for own in (None, *bars)
+    }
 
 
 def shape_route(scenario: Scenario, parts, spaces, limits: DriveLimits) -> Shaped:
@@ -132,6 +139,8 @@ class _Band:
     points: list[tuple[float, float]]
     gates: list[str | None]
     fixed: list[int]
+    held: dict[int, str | None] = field(default_factory=dict)
+    """Segments copied from a shaped part, each with the gate left open on it (None: none)."""
 
 
 def _band(part) -> _Band:
@@ -156,25 +165,45 @@ def _concat(a, b):
 def _run(
     scenario: Scenario,
     sets: _Sets,
-    obstacles,
+    obstacles: dict[str | None, Obstacles],
     band: _Band,
     radius: float,
     closed: bool,
-    opened: frozenset[str] = frozenset(),
 ):
     """Smooth ``band``: ``(xy, which, crossings, anchors)``: the dense points, each one's set
     of closed gates, ``(index, gate)`` of each crossing, route vertex -> dense index (for the
-    fixed vertices); None if the smoother finds no clear path."""
+    fixed vertices); None if the smoother finds no clear path or the path it finds crosses a
+    gate against its direction between its posts."""
     gates = {g.name: g for g in scenario.gates}
     r = scenario.robot.radius
-    points, crossings, vertex_of = [band.points[0]], [], {0: 0}
+    owners = list(obstacles)
+    points, crossings, vertex_of, segment_sets = [band.points[0]], [], {0: 0}, []
+    windows = _windows(band, closed)
     for j, (p, q) in enumerate(itertools.pairwise(band.points)):
-        if band.gates[j] is not None:
+        gate = band.gates[j]
+        if j in band.held:
+            segment_sets.append(owners.index(band.held[j]))
+        elif gate is not None:
             # A gate's pass gets a middle vertex that may slide along the gate's clear width.
             points.append(((p[0] + q[0]) / 2.0, (p[1] + q[1]) / 2.0))
-            g = gates[band.gates[j]]
+            g = gates[gate]
             crossing = gate_crossing(len(points) - 1, g.left, g.right, g.post_radius, r)
             crossings.append((crossing, g.name))
+            segment_sets += [owners.index(gate)] * 2
+        else:
+            # The stretches next to a pass keep its gate open for APPROACH_M more: a path
+            # coming in or leaving obliquely is near the gate's line there.
+            (head, before), (tail, after) = windows[j]
+            length = math.dist(p, q)
+            pieces = [(head, before), (length - tail - head, None), (tail, after)]
+            pieces = [(m, own) for m, own in pieces if m > 1e-9]
+            along = 0.0
+            for m, own in pieces[:-1]:
+                along += m
+                u = along / length
+                points.append((p[0] + u * (q[0] - p[0]), p[1] + u * (q[1] - p[1])))
+                segment_sets.append(owners.index(own))
+            segment_sets.append(owners.index(pieces[-1][1] if pieces else None))
         points.append(q)
         vertex_of[j + 1] = len(points) - 1
     fixed = [vertex_of[j] for j in band.fixed]
@@ -183,8 +212,9 @@ def _run(
     try:
         result = smooth_route(
             np.asarray(points),
-            obstacles,
+            [obstacles[o] for o in owners],
             r,
+            segment_sets=np.asarray(segment_sets, dtype=int),
             crossings=[c for c, _ in crossings],
             fixed=fixed,
             closed=closed,
@@ -195,46 +225,59 @@ def _run(
     if not result.ok:
         return None
     cross = tuple((result.anchors[c.vertex], gate) for c, gate in crossings)
-    if not _crossings_ok(scenario, result.xy, cross):
+    if not _crossings_ok(scenario, result.xy, cross) or _wrong_way(scenario, result.xy):
         return None
-    which = _gate_sets(sets, len(result.xy), cross, r, opened, closed)
+    every = frozenset(gates)
+    which = np.array([sets.index(every - {owners[k]}) for k in result.which], dtype=int)
     anchors = {j: result.anchors[v] for j, v in vertex_of.items() if v in result.anchors}
     return result.xy, which, cross, anchors
 
 
-def _gate_sets(
-    sets: _Sets, n: int, crossings, r: float, opened: frozenset[str], closed: bool
-) -> np.ndarray:
-    """Each shaped point's closed gates, by the gate rule: a gate is closed until its own pass
-    (from :data:`WINDOW_SCALE` footprint radii before its crossing) and open after it; the
-    gates in ``opened`` are open throughout (the way to the goal, after the last lap). On a
-    closed lap the last gate passed stays open as far again into the next lap: the shaped lap
-    ends just past that crossing, where the route's lap ended at the gate's exit point."""
-    every = frozenset(g.name for g in sets.scenario.gates)
-    reach = int(np.ceil(WINDOW_SCALE * (r + MARGIN_M) / SPACING_M))
-    carried: list[set[str]] = [set() for _ in range(n)]
-    if closed:
-        for i, gate in crossings:
-            for k in range(i, i + reach + 1):
-                if k >= n - 1:
-                    carried[k - (n - 1)].add(gate)
-    opens = sorted((max(0, i - reach), gate) for i, gate in crossings)
-    which = np.empty(n, dtype=int)
-    done, j = set(opened), 0
-    for i in range(n):
-        while j < len(opens) and opens[j][0] <= i:
-            done.add(opens[j][1])
-            j += 1
-        which[i] = sets.index(every - done - carried[i])
-    if closed:
-        which[-1] = which[0]
-    return which
+def _windows(band: _Band, closed: bool) -> list[tuple[tuple[float, str | None], ...]]:
+    """Per route segment, ``((head, gate), (tail, gate))``: the metres at its start that lie
+    within :data:`APPROACH_M` of the end of the pass before it (along the route), and at its end
+    within that of the start of the pass after it, with those gates (None: no pass near)."""
+    n = len(band.gates)
+    # A segment copied from a shaped part with a gate open on it opens it beyond, as a pass.
+    gates = [band.held.get(j, g) for j, g in enumerate(band.gates)]
+    lengths = [math.dist(p, q) for p, q in itertools.pairwise(band.points)]
+    head: list[tuple[float, str | None]] = [(0.0, None)] * n
+    tail: list[tuple[float, str | None]] = [(0.0, None)] * n
+    for j, gate in enumerate(gates):
+        if gate is None:
+            continue
+        for step, marks in ((1, head), (-1, tail)):
+            left, k = APPROACH_M, j + step
+            while left > 0.0:
+                if not 0 <= k < n:
+                    if not closed:
+                        break
+                    k %= n
+                if gates[k] is not None or k in band.held:
+                    break
+                take = min(left, lengths[k])
+                marks[k] = (take, gate)
+                left -= take
+                k += step
+    out = []
+    for k in range(n):
+        (h, before), (t, after) = head[k], tail[k]
+        if h + t > lengths[k]:  # both passes near: share the segment
+            h, t = h * lengths[k] / (h + t), t * lengths[k] / (h + t)
+        out.append(((h, before), (t, after)))
+    return out
+
+
+def _wrong_way(scenario: Scenario, xy: np.ndarray) -> bool:
+    """Whether the path crosses a gate against its direction between its posts anywhere."""
+    gates = [make_gate(g, scenario.robot.radius) for g in scenario.gates]
+    return bool(wrong_way_passes(xy, gates))
 
 
 def _crossings_ok(scenario: Scenario, xy: np.ndarray, crossings) -> bool:
     """At each gate's crossing the path goes through the gate's segment (between its posts) in
-    the gate's direction. (Elsewhere the exact check keeps it off the gates still closed; an
-    open gate may be crossed again, as the gate rule allows.)"""
+    the gate's direction. (Elsewhere :func:`_wrong_way` and the exact check keep it off every
+    other gate's line between its posts.)"""
     gates = {g.name: make_gate(g, scenario.robot.radius) for g in scenario.gates}
     for i, name in crossings:
         gate = gates[name]
@@ -253,6 +296,12 @@ def _crossings_ok(scenario: Scenario, xy: np.ndarray, crossings) -> bool:
     return True
 
 
+def _owner(sets: _Sets, index: int) -> str | None:
+    """The gate left open in the set of closed gates ``index`` (None: every gate closed)."""
+    left = frozenset(g.name for g in sets.scenario.gates) - sets.closed[int(index)]
+    return next(iter(left), None)
+
+
 def _smooth_into(scenario, sets, obstacles, part, lap, radius):
     """The first part smoothed into the shaped lap's first points (held fixed); cut where the
     lap begins."""
@@ -262,6 +311,7 @@ def _smooth_into(scenario, sets, obstacles, part, lap, radius):
     band.points = band.points[:-1] + [tuple(p) for p in xy[: JOIN_POINTS + 1]]
     band.gates += [None] * JOIN_POINTS
     band.fixed = [0, *band.fixed, *range(k, k + JOIN_POINTS + 1)]
+    band.held = {k + i: _owner(sets, lap[1][i + 1]) for i in range(JOIN_POINTS)}
     done = _run(scenario, sets, obstacles, band, radius, closed=False)
     if done is None or k not in done[3]:
         return None
@@ -277,10 +327,10 @@ def _smooth_out_of(scenario, sets, obstacles, part, lap, radius):
     band = _band(part)
     band.points = [tuple(p) for p in xy[-(JOIN_POINTS + 1) :]] + band.points[1:]
     band.gates = [None] * JOIN_POINTS + band.gates
+    band.held = {i: _owner(sets, lap[1][i - JOIN_POINTS]) for i in range(JOIN_POINTS)}
     visits = [i + JOIN_POINTS for i in band.fixed if i > 0]
     band.fixed = [*range(JOIN_POINTS + 1), *visits, len(band.points) - 1]
-    every = frozenset(g.name for g in scenario.gates)
-    done = _run(scenario, sets, obstacles, band, radius, closed=False, opened=every)
+    done = _run(scenario, sets, obstacles, band, radius, closed=False)
     if done is None or JOIN_POINTS not in done[3]:
         return None
     cut = done[3][JOIN_POINTS]
@@ -328,41 +378,3 @@ def _unshaped(parts) -> Shaped:
         shift = len(first) - 1
         return Shaped(whole, None, whole[-1:], (c1 + tuple((i + shift, g) for i, g in c3), (), ()))
     return Shaped(first, lap, last, (c1, c2, c3))
-
-
-def waypoints_of(
-    scenario: Scenario, shaped: Shaped, parts
-) -> tuple[list[Waypoint], tuple[int, int] | None]:
-    """The time plan's waypoints: its shaped path simplified within
-    :data:`WAYPOINT_TOLERANCE_M`, each gate crossing a ``cross`` waypoint, start and goal; and
-    the ``[start, stop)`` range of the first of the lap's ``count`` copies (None: one lap)."""
-    out = [Waypoint(*map(float, shaped.first[0]), kind="start")]
-    out += _part_waypoints(shaped.first, shaped.crossings[0])
-    block = None
-    if shaped.lap is not None:
-        lap = _part_waypoints(shaped.lap, shaped.crossings[1])
-        block = (len(out), len(out) + len(lap))
-        out += lap * parts.count
-
-    out += _part_waypoints(shaped.last, shaped.crossings[2])
-    goal = out.pop() if len(out) > 1 and out[-1].kind == "turn" else None
-    end = shaped.last[-1] if goal is None else (goal.x, goal.y)
-    out.append(Waypoint(float(end[0]), float(end[1]), kind="goal"))
-    return out, block
-
-
-def _part_waypoints(xy: np.ndarray, cross) -> list[Waypoint]:
-    """``xy``'s simplified vertices after its first, with the crossings as ``cross``."""
-    if len(xy) < 2:
-        return []
-    marks = {i: g for i, g in cross}
-    cuts = sorted({0, len(xy) - 1, *marks})
-    out: list[Waypoint] = []
-    for a, b in itertools.pairwise(cuts):
-        line = shapely.simplify(shapely.LineString(xy[a : b + 1]), WAYPOINT_TOLERANCE_M)
-        for x, y in list(line.coords)[1:-1]:
-            out.append(Waypoint(float(x), float(y)))
-        x, y = xy[b]
-        gate = marks.get(b)
-        out.append(Waypoint(float(x), float(y), "cross" if gate else "turn", gate))
-    return out

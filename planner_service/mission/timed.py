@@ -23,8 +23,10 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from balancebot.controller.limits import DriveLimits, default_limits
+from balancebot.errors import BalanceBotError, ErrorCode
+from balancebot.geometry.gates import make_gate, wrong_way_passes
 from balancebot.planner_service.api import Plan, PlanOptions
-from balancebot.planner_service.mission import shaping
+from balancebot.planner_service.mission import shaped_waypoints, shaping
 from balancebot.planner_service.mission.postprocess import polyline_length
 from balancebot.planner_service.mission.sequencing import LegSpec
 from balancebot.planner_service.trajectory.mission import time_mission
@@ -68,9 +70,26 @@ def with_trajectory(route, options: PlanOptions, limits: DriveLimits | None = No
         plan, traj = _fastest(route, limits)
     else:
         plan, traj = route.plan, _with_stops(route, limits)
+    check_gate_rule(route.scenario, traj)
     extra = {**plan.extra, "objective": options.objective, "trajectory": traj.to_wire()}
     spent = time.perf_counter() - began
     return replace(plan, planning_time_s=plan.planning_time_s + spent, extra=extra)
+
+
+def check_gate_rule(scenario, traj: Trajectory) -> None:
+    """Never a plan that crosses a gate against its direction between its posts: its
+    trajectory is checked sample to sample as the gate scorer judges poses (docs/interface.md,
+    Gate scoring). The legs keep every other gate closed and the shaping rejects such a shape,
+    so this failing is a planner fault (``INTERNAL``), never a plan handed out."""
+    gates = [make_gate(g, scenario.robot.radius) for g in scenario.gates]
+    passes = wrong_way_passes(np.column_stack([traj.x, traj.y]), gates)
+    if passes:
+        gate, step = passes[0]
+        raise BalanceBotError.of(
+            ErrorCode.INTERNAL,
+            f"the planned trajectory crosses gate {gate} against its direction at "
+            f"t = {step * traj.dt_s:.2f} s ({len(passes)} wrong-way passes): not returned",
+        )
 
 
 def route_parts(legs: tuple[tuple[LegSpec, tuple[Point, ...]], ...]) -> RouteParts:
@@ -148,7 +167,7 @@ def _fastest(route, limits: DriveLimits) -> tuple[Plan, Trajectory]:
         traj = time_mission(
             shaped.first, shaped.lap, parts.count, shaped.last, limits, start_heading=theta
         )
-    waypoints, lap = shaping.waypoints_of(route.scenario, shaped, parts)
+    waypoints, lap = shaped_waypoints.waypoints_of(route.scenario, shaped, parts)
     route_block = route.plan.lap_block
     # The legs are the route's: from lap 2 on they repeat as the shaped laps do.
     block = None if lap is None or route_block is None else replace(route_block, waypoints=lap)

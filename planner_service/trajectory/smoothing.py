@@ -197,6 +197,18 @@ def _bubbled(p: np.ndarray, new_p: np.ndarray, free: np.ndarray, least: float) -
     return p + scale[:, None] * move
 
 
+def _push_out(xy: np.ndarray, which: np.ndarray, sets, clear: float, held: np.ndarray) -> None:
+    """Refined points (the spline's midpoints may dip where the band bends hard) closer than
+    ``clear`` to an obstacle pushed out along the distance gradient, in place; ``held`` points
+    (the fixed ones and the midpoints after them) stay."""
+    for _ in range(3):
+        d, g = distance(xy, sets, which)
+        bad = (d < clear - 1e-6) & ~held
+        if not bad.any():
+            return
+        xy[bad] += (clear - d[bad])[:, None] * g[bad]
+
+
 def smooth_route(
     route: np.ndarray,
     obstacles: Obstacles | Sequence[Obstacles],
@@ -240,6 +252,8 @@ def smooth_route(
             band.resample()
     band.project(sets, clear)
     xy, which = refine(*band.closed_xy(), closed)
+    held = np.append(band.fixed, band.fixed[:1]) if closed else band.fixed
+    _push_out(xy, which, sets, clear, np.repeat(held, 2)[: len(xy)])
     used = {vertex: 2 * i for vertex, i in used.items()}
     margin = polyline_margin(xy, which, sets, clearance_m)
     if margin < 0.0:

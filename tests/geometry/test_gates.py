@@ -12,9 +12,11 @@ from balancebot.geometry.cspace import ConfigurationSpace
 from balancebot.geometry.gates import (
     BAR_HALF_THICKNESS,
     STANDOFF_MARGIN,
+    line_crossings,
     make_gate,
     required_clear_width,
     standoff,
+    wrong_way_passes,
 )
 from balancebot.scenario.model import Arena, GateSpec, Pose, RobotSpec, Scenario
 
@@ -130,3 +132,20 @@ def test_footprint_at_enter_and_exit_is_clear_of_posts_and_gate_line(
         assert space.clearance(*point) >= STANDOFF_MARGIN - BAR_HALF_THICKNESS - 1e-12
     assert not space.segment_free(gate.enter, gate.exit)
     assert space.with_closed_gates([]).segment_free(gate.enter, gate.exit)
+
+
+DOOR = make_gate(GateSpec("door", (0.0, 0.5), (0.0, -0.5), 0.02), 0.1)
+"""A gate on the y axis whose normal is +x."""
+
+
+def test_line_crossings_tell_the_direction_and_ignore_driving_round_a_post():
+    assert DOOR.normal == pytest.approx((1.0, 0.0))
+    through_and_back = [(-1.0, 0.0), (1.0, 0.0), (1.0, 0.2), (-1.0, 0.2)]
+    assert line_crossings(through_and_back, DOOR) == [(0, 1), (2, -1)]
+    assert wrong_way_passes(through_and_back, [DOOR]) == [("door", 2)]
+    round_the_post = [(1.0, 0.0), (1.0, 0.8), (-1.0, 0.8)]
+    assert line_crossings(round_the_post, DOOR) == []
+    # A stop on the line keeps the side it had: touching and going back is no crossing.
+    touch = [(-1.0, 0.0), (0.0, 0.0), (-1.0, 0.1)]
+    assert line_crossings(touch, DOOR) == []
+    assert line_crossings([(-1.0, 0.0), (0.0, 0.0), (1.0, 0.0)], DOOR) == [(1, 1)]

@@ -12,9 +12,11 @@ import pytest
 from balancebot.cli.main import main
 from balancebot.controller.mission.gates_task import (
     PLAN_MARGIN,
+    GatesResult,
     laps_completed,
     plan_gates,
     run_gates,
+    true_path_score,
 )
 from balancebot.controller.mission.options import task_robot
 from balancebot.controller.mission.tasks import (
@@ -57,6 +59,34 @@ def test_laps_count_crossings_between_the_posts_in_the_gate_direction():
     assert laps_completed(outside, ONE_GATE) == 0
     loop = np.array([[-1.0, 0.0], [1.0, 0.0], [1.0, 1.2], [-1.0, 1.2], [-1.0, 0.1], [1.0, 0.1]])
     assert laps_completed(loop, ONE_GATE) == 2
+
+
+def test_a_wrong_way_pass_fails_the_gates_task_whether_or_not_the_gate_was_open():
+    # Through the gate, then straight back through it (open: it was passed), then round.
+    back = np.array([[-1.0, 0.0], [1.0, 0.0], [-1.0, 0.1], [-1.0, 1.2], [1.0, 1.2]])
+    assert true_path_score(back, ONE_GATE) == (1, 1)
+    result = GatesResult(
+        scenario="one-gate",
+        planner="astar",
+        objective="time",
+        tracker="trajectory",
+        laps_requested=1,
+        laps_completed=1,
+        fell=False,
+        min_clearance_m=0.05,
+        duration_s=10.0,
+        planned_time_s=10.0,
+        realtime_factor=10.0,
+        plan_length_m=2.0,
+        plan_margin_m=0.05,
+        drive=None,
+        guard={"wrong_way": 0},
+    )
+    assert result.ok
+    true_path = replace(result, true_wrong_way=1)
+    assert not true_path.ok and true_path.to_json()["wrong_way"] == 1
+    assert true_path.to_json()["ok"] is False
+    assert not replace(result, guard={"wrong_way": 2}).ok
 
 
 def test_clearance_is_from_the_footprint_to_posts_and_obstacles():

@@ -71,9 +71,11 @@ def test_a_scripted_driver_passes_the_four_gates_and_a_wrong_way_pass_is_not_cou
     assert [gate for gate, result in crossings if result == "counted"] == ["g1", "g2", "g3", "g4"]
     assert crossings[:3] == [("g1", "counted"), ("g1", "wrong_way"), ("g1", "out_of_order")]
     wrong_way = [c for c in summary["crossings"] if c["result"] == "wrong_way"]
-    # The plan itself cuts back through g2 once it is open; a closed gate is never crossed.
-    assert summary["wrong_way"] == final["wrong_way"] == len(wrong_way) >= 1
+    # The one pass back through g1 is the only wrong-way pass (the plan never makes one), and
+    # it fails the mission though g1 was open (stopped by a signal, the exit status stays 0).
+    assert summary["wrong_way"] == final["wrong_way"] == len(wrong_way) == 1
     assert all(c["open"] for c in wrong_way)
+    assert summary["ok"] is False
     assert (summary["gates_passed"], summary["laps"], summary["laps_completed"]) == (4, 1, 1)
     assert summary["mission_time_s"] > 0 and len(summary["lap_times_s"]) == 1
     assert summary["contact"] is False and summary["min_clearance_m"] > 0.0

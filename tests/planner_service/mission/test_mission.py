@@ -284,7 +284,13 @@ ONE_GATE = Scenario(
         (
             {"start": Pose(1.0, 0.0), "goal": Pose(-1.0, 0.0)},
             [(1.0, 0.0), (-1.0, 0.0)],
-            "crosses closed gate door (against its normal)",
+            "crosses gate door the wrong way",
+        ),
+        # Through the door, then straight back through it: open, but a wrong-way pass.
+        (
+            {"goal": Pose(-1.0, 0.0)},
+            [(-1.0, 0.0), (1.0, 0.0), (-1.0, 0.0)],
+            "crosses gate door the wrong way",
         ),
         ({}, [(-1.0, 0.0), (0.0, 0.45), (1.0, 0.0)], "into gate door left post"),
         ({}, [(-1.0, 0.0), (-1.0, 1.45), (1.0, 0.0)], "outside the arena"),

@@ -35,16 +35,18 @@ def test_one_lap_of_four_gates_in_order() -> None:
         ("g4.exit", "goal"),
     ]
     closed = [sorted(leg.closed_gates) for leg in legs]
+    every = ["g1", "g2", "g3", "g4"]
+    # A gate is open for its own pass alone: crossing a passed gate back is a wrong-way pass.
     assert closed == [
-        ["g1", "g2", "g3", "g4"],
+        every,
         ["g2", "g3", "g4"],
-        ["g2", "g3", "g4"],
-        ["g3", "g4"],
-        ["g3", "g4"],
-        ["g4"],
-        ["g4"],
-        [],
-        [],
+        every,
+        ["g1", "g3", "g4"],
+        every,
+        ["g1", "g2", "g4"],
+        every,
+        ["g1", "g2", "g3"],
+        every,
     ]
     assert [leg.gate_pass for leg in legs] == [False, True] * 4 + [False]
     assert [leg.goal_kind for leg in legs] == ["enter", "exit"] * 4 + ["goal"]
@@ -77,7 +79,7 @@ def test_every_lap_starts_with_every_gate_closed_again() -> None:
     assert [leg.lap for leg in firsts] == [1, 2, 3]
     assert all(leg.closed_gates == everything for leg in firsts)
     assert [leg.start_label for leg in firsts] == ["start", "g4.exit", "g4.exit"]
-    assert legs[-1].closed_gates == frozenset()
+    assert legs[-1].closed_gates == everything
     # Laps 2 and 3 repeat lap 2's legs exactly.
     lap2 = [(leg.start, leg.goal, leg.closed_gates) for leg in legs if leg.lap == 2]
     lap3 = [(leg.start, leg.goal, leg.closed_gates) for leg in legs[:-1] if leg.lap == 3]
@@ -153,6 +155,7 @@ def test_legs_chain_and_gates_close_as_the_rule_says(scenario: Scenario) -> None
         for leg in in_lap:
             if leg.gate_pass:
                 passed.append(leg.goal_gate)
-            # Closed: exactly the gates not yet passed in this lap.
-            assert leg.closed_gates == frozenset(names) - frozenset(passed)
+            # Closed: every gate but the one this leg passes.
+            own = {leg.goal_gate} if leg.gate_pass else set()
+            assert leg.closed_gates == frozenset(names) - own
         assert passed == names
