@@ -43,8 +43,12 @@ the lateral acceleration its cascade follows within the plan's margin (measured;
 **Yaw rate**: spinning in place, each wheel's rim speed is ``ω b/2``, so ``ω ≤ v_w / (b/2)``
 = 12.3 rad/s (the wheel bound implies it; it is stated for the in-place rotations). Checked on
 the simulator: a yaw-rate reference ramped to it at the yaw acceleration below is followed.
-In-place rotations also bound each wheel's rim acceleration by ``accel_mps2``, so the yaw
-acceleration is ``accel / (b/2)`` = 13.8 rad/s² (:attr:`DriveLimits.yaw_accel_rps2`).
+**Yaw acceleration** ``|dω/dt|``, in place and along a path (``dω/dt = κ' v² + κ dv/dt``, a
+constraint of the timing): the weaker motor's torque at the rim speed bound, less what the
+forward acceleration takes, pushes the wheels opposite ways against the yaw inertia (body,
+wheels at ``b/2``, spin reflected): :func:`yaw_acceleration`, 32.0 rad/s²; a trajectory asks
+at most ``turn_accel_rps2`` = 25 rad/s² of it, which keeps its samples consistent to 0.01 rad
+(:class:`LimitMargins`; checked on the simulator).
 """
 
 from __future__ import annotations
@@ -72,17 +76,14 @@ class DriveLimits:
     """Bound on ``|ω|``, rad/s."""
     wheel_base_m: float
     """Track ``b`` between the wheels' contact points, m (the wheel bound needs it)."""
+    yaw_accel_rps2: float
+    """Bound on the yaw acceleration ``|dω/dt|``, rad/s², in place and along a path."""
 
     def __post_init__(self) -> None:
         for name in (*WIRE_KEYS, "wheel_base_m"):
             value = getattr(self, name)
             if not (isinstance(value, int | float) and math.isfinite(value) and value > 0.0):
                 raise ValueError(f"{name} must be a positive finite number, got {value!r}")
-
-    @property
-    def yaw_accel_rps2(self) -> float:
-        """Yaw acceleration of an in-place rotation, rad/s²: each rim within ``accel_mps2``."""
-        return self.accel_mps2 / (0.5 * self.wheel_base_m)
 
     def as_dict(self) -> dict[str, float]:
         """The contract's ``limits`` object (the wheel base is the robot's, not a limit)."""
@@ -95,6 +96,7 @@ WIRE_KEYS: tuple[str, ...] = (
     "decel_mps2",
     "lateral_accel_mps2",
     "yaw_rate_rps",
+    "yaw_accel_rps2",
 )
 """The keys of :meth:`DriveLimits.as_dict`, in the contract's order."""
 
@@ -119,6 +121,11 @@ class LimitMargins:
     9 cm off its path in cluttered-field's hairpins, more than the plan's 5 cm margin; at 2.0
     within 4 cm on every shipped scenario). A balancing robot turns by differential duty taken
     from what balancing leaves, so its yaw response, not its tyres, binds first."""
+    turn_accel_rps2: float = 25.0
+    """Yaw acceleration a trajectory may ask of the turning loop, rad/s² (followed on the dynamic
+    simulator: tests/controller/test_limits.py). It keeps a trajectory's heading within 0.01 rad
+    of one 0.02 s step's integration of its own yaw rate: ``α dt²`` = 0.01 rad in the worst
+    case, a step that spans two of the timed path's curvature steps."""
 
 
 def rim_no_load_speed(robot: RobotParams) -> float:
@@ -154,6 +161,29 @@ def motor_acceleration(robot: RobotParams, speed_mps: float) -> float:
     return 2.0 * weakest / (translational_mass(robot) * robot.body.wheel_radius)
 
 
+def yaw_inertia(robot: RobotParams) -> float:
+    """Inertia about the vertical axis through the axle's middle, kg·m²: the body, the wheels
+    (mass at ``b/2``, diametral inertia) and the wheels' and gears' spin reflected as the rims
+    turn opposite ways (``(J_w + J_g) (b/2)² / R²`` each)."""
+    b = robot.body
+    half = 0.5 * b.wheel_base
+    spin = (b.wheel_spin_inertia + b.gear_inertia) * half**2 / b.wheel_radius**2
+    return b.yaw_inertia + 2.0 * (b.wheel_mass * half**2 + b.wheel_diametral_inertia + spin)
+
+
+def yaw_acceleration(robot: RobotParams, accel_mps2: float) -> float:
+    """Yaw acceleration, rad/s², that the weaker motor's torque at the rim speed bound gives
+    beyond what the forward ``accel_mps2`` takes of it (the wheels push opposite ways)."""
+    speed = (1.0 - LimitMargins().voltage_headroom) * rim_no_load_speed(robot)
+    omega = speed / robot.body.wheel_radius
+    volts = robot.sim.battery_voltage
+    torque = min(motor_torque(volts, omega, m) for m in (robot.left, robot.right))
+    forward = 0.5 * translational_mass(robot) * robot.body.wheel_radius * accel_mps2
+    spare = max(torque - forward, 0.0)
+    half = 0.5 * robot.body.wheel_base
+    return 2.0 * spare * half / (robot.body.wheel_radius * yaw_inertia(robot))
+
+
 def com_height_above_floor(robot: RobotParams) -> float:
     """Height of the whole robot's centre of mass (body and wheels) above the floor, m."""
     b = robot.body
@@ -184,6 +214,7 @@ def derive_limits(
         lateral_accel_mps2=lateral,
         yaw_rate_rps=wheel_speed / half_base,
         wheel_base_m=robot.body.wheel_base,
+        yaw_accel_rps2=min(yaw_acceleration(robot, accel), margins.turn_accel_rps2),
     )
 
 

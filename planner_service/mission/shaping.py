@@ -123,12 +123,19 @@ def _whole(scenario, sets, obstacles, parts, spaces, done, radius) -> Shaped | N
     if parts.lap is None:
         return Shaped(done[0], None, done[0][-1:], (done[2], (), ()))
     first = _smooth_into(scenario, sets, obstacles, parts.first, done, radius)
-    last = _smooth_out_of(scenario, sets, obstacles, parts.last, done, radius)
+    if _length(parts.last.points) == 0.0:  # the goal is the lap's junction: nothing to shape
+        last = (done[0][-1:], done[1][-1:], ())
+    else:
+        last = _smooth_out_of(scenario, sets, obstacles, parts.last, done, radius)
     if first is None or last is None:
         return None
     if not (_verified(first, sets, spaces) and _verified(last, sets, spaces)):
         return None
     return Shaped(first[0], done[0], last[0], (first[2], done[2], last[2]))
+
+
+def _length(points) -> float:
+    return sum(math.dist(p, q) for p, q in itertools.pairwise(points))
 
 
 @dataclass

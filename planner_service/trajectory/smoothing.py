@@ -197,16 +197,33 @@ def _bubbled(p: np.ndarray, new_p: np.ndarray, free: np.ndarray, least: float) -
     return p + scale[:, None] * move
 
 
-def _push_out(xy: np.ndarray, which: np.ndarray, sets, clear: float, held: np.ndarray) -> None:
+PUSH_SPREAD = 15
+"""Refined points over which a push out of an obstacle tapers off on each side (a tent, so
+the pushed path has no kink)."""
+
+
+def _push_out(
+    xy: np.ndarray, which: np.ndarray, sets, clear: float, held: np.ndarray, closed: bool
+) -> None:
     """Refined points (the spline's midpoints may dip where the band bends hard) closer than
-    ``clear`` to an obstacle pushed out along the distance gradient, in place; ``held`` points
-    (the fixed ones and the midpoints after them) stay."""
+    ``clear`` to an obstacle pushed out along the distance gradient, in place, each push
+    tapering off over :data:`PUSH_SPREAD` points on either side; ``held`` points (the fixed
+    ones and the midpoints after them) stay."""
+    tent = 1.0 - np.abs(np.arange(-PUSH_SPREAD, PUSH_SPREAD + 1)) / (PUSH_SPREAD + 1)
     for _ in range(3):
         d, g = distance(xy, sets, which)
-        bad = (d < clear - 1e-6) & ~held
-        if not bad.any():
+        short = np.where(~held, np.maximum(clear - d, 0.0), 0.0)
+        if not np.any(short > 1e-6):
             return
-        xy[bad] += (clear - d[bad])[:, None] * g[bad]
+        need = np.zeros(len(xy))
+        for i in np.flatnonzero(short > 1e-6):
+            lo, hi = max(0, i - PUSH_SPREAD), min(len(xy), i + PUSH_SPREAD + 1)
+            part = short[i] * tent[lo - i + PUSH_SPREAD : hi - i + PUSH_SPREAD]
+            need[lo:hi] = np.maximum(need[lo:hi], part)
+        need[held] = 0.0
+        xy += (need + 1e-7 * (need > 0.0))[:, None] * g
+        if closed:
+            xy[-1] = xy[0]
 
 
 def smooth_route(
@@ -253,7 +270,7 @@ def smooth_route(
     band.project(sets, clear)
     xy, which = refine(*band.closed_xy(), closed)
     held = np.append(band.fixed, band.fixed[:1]) if closed else band.fixed
-    _push_out(xy, which, sets, clear, np.repeat(held, 2)[: len(xy)])
+    _push_out(xy, which, sets, clear, np.repeat(held, 2)[: len(xy)], closed)
     used = {vertex: 2 * i for vertex, i in used.items()}
     margin = polyline_margin(xy, which, sets, clearance_m)
     if margin < 0.0:

@@ -5,13 +5,15 @@ Along a path parameterised by arc length ``s`` with curvature ``κ(s)``, the uni
 
 - each wheel: ``v (1 + (b/2)|κ|) ≤ v_w``;
 - lateral: ``v² |κ| ≤ a_lat``; yaw rate: ``v |κ| ≤ ω_max``;
-- tangential: ``dv/dt = s̈ ∈ [-a_dec, a_acc]``.
+- tangential: ``dv/dt = s̈ ∈ [-a_dec, a_acc]``;
+- yaw acceleration: ``|dω/dt| = |κ' v² + κ s̈| ≤ α``.
 
-The yaw acceleration ``dω/dt = κ' v² + κ s̈`` is not bounded: where the curvature changes
-within a few centimetres (a tight hairpin just after a gate) the turn rate must change fast.
-
-The first three cap the speed at each point (the velocity-limit curve), the last bounds
-``d(v²)/ds`` by ``2 a_acc`` and ``-2 a_dec``. For such a one-dimensional problem the classic
+The yaw acceleration is bounded by a sufficient split that keeps the problem one-dimensional:
+``|s̈| ≤ α / (2|κ|)`` (the tangential bound tightened where the path curves hard) and
+``v² |κ'| ≤ α - |κ| a_max`` (a speed cap where the curvature changes: entering a hairpin the
+turn rate must build up, so the speed drops). The first four cap the speed at each point (the
+velocity-limit curve), the tangential bounds limit ``d(v²)/ds`` by ``2 a_acc`` and ``-2 a_dec``
+per interval. For such a one-dimensional problem the classic
 forward-backward pass is exact (Bobrow et al. 1985; Shiller & Lu 1992): the fastest profile is
 the lower of the fastest forward-accelerating one from the start and the fastest braking one
 into the end. With ``w = v²`` and ``C = 2 a s`` the forward pass
@@ -46,8 +48,16 @@ HEADING_SMOOTHING_M = 0.03
 """Longer path segments are split before timing: a profile needs nodes to speed up between."""
 
 
-def speed_caps(geometry: PathGeometry, limits: DriveLimits) -> np.ndarray:
-    """The velocity-limit curve at the nodes, m/s (module docstring)."""
+def tangential_bounds(geometry: PathGeometry, limits: DriveLimits) -> tuple[np.ndarray, ...]:
+    """Per interval, the forward and braking accelerations, m/s²: the limits', tightened to
+    ``α / (2|κ|)`` where the path curves hard (the yaw acceleration's ``κ s̈`` share)."""
+    share = 0.5 * limits.yaw_accel_rps2 / np.maximum(np.abs(geometry.kappa), 1e-12)
+    return np.minimum(limits.accel_mps2, share), np.minimum(limits.decel_mps2, share)
+
+
+def speed_caps(geometry: PathGeometry, limits: DriveLimits, yaw: bool = True) -> np.ndarray:
+    """The velocity-limit curve at the nodes, m/s (module docstring); ``yaw``: with the yaw
+    acceleration's cap (TOPP-RA takes that bound as a constraint of its own instead)."""
     k = np.abs(geometry.kappa)
     with np.errstate(divide="ignore"):
         cap = np.minimum.reduce(
@@ -60,6 +70,16 @@ def speed_caps(geometry: PathGeometry, limits: DriveLimits) -> np.ndarray:
     nodes = np.empty(len(geometry.s))
     nodes[0], nodes[-1] = cap[0], cap[-1]
     nodes[1:-1] = np.minimum(cap[:-1], cap[1:])
+    if yaw and len(k) > 1:
+        # The curvature's rate at the inner nodes, and the yaw acceleration it leaves for v².
+        ds = np.diff(geometry.s)
+        rate = np.abs(np.diff(geometry.kappa)) / (0.5 * (ds[:-1] + ds[1:]))
+        accel, decel = tangential_bounds(geometry, limits)
+        most = k * np.maximum(accel, decel)
+        turning = np.maximum(most[:-1], most[1:])
+        left = limits.yaw_accel_rps2 - turning
+        with np.errstate(divide="ignore"):
+            nodes[1:-1] = np.minimum(nodes[1:-1], np.sqrt(left / rate))
     return nodes
 
 
@@ -76,9 +96,10 @@ def speeds_forward_backward(
 ) -> np.ndarray:
     """The time-optimal node speeds, m/s, by the vectorised forward-backward pass."""
     w = _bounded(speed_caps(geometry, limits), v_start, v_end)
-    s = geometry.s
-    up = 2.0 * limits.accel_mps2 * s
-    down = 2.0 * limits.decel_mps2 * (s[-1] - s)
+    accel, decel = tangential_bounds(geometry, limits)
+    ds = np.diff(geometry.s)
+    up = np.concatenate([[0.0], np.cumsum(2.0 * accel * ds)])
+    down = np.concatenate([np.cumsum((2.0 * decel * ds)[::-1])[::-1], [0.0]])
     forward = up + np.minimum.accumulate(w - up)
     backward = down + np.minimum.accumulate((w - down)[::-1])[::-1]
     best = np.minimum(forward, backward)
@@ -94,23 +115,32 @@ def speeds_toppra(
     import toppra
     from toppra.constraint import DiscretizationType, LinearConstraint
 
-    caps = np.sqrt(_bounded(speed_caps(geometry, limits), v_start, v_end))
+    caps = np.sqrt(_bounded(speed_caps(geometry, limits, yaw=False), v_start, v_end))
+    # Curvature at the nodes (the intervals' mean) and its rate along the path.
+    kappa = np.interp(geometry.s, 0.5 * (geometry.s[:-1] + geometry.s[1:]), geometry.kappa)
+    rate = np.gradient(kappa, geometry.s) if len(kappa) > 2 else np.zeros_like(kappa)
 
     class UnicycleConstraint(LinearConstraint):
-        """``s̈`` within [-a_dec, a_acc] (arc-length path: |p'| = 1) and ``ṡ² ≤ cap²``."""
+        """``[s̈, dω/dt] = [1, κ] s̈ + [0, κ'] ṡ²`` (arc-length path: |p'| = 1), the first within
+        [-a_dec, a_acc], the second within ±α; and ``ṡ² ≤ cap²``."""
 
         def __init__(self) -> None:
             super().__init__()
-            self.identical = True
+            self.identical = False
             self.discretization_type = DiscretizationType.Collocation
 
         def compute_constraint_params(self, path, gridpoints, *args, **kwargs):
             n = len(gridpoints)
-            ones, zeros = np.ones((n, 1)), np.zeros((n, 1))
-            f = np.array([[1.0], [-1.0]])
-            g = np.array([limits.accel_mps2, limits.decel_mps2])
+            at = np.interp(gridpoints, geometry.s, kappa)
+            a = np.column_stack([np.ones(n), at])
+            b = np.column_stack([np.zeros(n), np.interp(gridpoints, geometry.s, rate)])
+            c = np.zeros((n, 2))
+            f = np.array([[1.0, 0.0], [-1.0, 0.0], [0.0, 1.0], [0.0, -1.0]])
+            alpha = limits.yaw_accel_rps2
+            g = np.array([limits.accel_mps2, limits.decel_mps2, alpha, alpha])
+            f, g = np.repeat(f[None], n, axis=0), np.repeat(g[None], n, axis=0)
             xbound = np.column_stack([np.zeros(n), np.interp(gridpoints, geometry.s, caps) ** 2])
-            return ones, zeros, zeros, f, g, None, xbound
+            return a, b, c, f, g, None, xbound
 
     path = toppra.SplineInterpolator(geometry.s, geometry.xy)
     solver = toppra.algorithm.TOPPRA(

@@ -17,6 +17,7 @@ from balancebot.controller.limits import (
     derive_limits,
     lean_acceleration,
     rim_no_load_speed,
+    yaw_acceleration,
 )
 from balancebot.controller.mission.experiments import Rig
 from balancebot.controller.params import GRAVITY, default_robot
@@ -60,7 +61,7 @@ def test_bad_limits_are_rejected_by_name():
     with pytest.raises(ValueError, match="accel_mps2"):
         replace(default_limits(), accel_mps2=-1.0)
     with pytest.raises(ValueError, match="yaw_rate_rps"):
-        DriveLimits(1.0, 1.0, 1.0, 1.0, math.nan, 0.2)
+        DriveLimits(1.0, 1.0, 1.0, 1.0, math.nan, 0.2, 10.0)
 
 
 @pytest.mark.parametrize("lean_deg", [5.0, 15.0])
@@ -136,3 +137,32 @@ def test_a_spin_at_the_yaw_bound_is_followed():
     )
     assert not fell and duty < 0.97
     assert truth[-1, 5] == pytest.approx(lim.yaw_rate_rps, rel=0.02)
+
+
+def test_the_yaw_acceleration_is_the_motors_and_the_turning_loop_follows_it_at_speed():
+    robot, lim = default_robot(), default_limits()
+    # What the motors give beyond the forward acceleration binds above what a trajectory asks.
+    assert yaw_acceleration(robot, lim.accel_mps2) > lim.yaw_accel_rps2
+    assert lim.yaw_accel_rps2 == LimitMargins().turn_accel_rps2
+    # Driving at 0.8 m/s, the yaw rate ramped at the bound to the lateral limit's and back.
+    speed, top = 0.8, lim.lateral_accel_mps2 / 0.8
+    rise = top / lim.yaw_accel_rps2
+
+    def yaw(t: float) -> float:
+        t -= 2.0
+        return max(0.0, min(lim.yaw_accel_rps2 * t, top, top - lim.yaw_accel_rps2 * (t - 0.5)))
+
+    rig = Rig("dynamic", seed=0)
+    rig.start()
+    for k in range(round(3.5 / rig.dt)):
+        t = k * rig.dt
+        rig.step(min(speed, lim.accel_mps2 * t), yaw(t))
+        assert not rig.fallen
+    truth = rig.trace.array("truth")
+    times = np.arange(len(truth)) * rig.dt
+    reference = np.array([yaw(t) for t in times])
+    # The turn rate follows within 15 % of its peak, and the heading turned within 5 %.
+    lagged = np.abs(truth[:, 5] - reference)
+    assert np.max(lagged[times > 2.0 + rise]) < 0.15 * top
+    turned = np.sum(reference) * rig.dt
+    assert abs((truth[-1, 2] - truth[round(2.0 / rig.dt), 2]) - turned) < 0.05 * turned
