@@ -36,9 +36,9 @@ so we take the low end), of which the tangential acceleration takes its share (f
 ``h`` the height of the whole robot's centre of mass (wheels included) above the floor, 0.112 m:
 9.25 m/s². Well before it tips, the inner wheel loses the load it needs for traction and for
 the balancing torque; keeping ``inner_load_share`` = half its static load allows half of that,
-4.63 m/s². What binds is the robot's own turning, though: ``turn_tracking_mps2`` = 2.0 m/s²,
-the lateral acceleration its cascade follows within the plan's margin (measured; see
-:class:`LimitMargins`).
+4.63 m/s². The robot's own turning follows that (``turn_tracking_mps2`` = 4.6 m/s², measured
+with the yaw acceleration bounded; see :class:`LimitMargins`), and the wheel bound keeps
+``|v ω| ≤ v_w² / (2 b)`` = 4.0 m/s² on any turn.
 
 **Yaw rate**: spinning in place, each wheel's rim speed is ``ω b/2``, so ``ω ≤ v_w / (b/2)``
 = 12.3 rad/s (the wheel bound implies it; it is stated for the in-place rotations). Checked on
@@ -115,12 +115,13 @@ class LimitMargins:
     """Tyre-floor friction coefficient μ, dimensionless (assumed)."""
     inner_load_share: float = 0.5
     """Share of its static load the inner wheel keeps in a turn, dimensionless."""
-    turn_tracking_mps2: float = 2.0
-    """Lateral acceleration the cascade's turning loop follows closely, m/s² (measured on the
-    dynamic simulator with the trajectory tracker: at the physical 4.6 m/s² the footprint ran
-    9 cm off its path in cluttered-field's hairpins, more than the plan's 5 cm margin; at 2.0
-    within 4 cm on every shipped scenario). A balancing robot turns by differential duty taken
-    from what balancing leaves, so its yaw response, not its tyres, binds first."""
+    turn_tracking_mps2: float = 4.6
+    """Lateral acceleration the cascade's turning loop follows, m/s² (measured on the dynamic
+    simulator with the trajectory tracker). At 2.0 it had been cut to: without a yaw
+    acceleration bound omega jumped at hairpins and the footprint ran 9 cm off its path at 4.6.
+    With ``turn_accel_rps2`` in the timing, a steady turn at 3.95 m/s² is held (duty 0.95) and
+    every shipped course is driven within 2.3 cm of its plan at 4.0 and above; the wheel bound
+    caps ``|v ω|`` at ``v_w² / (2 b)`` = 4.0 m/s² anyway, so the tyres' 4.6 is stated."""
     turn_accel_rps2: float = 25.0
     """Yaw acceleration a trajectory may ask of the turning loop, rad/s² (followed on the dynamic
     simulator: tests/controller/test_limits.py). It keeps a trajectory's heading within 0.01 rad

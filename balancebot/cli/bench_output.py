@@ -10,7 +10,7 @@ from pathlib import Path
 
 from balancebot.cli.common import info
 from balancebot.errors import BalanceBotError, ErrorCode
-from balancebot.planner_service.bench import report
+from balancebot.planner_service.bench import racing, report
 from balancebot.planner_service.bench.runs import BenchConfig, RunRecord
 from balancebot.planner_service.bench.sets import BenchCase
 
@@ -96,8 +96,15 @@ def write_outputs(
     return files
 
 
-def print_table(summary: list[dict], config: BenchConfig) -> None:
+def print_table(
+    summary: list[dict], config: BenchConfig, records: list[RunRecord] | None = None
+) -> None:
+    """The summary table; with ``config.optimal``, the per-scenario racing table of the first
+    planner below it."""
     from rich.console import Console
 
-    table = report.summary_table(summary, config)
-    Console(file=sys.stdout, width=max(130, Console().width)).print(table)
+    console = Console(file=sys.stdout, width=max(130, Console().width))
+    console.print(report.summary_table(summary, config))
+    if config.optimal and records:
+        planner = config.planners[0]
+        console.print(racing.table(racing.rows(records, planner), planner))

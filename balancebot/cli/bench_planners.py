@@ -102,6 +102,12 @@ def register(sub) -> None:
         "(driven_time_s, driven_contact)%(default).0s",
     )
     parser.add_argument(
+        "--optimal",
+        action="store_true",
+        help="also solve each case's minimum-time reference with CasADi + IPOPT (the optional "
+        "'reference' extra; optimal_time_s, time_ratio)",
+    )
+    parser.add_argument(
         "--no-timed",
         dest="timed",
         action="store_false",
@@ -217,7 +223,7 @@ def run(args: argparse.Namespace) -> int:
             }
         )
     else:
-        bench_output.print_table(summary, config)
+        bench_output.print_table(summary, config, records)
     return 0
 
 
@@ -258,9 +264,24 @@ def _config(args: argparse.Namespace) -> BenchConfig:
         runs=args.runs,
         time_limit_s=args.time_limit,
         kinematic_lap=args.kinematic_lap,
-        timed=args.timed or args.drive is not None,
+        timed=args.timed or args.drive is not None or args.optimal,
         drive=args.drive,
+        optimal=_optimal_available(args.optimal),
     )
+
+
+def _optimal_available(wanted: bool) -> bool:
+    """``--optimal`` needs CasADi (``pip install 'balancebot[reference]'``); a clear error else."""
+    if wanted:
+        try:
+            import casadi  # noqa: F401
+        except ImportError:
+            raise BalanceBotError.of(
+                ErrorCode.INVALID_REQUEST,
+                "--optimal needs CasADi: pip install 'balancebot[reference]'",
+                "optimal",
+            ) from None
+    return wanted
 
 
 def _earlier_runs(args: argparse.Namespace, config: BenchConfig) -> list[RunRecord]:

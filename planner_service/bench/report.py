@@ -81,6 +81,8 @@ SUMMARY_HEADERS = (
     ("median_planned_time_s", "length plan s"),
     ("median_time_planned_time_s", "time plan s"),
     ("median_driven_time_s", "driven s"),
+    ("median_optimal_time_s", "optimal s"),
+    ("median_time_ratio", "time ratio"),
     ("contacts", "contacts"),
 )
 """Summary keys and their short table headings (the table's caption says they are medians)."""
@@ -113,6 +115,8 @@ def summarize(records: Sequence[RunRecord], planners: Sequence[str]) -> list[dic
                 "median_planned_time_s": _median([r.planned_time_s for r in solved]),
                 "median_time_planned_time_s": _median([r.time_planned_time_s for r in solved]),
                 "median_driven_time_s": _median([r.driven_time_s for r in solved]),
+                "median_optimal_time_s": _median([r.optimal_time_s for r in solved]),
+                "median_time_ratio": _median([r.time_ratio for r in solved]),
                 "contacts": sum(bool(r.driven_contact) for r in solved)
                 if any(r.driven_contact is not None for r in solved)
                 else None,
@@ -150,6 +154,8 @@ def summary_table(summary: Sequence[dict], config: BenchConfig):
         "median_lap_time_s": config.kinematic_lap,
         "median_time_planned_time_s": config.timed,
         "median_driven_time_s": config.drive is not None,
+        "median_optimal_time_s": config.optimal,
+        "median_time_ratio": config.optimal,
         "contacts": config.drive is not None,
     }
     keep = [i for i, (key, _) in enumerate(SUMMARY_HEADERS) if optional.get(key, True)]

@@ -15,7 +15,12 @@ Zenoh client) and measures the plan independently of the planner that made it:
   the same planner's ``time`` plan of the case (its route shaped and timed for speed);
 - ``driven_time_s``, ``driven_contact`` (with ``drive``): the ``time`` plan driven by the
   trajectory tracker on that simulator (``kinematic`` or ``dynamic``): the mission's time and
-  whether the true footprint touched anything.
+  whether the true footprint touched anything;
+- ``optimal_time_s``, ``time_ratio`` (with ``optimal``): the case's independent minimum-time
+  reference (:mod:`.optimal_time`, solved once per case, warm-started from the first time plan)
+  and ``time_planned_time_s`` over it; ``floor_time_s``, the floor ``L / v_max + v_max / a_max``
+  of the exact optimum ``L``; ``driven_min_clearance_m`` (with ``drive``): the driven true
+  footprint's least clearance.
 
 A failed run is a record too (``solved`` false, its error code, the time it took).
 """
@@ -60,6 +65,8 @@ class BenchConfig:
     kinematic_lap: bool = False
     timed: bool = False
     drive: str | None = None
+    optimal: bool = False
+    """Also solve each case's minimum-time reference (``optimal_time``, CasADi + IPOPT)."""
 
     @property
     def seeds(self) -> range:
@@ -88,6 +95,10 @@ class RunRecord:
     time_planned_time_s: float | None = None
     driven_time_s: float | None = None
     driven_contact: bool | None = None
+    optimal_time_s: float | None = None
+    time_ratio: float | None = None
+    floor_time_s: float | None = None
+    driven_min_clearance_m: float | None = None
 
     @property
     def key(self) -> RunKey:
@@ -124,6 +135,7 @@ class BenchRunner:
         self.config = config
         self._plan = plan_fn
         self._optima: dict[str, float | None] = {}
+        self._optimal_times: dict[str, float | None] = {}
         self._spaces: dict[str, ConfigurationSpace] = {}
         self._locks: dict[str, threading.Lock] = {}
         self._guard = threading.Lock()
@@ -133,6 +145,8 @@ class BenchRunner:
         for record in records:
             if record.optimal_length_m is not None:
                 self._optima.setdefault(record.scenario, record.optimal_length_m)
+            if record.optimal_time_s is not None:
+                self._optimal_times.setdefault(record.scenario, record.optimal_time_s)
 
     def warm_up(self, copies: int = 1) -> None:
         """Plan a tiny case once with every planner (``copies`` at a time, to reach every
@@ -201,7 +215,38 @@ class BenchRunner:
         found = {"time_planned_time_s": _duration(plan)}
         if self.config.drive is not None:
             found.update(driven_time(case, plan, self.config.drive))
+        if self.config.optimal:
+            optimal = self.optimal_time(case, plan)
+            found["optimal_time_s"] = optimal
+            found["time_ratio"] = None if optimal is None else _duration(plan) / optimal
+            found["floor_time_s"] = self.floor_time(case, plan)
         return found
+
+    def floor_time(self, case: BenchCase, plan: Plan) -> float | None:
+        """``L / v_max + v_max / a_max`` of the case's exact optimum ``L`` at the plan's limits."""
+        length = self.optimum(case)
+        limits = plan.extra["trajectory"]["limits"]
+        if length is None:
+            return None
+        v, a = limits["wheel_speed_mps"], limits["accel_mps2"]
+        return length / v + v / a
+
+    def optimal_time(self, case: BenchCase, plan: Plan) -> float | None:
+        """The case's minimum-time reference, solved once (from ``plan``'s trajectory)."""
+        with self._guard:
+            lock = self._locks.setdefault(("optimal", case.name), threading.Lock())
+        with lock:
+            if case.name not in self._optimal_times:
+                from balancebot.planner_service.bench.optimal_time import solve
+                from balancebot.planner_service.trajectory.model import from_wire
+
+                traj = from_wire(plan.extra["trajectory"])
+                value = None
+                if case.scenario.gates:
+                    value = solve(case.scenario, traj.rows(), traj.limits).duration_s
+                with self._guard:
+                    self._optimal_times[case.name] = value
+            return self._optimal_times[case.name]
 
     def optimum(self, case: BenchCase) -> float | None:
         """The exact optimum of the case's whole mission, planned once; None if it has none."""
@@ -321,4 +366,5 @@ def driven_time(case: BenchCase, plan: Plan, plant: str) -> dict:
     return {
         "driven_time_s": result.duration_s if arrived else None,
         "driven_contact": result.contact,
+        "driven_min_clearance_m": result.min_clearance_m,
     }

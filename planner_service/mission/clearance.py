@@ -6,7 +6,8 @@ touches a post. A mission planned with ``clearance_m`` keeps that much extra roo
 lethal cells. The margin is a preference: it is lowered to fit the narrowest gate (keeping part
 of each gate's spare width), and
 :func:`balancebot.planner_service.mission.planner.plan_mission` falls back to the true footprint
-when the widened one cannot plan at all.
+when the widened one cannot plan at all. A time plan keeps at least
+:data:`TRACKING_MARGIN_M`.
 """
 
 from __future__ import annotations
@@ -18,6 +19,12 @@ from balancebot.scenario.model import Scenario
 
 MAX_CLEARANCE_M = 0.5
 """Largest clearance a request may ask for, in metres."""
+
+TRACKING_MARGIN_M = 0.05
+"""Room a time plan always keeps where it fits, m: the planner's own concern, whatever the
+client asks (less asked never gives a slower plan, nor one the tracker cannot drive). The
+trajectory tracker on the dynamic simulator stays within 2.3 cm of such a plan on every shipped
+course at the limits; this doubles it. ``balancebot task gates`` plans with the same."""
 
 GATE_SHARE = 0.45
 """Fraction of a gate's spare width (clear width minus the robot's width) the margin may take

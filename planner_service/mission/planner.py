@@ -35,7 +35,12 @@ from balancebot.planner_service.api import (
     Waypoint,
 )
 from balancebot.planner_service.mission import postprocess
-from balancebot.planner_service.mission.clearance import MAX_CLEARANCE_M, usable_clearance, widened
+from balancebot.planner_service.mission.clearance import (
+    MAX_CLEARANCE_M,
+    TRACKING_MARGIN_M,
+    usable_clearance,
+    widened,
+)
 from balancebot.planner_service.mission.sequencing import LegSpec, mission_legs
 from balancebot.planner_service.planners.legs import LegPath, LegPlanner, Point
 from balancebot.scenario.model import Arena, CircleObstacle, Pose, RobotSpec, Scenario
@@ -82,12 +87,17 @@ def plan_mission(
     still reports ``options.planner``. ``planning_time_s`` starts once the planner's module is
     imported: loading code is start-up, not planning (see :func:`warm_up` for compiled kernels).
     With ``options.clearance_m`` the mission is planned for a wider footprint where that works
-    (the plan reports the ``clearance_m`` it kept), else for the true one.
+    (the plan reports the ``clearance_m`` it kept), else for the true one; the time objective
+    keeps at least the planner's tracking margin (``clearance.TRACKING_MARGIN_M``).
     """
     _check_options(options)
-    if options.clearance_m == 0.0:
+    wanted = options.clearance_m
+    if options.objective == "time":
+        # The tracking margin is the planner's: the fastest plan is the one that can be driven.
+        wanted = max(wanted, TRACKING_MARGIN_M)
+    if wanted == 0.0:
         return _timed(_plan(scenario, options, leg_planner), options)
-    kept = usable_clearance(scenario, options.clearance_m)
+    kept = usable_clearance(scenario, wanted)
     if kept > 0.0:
         try:
             plan = _timed(_plan(widened(scenario, kept), options, leg_planner), options)

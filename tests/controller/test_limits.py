@@ -166,3 +166,23 @@ def test_the_yaw_acceleration_is_the_motors_and_the_turning_loop_follows_it_at_s
     assert np.max(lagged[times > 2.0 + rise]) < 0.15 * top
     turned = np.sum(reference) * rig.dt
     assert abs((truth[-1, 2] - truth[round(2.0 / rig.dt), 2]) - turned) < 0.05 * turned
+
+
+def test_a_steady_turn_at_the_largest_lateral_acceleration_the_wheels_allow_is_held():
+    lim = default_limits()
+    half = 0.5 * lim.wheel_base_m
+    # |v omega| is largest at v = v_w / 2 with the outer rim at its bound: v_w^2 / (4 half).
+    speed = 0.5 * lim.wheel_speed_mps
+    yaw = min(lim.lateral_accel_mps2 / speed, (lim.wheel_speed_mps - speed) / half)
+    assert speed * yaw == pytest.approx(lim.wheel_speed_mps**2 / (4.0 * half))
+    assert speed * yaw <= lim.lateral_accel_mps2
+    rig = Rig("dynamic", seed=0)
+    rig.start()
+    for k in range(round(6.0 / rig.dt)):
+        t = k * rig.dt
+        rig.step(min(speed, lim.accel_mps2 * t), min(yaw, lim.yaw_accel_rps2 * max(0.0, t - 0.5)))
+        assert not rig.fallen
+    steady = rig.trace.array("truth")[round(3.0 / rig.dt) :]
+    lateral = steady[:, 4] * steady[:, 5]
+    assert np.mean(lateral) == pytest.approx(speed * yaw, rel=0.03)
+    assert np.abs(rig.trace.array("duty")).max() < 0.97

@@ -69,10 +69,11 @@ def circle(radius: float, turns: float = 1.0, h: float = 0.01) -> np.ndarray:
 @pytest.mark.parametrize(
     ("radius", "limits", "binding"),
     [
-        # With the tyres' lateral bound (not the turning loop's 2 m/s^2) the wheels bind.
-        (0.1, replace(LIMITS, lateral_accel_mps2=4.6), "wheel"),
-        (0.5, replace(LIMITS, lateral_accel_mps2=4.6), "wheel"),
-        (0.5, LIMITS, "lateral"),
+        # With the tyres' lateral bound (the default now) the wheels bind; at 2 m/s^2 the
+        # lateral bound does.
+        (0.1, LIMITS, "wheel"),
+        (0.5, LIMITS, "wheel"),
+        (0.5, replace(LIMITS, lateral_accel_mps2=2.0), "lateral"),
         (0.3, replace(LIMITS, yaw_rate_rps=2.0), "yaw"),
         (0.3, replace(LIMITS, lateral_accel_mps2=1.0), "lateral"),
     ],
