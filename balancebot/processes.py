@@ -14,6 +14,8 @@ import signal
 import sys
 
 PR_SET_PDEATHSIG = 1
+CHILD_MODULE = "balancebot.cli.child"
+"""The entry point of such a child: it asks for the signal, then runs ``balancebot ARGS``."""
 
 
 def die_with_parent(parent: int, sig: int = signal.SIGTERM) -> None:
@@ -29,17 +31,4 @@ def die_with_parent(parent: int, sig: int = signal.SIGTERM) -> None:
 def subcommand(args: list[str], death_signal: int = signal.SIGTERM) -> list[str]:
     """The command line of ``balancebot ARGS`` in a child that gets ``death_signal`` when this
     process dies (SIGTERM: the child's own clean-up runs, a service stops its workers)."""
-    return [sys.executable, "-m", __name__, str(os.getpid()), str(int(death_signal)), *args]
-
-
-def _main() -> int:
-    parent, sig, *args = sys.argv[1:]
-    die_with_parent(int(parent), int(sig))
-    from balancebot.cli.main import main
-
-    sys.argv = ["balancebot", *args]
-    return main(args)
-
-
-if __name__ == "__main__":
-    sys.exit(_main())
+    return [sys.executable, "-m", CHILD_MODULE, str(os.getpid()), str(int(death_signal)), *args]

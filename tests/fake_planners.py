@@ -25,7 +25,7 @@ import uuid
 from pathlib import Path
 
 from balancebot.errors import BalanceBotError, ErrorCode
-from balancebot.planner_service.api import Plan, PlanOptions, Waypoint
+from balancebot.interface.plan import Plan, PlanOptions, Waypoint
 from balancebot.scenario.model import Scenario
 
 POLL_S = 0.005

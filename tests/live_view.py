@@ -19,8 +19,8 @@ from pathlib import Path
 
 import zenoh
 
-from balancebot.planner_service.service.client import PlannerClient
 from balancebot.transport import zconfig
+from balancebot.transport.planner_client import PlannerClient
 
 SCENARIO = "seed-gates-x10"
 START_TIMEOUT_S = 120.0

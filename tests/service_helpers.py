@@ -10,8 +10,8 @@ from pathlib import Path
 import zenoh
 from zenoh_fixtures import all_replies
 
-from balancebot.planner_service.service import wire
-from balancebot.planner_service.service.client import PlannerClient
+from balancebot.interface import plan_request
+from balancebot.transport.planner_client import PlannerClient
 
 WAIT_S = 60.0
 
@@ -26,7 +26,7 @@ def fake(name: str, time_limit_s: float = 5.0, **args) -> dict:
         "start": {"x": 0.2, "y": 0.2},
         "goal": {"x": 0.8, "y": 0.8},
     }
-    return wire.build_request(scenario, time_limit_s=time_limit_s)
+    return plan_request.build_request(scenario, time_limit_s=time_limit_s)
 
 
 def raw_query(session: zenoh.Session, key: str, payload: bytes | None, timeout: float = 10.0):

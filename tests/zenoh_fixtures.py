@@ -22,8 +22,8 @@ import pytest
 import zenoh
 from zenoh.handlers import Callback
 
-from balancebot.planner_service.service.client import PlannerClient
 from balancebot.transport import zconfig
+from balancebot.transport.planner_client import PlannerClient
 
 TESTS_DIR = Path(__file__).resolve().parent
 FAKE_PLANNER = "fake_planners:plan"

@@ -16,9 +16,8 @@ from collections.abc import Callable
 
 import zenoh
 
-from balancebot.controller.node.link import cmd_vel_key, estop_key, telemetry_key
-from balancebot.controller.node.plan_share import plan_key
 from balancebot.errors import BalanceBotError, ErrorCode
+from balancebot.interface.keys import cmd_vel_key, estop_key, robot_plan_key, telemetry_key
 from balancebot.viz.stream import decode_plan_message
 
 PLAN_RETRY_S = 1.0
@@ -64,7 +63,7 @@ class ViewerEdge:
             self._entities.append(
                 session.declare_subscriber(telemetry_key(namespace), self._telemetry)
             )
-            self._entities.append(session.declare_subscriber(plan_key(namespace), self._plan))
+            self._entities.append(session.declare_subscriber(robot_plan_key(namespace), self._plan))
         except zenoh.ZError as exc:
             self.close()
             raise BalanceBotError.of(
@@ -103,7 +102,7 @@ class ViewerEdge:
         self._on_plan(message)
 
     def _ask_for_plan(self) -> None:
-        key = plan_key(self.namespace)
+        key = robot_plan_key(self.namespace)
         while not self._stop.is_set() and not self.have_plan.is_set():
             try:
                 replies = self.session.get(key, timeout=PLAN_QUERY_TIMEOUT_S)

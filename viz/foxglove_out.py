@@ -15,9 +15,9 @@ from collections.abc import Callable
 import foxglove
 from foxglove.websocket import ServerListener
 
-from balancebot.controller.node.telemetry_log import TELEMETRY_SCHEMA, encode_message
 from balancebot.errors import BalanceBotError, ErrorCode
-from balancebot.viz import topics
+from balancebot.interface import topics
+from balancebot.interface.telemetry import TELEMETRY_SCHEMA, encode_message
 
 RESEND_S = 1.0
 """Seconds between two sends of the scenes (``/arena``, ``/plan``)."""

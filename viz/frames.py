@@ -10,8 +10,8 @@ from __future__ import annotations
 
 import math
 
+from balancebot.interface.topics import ROBOT_FRAME, WORLD_FRAME
 from balancebot.viz.scene import pose, stamp
-from balancebot.viz.topics import ROBOT_FRAME, WORLD_FRAME
 
 INFO, WARNING, ERROR = 2, 3, 4
 """foxglove.Log levels."""

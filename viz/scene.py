@@ -14,7 +14,7 @@ import itertools
 import math
 from collections.abc import Iterable, Sequence
 
-from balancebot.viz.topics import ROBOT_FRAME, WORLD_FRAME
+from balancebot.interface.topics import ROBOT_FRAME, WORLD_FRAME
 
 LINE_STRIP, LINE_LOOP, LINE_LIST = 0, 1, 2
 POST_HEIGHT_M = 0.3

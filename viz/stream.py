@@ -11,9 +11,9 @@ from __future__ import annotations
 
 import json
 
+from balancebot.interface.topics import ARENA, LOG, PLAN, POSE_ODOM, STATE, TF
 from balancebot.viz.frames import LogLines, is_telemetry, log_line, pose_odom, transforms
 from balancebot.viz.scene import arena_scene, plan_scene
-from balancebot.viz.topics import ARENA, LOG, PLAN, POSE_ODOM, STATE, TF
 
 Out = list[tuple[str, dict]]
 

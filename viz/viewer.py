@@ -14,13 +14,13 @@ import time
 from dataclasses import dataclass
 
 from balancebot.errors import BalanceBotError, ErrorCode
+from balancebot.interface.topics import LOG
 from balancebot.transport import zconfig
 from balancebot.viz.access import TokenGate, resolve_token
 from balancebot.viz.console import Broadcast, ConsoleServer
 from balancebot.viz.edge import ViewerEdge
 from balancebot.viz.foxglove_out import FoxgloveOut
 from balancebot.viz.stream import FoxgloveStream
-from balancebot.viz.topics import LOG
 
 DEFAULT_FOXGLOVE_PORT = 8765
 DEFAULT_HTTP_PORT = 8080

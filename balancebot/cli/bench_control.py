@@ -14,8 +14,8 @@ not slow down. Fails (exit 1) if anything outside the robot's install was import
 from __future__ import annotations
 
 from balancebot.cli.common import add_json_flag, bounded_float, emit_json, formatter
-from balancebot.controller.node.budget import LINKS, TRACKERS, BudgetOptions, run_budget
 from balancebot.errors import BalanceBotError, ErrorCode
+from balancebot.evaluation.budget import LINKS, TRACKERS, BudgetOptions, run_budget
 
 
 def register(sub) -> None:

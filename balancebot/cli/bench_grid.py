@@ -25,7 +25,7 @@ import numpy as np
 
 from balancebot.cli.common import add_json_flag, bounded_int, emit_json, formatter, info
 from balancebot.errors import BalanceBotError, ErrorCode
-from balancebot.planner_service.bench.movingai import GridMap, ScenRow, read_map, read_scen
+from balancebot.evaluation.bench.movingai import GridMap, ScenRow, read_map, read_scen
 from balancebot.planner_service.planners.grid_astar import GridAStar
 
 PEER_NAME = "pyastar2d"

@@ -10,9 +10,9 @@ from pathlib import Path
 
 from balancebot.cli.common import info
 from balancebot.errors import BalanceBotError, ErrorCode
-from balancebot.planner_service.bench import report
-from balancebot.planner_service.bench.runs import BenchConfig, RunRecord
-from balancebot.planner_service.bench.sets import BenchCase
+from balancebot.evaluation.bench import report
+from balancebot.evaluation.bench.runs import BenchConfig, RunRecord
+from balancebot.evaluation.bench.sets import BenchCase
 
 
 @contextmanager

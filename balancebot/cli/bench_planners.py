@@ -26,9 +26,8 @@ from balancebot.cli.common import (
 )
 from balancebot.cli.zenoh_args import add_zenoh_arguments
 from balancebot.errors import BalanceBotError, ErrorCode
-from balancebot.planner_service.api import PLANNER_IDS
-from balancebot.planner_service.bench import report
-from balancebot.planner_service.bench.runs import (
+from balancebot.evaluation.bench import report
+from balancebot.evaluation.bench.runs import (
     BenchConfig,
     BenchRunner,
     PlanFn,
@@ -37,9 +36,10 @@ from balancebot.planner_service.bench.runs import (
     local_plan,
     run_keys,
 )
-from balancebot.planner_service.bench.sets import SETS, BenchCase, case_names, resolve_case
-from balancebot.planner_service.bench.store import ResultsStore
-from balancebot.planner_service.service.node import DEFAULT_NAMESPACE
+from balancebot.evaluation.bench.sets import SETS, BenchCase, case_names, resolve_case
+from balancebot.evaluation.bench.store import ResultsStore
+from balancebot.interface.keys import DEFAULT_NAMESPACE
+from balancebot.interface.plan import PLANNER_IDS
 from balancebot.transport import zconfig
 
 _DEFAULTS = BenchConfig(planners=PLANNER_IDS)
@@ -292,7 +292,7 @@ def _plan_function(args: argparse.Namespace) -> Iterator[tuple[PlanFn, int]]:
     if not args.via_service:
         yield local_plan, 1
         return
-    from balancebot.planner_service.bench.remote import service_planner
+    from balancebot.evaluation.bench.remote import service_planner
 
     with service_planner(
         args.connect,

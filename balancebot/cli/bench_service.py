@@ -34,11 +34,11 @@ from balancebot.cli.common import (
     info,
 )
 from balancebot.errors import BalanceBotError, ErrorCode
-from balancebot.planner_service.api import PLANNER_IDS
-from balancebot.planner_service.service import wire
-from balancebot.planner_service.service.client import NoReply, PlannerClient
+from balancebot.interface import plan_request
+from balancebot.interface.plan import PLANNER_IDS
 from balancebot.processes import subcommand
 from balancebot.transport import zconfig
+from balancebot.transport.planner_client import NoReply, PlannerClient
 
 START_TIMEOUT_S = 180.0
 WARMUP_REQUESTS = 2
@@ -76,8 +76,8 @@ def register(sub) -> None:
     parser.add_argument("--scenario", default="seed-gates-x10", help="a shipped scenario")
     parser.add_argument(
         "--time-limit",
-        type=bounded_float(0.0, wire.MAX_TIME_LIMIT_S, open_lo=True),
-        default=wire.DEFAULT_TIME_LIMIT_S,
+        type=bounded_float(0.0, plan_request.MAX_TIME_LIMIT_S, open_lo=True),
+        default=plan_request.DEFAULT_TIME_LIMIT_S,
         metavar="S",
         help="time_limit_s of each request",
     )
@@ -112,7 +112,9 @@ class Tally:
 
 def run(args) -> int:
     _check(args)
-    request = wire.build_request(args.scenario, planner=args.planner, time_limit_s=args.time_limit)
+    request = plan_request.build_request(
+        args.scenario, planner=args.planner, time_limit_s=args.time_limit
+    )
     namespace = f"bench-{uuid.uuid4().hex[:8]}"
     config = zconfig.reporting_locators(zconfig.peer_config([], ["tcp/127.0.0.1:0"]))
     with contextlib.closing(zconfig.open_session(config, what="the benchmark")) as session:

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import logging
 import math
 import re
 import sys
@@ -133,5 +134,39 @@ def emit_json(obj: dict) -> None:
 
 
 def info(message: str) -> None:
-    """Progress and logs go to stderr so stdout stays machine-readable."""
-    print(message, file=sys.stderr, flush=True)
+    """Progress for the user: the ``balancebot`` logger at INFO, on stderr (stdout stays
+    machine-readable; ``-q`` hides it, ``-v`` adds the packages' DEBUG diagnostics)."""
+    logging.getLogger("balancebot").info(message)
+
+
+class _StderrHandler(logging.StreamHandler):
+    """Writes to whatever ``sys.stderr`` is when a record comes (a test's capture too)."""
+
+    def __init__(self) -> None:
+        super().__init__()
+
+    @property
+    def stream(self):  # type: ignore[override]
+        return sys.stderr
+
+    @stream.setter
+    def stream(self, _value) -> None:
+        pass
+
+
+def configure_logging(verbose: int = 0, quiet: int = 0) -> None:
+    """The one logging configuration of the command line: messages alone on stderr.
+
+    Default INFO (progress and warnings), ``-q`` WARNING, ``-qq`` ERROR, ``-v`` DEBUG with the
+    logger's name before each message. Every package logs through ``logging.getLogger(__name__)``.
+    """
+    level = {0: logging.INFO, 1: logging.WARNING}.get(quiet, logging.ERROR)
+    if verbose:
+        level = logging.DEBUG
+    handler = _StderrHandler()
+    fmt = "%(name)s: %(levelname)s: %(message)s" if verbose else "%(message)s"
+    handler.setFormatter(logging.Formatter(fmt))
+    root = logging.getLogger("balancebot")
+    root.handlers[:] = [handler]
+    root.setLevel(level)
+    root.propagate = False

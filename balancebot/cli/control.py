@@ -42,11 +42,11 @@ from balancebot.cli.zenoh_args import add_zenoh_arguments, peer_config_from_args
 from balancebot.controller.control.odometry import HEADING_SOURCES
 from balancebot.controller.mission.options import TRACKERS, TaskOptions, task_robot
 from balancebot.controller.node.process import NodeSetup, run_controller
-from balancebot.controller.params import default_robot
 from balancebot.errors import BalanceBotError, ErrorCode
-from balancebot.planner_service.api import OBJECTIVES, PLANNER_IDS
-from balancebot.planner_service.service import wire
-from balancebot.planner_service.service.node import DEFAULT_NAMESPACE
+from balancebot.interface import plan_request
+from balancebot.interface.keys import DEFAULT_NAMESPACE
+from balancebot.interface.plan import OBJECTIVES, PLANNER_IDS
+from balancebot.model.params import default_robot
 from balancebot.scenario import catalog
 from balancebot.scenario.loader import load_scenario
 from balancebot.transport import zconfig
@@ -79,7 +79,7 @@ def register(sub) -> None:
     parser.add_argument("--planner", choices=PLANNER_IDS, default="astar", help="planner id")
     parser.add_argument(
         "--time-limit",
-        type=bounded_float(0.0, wire.MAX_TIME_LIMIT_S, open_lo=True),
+        type=bounded_float(0.0, plan_request.MAX_TIME_LIMIT_S, open_lo=True),
         default=5.0,
         metavar="S",
         help="the planner's time budget",
@@ -180,7 +180,7 @@ def _check(args) -> None:
             raise BalanceBotError.of(ErrorCode.INVALID_REQUEST, message, field)
 
 
-def plan_request(args, scenario) -> dict:
+def request_for(args, scenario) -> dict:
     """The plan request for ``scenario`` as loaded: a shipped scenario goes by name unless
     ``--laps`` changes it; the clearance travels as the planner's ``clearance_m`` option."""
     laps = args.laps if args.laps is not None else scenario.laps
@@ -188,7 +188,7 @@ def plan_request(args, scenario) -> dict:
         ref = args.scenario
     else:
         ref = replace(scenario, laps=laps).to_mapping()
-    return wire.build_request(
+    return plan_request.build_request(
         ref,
         planner=args.planner,
         time_limit_s=args.time_limit,
@@ -209,7 +209,7 @@ def run(args) -> int:
     # On the robot the schema only: the service checks the geometry when it plans (the
     # geometric checks need shapely, which the robot's install lacks).
     scenario = load_scenario(args.scenario, geometry=args.plant != "robot")
-    request = None if args.manual else plan_request(args, scenario)
+    request = None if args.manual else request_for(args, scenario)
     if args.laps is not None:
         scenario = replace(scenario, laps=args.laps)
     robot = task_robot() if args.plant != "robot" else default_robot()

@@ -53,11 +53,11 @@ from balancebot.cli.common import (
 from balancebot.cli.demo_viewer import viz_args, wait_for_viewer
 from balancebot.cli.mocap_args import add_mocap_arguments, mocap_argv, mocap_faults
 from balancebot.errors import BalanceBotError, ErrorCode
-from balancebot.planner_service.api import OBJECTIVES
-from balancebot.planner_service.service.client import PlannerClient
+from balancebot.interface.plan import OBJECTIVES
 from balancebot.processes import subcommand
 from balancebot.scenario.loader import load_scenario
 from balancebot.transport import zconfig
+from balancebot.transport.planner_client import PlannerClient
 
 SCENARIO = "seed-gates-x10"
 NAMESPACE = "balancebot-demo"

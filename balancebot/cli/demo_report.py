@@ -21,7 +21,7 @@ from rich.table import Table
 
 from balancebot.controller.node.telemetry_log import read_telemetry
 from balancebot.geometry.plot import FIGSIZE, plot_path, plot_scenario
-from balancebot.planner_service.api import Plan, Waypoint
+from balancebot.interface.plan import Plan, Waypoint
 from balancebot.planner_service.mission.plot import save_plan_plot
 from balancebot.scenario.model import Scenario
 

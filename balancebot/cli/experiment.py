@@ -7,9 +7,9 @@ from pathlib import Path
 
 from balancebot.cli.common import SEED, Parser, add_json_flag, emit_json, formatter, info
 from balancebot.controller.control.gains import load_profile
-from balancebot.controller.mission.experiments import LOOPS, PLANTS, run_impulse
-from balancebot.controller.mission.plots import plot_impulse
 from balancebot.errors import BalanceBotError, ErrorCode
+from balancebot.evaluation.experiments import LOOPS, PLANTS, run_impulse
+from balancebot.evaluation.plots import plot_impulse
 
 
 def register(sub) -> None:

@@ -13,7 +13,7 @@ import os
 import sys
 import traceback
 
-from balancebot.cli.common import Parser, emit_json, formatter
+from balancebot.cli.common import Parser, configure_logging, emit_json, formatter
 from balancebot.errors import BalanceBotError, ErrorCode, Problem
 
 # Subcommands in the order --help lists them, with their one-line help. Only the module of the
@@ -49,6 +49,12 @@ def build_parser(argv: list[str] | None = None) -> Parser:
         description="Plan and drive a self-balancing robot through gates.",
         formatter_class=formatter,
     )
+    parser.add_argument(
+        "-v", "--verbose", action="count", default=0, help="diagnostics too (DEBUG logging)"
+    )
+    parser.add_argument(
+        "-q", "--quiet", action="count", default=0, help="warnings only (-qq: errors only)"
+    )
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=Parser)
     sub.required = True
     wanted = _wanted(argv or [])
@@ -78,6 +84,7 @@ def main(argv: list[str] | None = None) -> int:
     as_json = "--json" in argv
     try:
         args = build_parser(argv).parse_args(argv)
+        configure_logging(args.verbose, args.quiet)
         return int(args.func(args) or 0)
     except BalanceBotError as exc:
         _report(exc.problems, as_json)

@@ -24,9 +24,9 @@ from balancebot.cli.common import (
 )
 from balancebot.cli.zenoh_args import add_zenoh_arguments, peer_config_from_args
 from balancebot.errors import BalanceBotError, ErrorCode
+from balancebot.interface.keys import mocap_key
 from balancebot.mocap.bridge import SYSTEMS, BridgeSetup, run_bridge, stop_on_signals
 from balancebot.mocap.frames import FrameConversion
-from balancebot.mocap.wire import mocap_key
 from balancebot.transport import zconfig
 
 DEFAULT_NAMESPACE = "balancebot"

@@ -20,7 +20,7 @@ from balancebot.cli.common import (
     info,
 )
 from balancebot.errors import BalanceBotError, ErrorCode
-from balancebot.planner_service.api import OBJECTIVES, PLANNER_IDS, Plan, PlanOptions
+from balancebot.interface.plan import OBJECTIVES, PLANNER_IDS, Plan, PlanOptions
 from balancebot.planner_service.mission.planner import plan_mission, warm_up
 from balancebot.scenario.loader import load_scenario
 

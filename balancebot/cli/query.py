@@ -18,13 +18,13 @@ from balancebot.cli.common import (
 )
 from balancebot.cli.zenoh_args import add_zenoh_arguments
 from balancebot.errors import BalanceBotError, ErrorCode
-from balancebot.planner_service.api import OBJECTIVES, PLANNER_IDS
-from balancebot.planner_service.service import wire
-from balancebot.planner_service.service.client import NoReply, PlannerClient
-from balancebot.planner_service.service.node import DEFAULT_NAMESPACE
+from balancebot.interface import plan_request
+from balancebot.interface.keys import DEFAULT_NAMESPACE
+from balancebot.interface.plan import OBJECTIVES, PLANNER_IDS
 from balancebot.scenario import catalog
 from balancebot.scenario.loader import load_scenario
 from balancebot.transport import zconfig
+from balancebot.transport.planner_client import NoReply, PlannerClient
 
 
 def register(sub) -> None:
@@ -46,8 +46,8 @@ def register(sub) -> None:
     )
     parser.add_argument(
         "--time-limit",
-        type=bounded_float(0.0, wire.MAX_TIME_LIMIT_S, open_lo=True),
-        default=wire.DEFAULT_TIME_LIMIT_S,
+        type=bounded_float(0.0, plan_request.MAX_TIME_LIMIT_S, open_lo=True),
+        default=plan_request.DEFAULT_TIME_LIMIT_S,
         metavar="S",
         help="seconds the service may take for the whole plan",
     )
@@ -84,7 +84,7 @@ def register(sub) -> None:
 
 
 def run(args) -> int:
-    request = wire.build_request(
+    request = plan_request.build_request(
         _scenario(args.scenario),
         planner=args.planner,
         time_limit_s=args.time_limit,

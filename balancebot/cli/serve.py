@@ -16,11 +16,8 @@ import threading
 from balancebot.cli.common import bounded_float, bounded_int, formatter, info
 from balancebot.cli.zenoh_args import add_zenoh_arguments
 from balancebot.errors import BalanceBotError, ErrorCode
-from balancebot.planner_service.service.node import (
-    DEFAULT_NAMESPACE,
-    PlanningService,
-    check_namespace,
-)
+from balancebot.interface.keys import DEFAULT_NAMESPACE, check_namespace
+from balancebot.planner_service.service.node import PlanningService
 from balancebot.planner_service.service.workers import DEFAULT_PLAN_FUNCTION, WorkerPool
 from balancebot.transport import zconfig
 

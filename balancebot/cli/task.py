@@ -24,24 +24,24 @@ from balancebot.cli.guard_args import add_guard_argument, guard_modes
 from balancebot.cli.mocap_args import add_mocap_arguments, mocap_faults
 from balancebot.controller.control.gains import load_profile
 from balancebot.controller.control.odometry import HEADING_SOURCES
-from balancebot.controller.mission.experiments import PLANTS
-from balancebot.controller.mission.gates_task import (
+from balancebot.controller.mission.options import TRACKERS, TaskOptions
+from balancebot.errors import BalanceBotError, ErrorCode
+from balancebot.evaluation.experiments import PLANTS
+from balancebot.evaluation.gates_task import (
     PLAN_MARGIN,
     plan_gates,
     run_gates,
     trajectory_rows,
 )
-from balancebot.controller.mission.options import TRACKERS, TaskOptions
-from balancebot.controller.mission.plots import plot_trajectory
-from balancebot.controller.mission.tasks import (
+from balancebot.evaluation.plots import plot_trajectory
+from balancebot.evaluation.tasks import (
     LINE_OPTIONS,
     post_disks,
     run_line,
     run_square,
     run_umbmark,
 )
-from balancebot.errors import BalanceBotError, ErrorCode
-from balancebot.planner_service.api import OBJECTIVES
+from balancebot.interface.plan import OBJECTIVES
 
 TASKS = ("square", "line", "gates", "umbmark")
 MISSION_FAILED = 3

@@ -8,9 +8,9 @@ from pathlib import Path
 
 from balancebot.cli.common import SEED, add_json_flag, bounded_int, emit_json, formatter, info
 from balancebot.controller.control.gains import load_profile
-from balancebot.controller.control.tuning import TUNED_GAINS, gain_value, tune
-from balancebot.controller.mission.experiments import LOOPS
 from balancebot.errors import BalanceBotError, ErrorCode
+from balancebot.evaluation.experiments import LOOPS
+from balancebot.evaluation.tuning import TUNED_GAINS, gain_value, tune
 
 
 def register(sub) -> None:

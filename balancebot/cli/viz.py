@@ -18,7 +18,7 @@ from __future__ import annotations
 from balancebot.cli.common import PORT, add_json_flag, emit_json, formatter, info
 from balancebot.cli.zenoh_args import add_zenoh_arguments
 from balancebot.errors import BalanceBotError, ErrorCode
-from balancebot.planner_service.service.node import DEFAULT_NAMESPACE
+from balancebot.interface.keys import DEFAULT_NAMESPACE
 from balancebot.transport import zconfig
 from balancebot.viz.viewer import (
     DEFAULT_BIND,

@@ -26,10 +26,10 @@ from dataclasses import dataclass, field
 
 import zenoh
 
-from balancebot.controller.control.pose_fusion import MocapSample
 from balancebot.errors import BalanceBotError, ErrorCode
+from balancebot.interface.keys import mocap_key
+from balancebot.interface.mocap import MocapSample, encode_mocap
 from balancebot.mocap.frames import FrameConversion
-from balancebot.mocap.wire import encode_mocap, mocap_key
 from balancebot.transport import zconfig
 
 SYSTEMS: tuple[str, ...] = (

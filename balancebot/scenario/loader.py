@@ -11,12 +11,12 @@ which checks everything, refuses a scenario whose geometry is wrong.
 
 from __future__ import annotations
 
-import math
 from pathlib import Path
 
 import yaml
 
 from balancebot.errors import BalanceBotError, ErrorCode, Problem
+from balancebot.geometry.angles import wrap_angle
 from balancebot.scenario import catalog
 from balancebot.scenario.fields import Problems, describe
 from balancebot.scenario.model import (
@@ -93,11 +93,6 @@ class _StrictLoader(yaml.SafeLoader):
             if isinstance(key, int | str | float | bool | type(None)):
                 seen.add(key)
         return super().construct_mapping(node, deep=deep)
-
-
-def wrap_angle(angle: float) -> float:
-    """The same angle in [-pi, pi), the contract's range."""
-    return (angle + math.pi) % (2.0 * math.pi) - math.pi
 
 
 def load_scenario(ref: str | Path, *, geometry: bool = True) -> Scenario:

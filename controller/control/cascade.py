@@ -45,8 +45,9 @@ from dataclasses import dataclass
 from enum import StrEnum
 
 from balancebot.controller.control.gains import GainProfile
-from balancebot.controller.control.odometry import OdometryParams, wrap_angle
+from balancebot.controller.control.odometry import OdometryParams
 from balancebot.controller.control.pid import Pid
+from balancebot.geometry.angles import wrap_angle
 
 
 class ControllerState(StrEnum):

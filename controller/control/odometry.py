@@ -28,11 +28,6 @@ COUNTS_PER_WHEEL_REV = 48 * 20.4
 """Encoder counts per wheel revolution: 48 CPR (R_enc) times the 20.4:1 gearbox (u), Table 3."""
 
 
-def wrap_angle(angle: float) -> float:
-    """``angle`` in radians wrapped to [-pi, pi)."""
-    return (angle + math.pi) % (2.0 * math.pi) - math.pi
-
-
 @dataclass(frozen=True)
 class OdometryParams:
     """What the odometry believes about the robot (report Table 3 by default).

@@ -34,20 +34,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from balancebot.controller.control.odometry import wrap_angle
+from balancebot.geometry.angles import wrap_angle
+from balancebot.interface.mocap import MocapSample
 
 ODOMETRY = "odometry"
 FUSED = "fused"
-
-
-@dataclass(frozen=True)
-class MocapSample:
-    """One external pose: capture time ``t`` (s, the controller's clock), x, y (m), theta (rad)."""
-
-    t: float
-    x: float
-    y: float
-    theta: float
 
 
 @dataclass(frozen=True)

@@ -1,6 +1,6 @@
 """The rig's estimator: odometry fused with motion capture, as the rigs use it.
 
-A rig (:class:`~balancebot.controller.mission.experiments.Rig`, or the robot's
+A rig (:class:`~balancebot.controller.sim.rig.SimRig`, or the robot's
 :class:`~balancebot.controller.robot.rig.RobotRig`) given a :class:`FusedPose` calls
 ``reset(pose, t)`` when its odometry restarts and ``update(rig)`` after every period; its
 ``pose`` is then this estimate. Capture samples come either from the simulator's stand-in
@@ -10,8 +10,9 @@ A rig (:class:`~balancebot.controller.mission.experiments.Rig`, or the robot's
 
 from __future__ import annotations
 
-from balancebot.controller.control.pose_fusion import FusionParams, MocapSample, PoseFusion
+from balancebot.controller.control.pose_fusion import FusionParams, PoseFusion
 from balancebot.controller.sim.mocap import MocapFaults, MocapStandIn
+from balancebot.interface.mocap import MocapSample
 
 
 class FusedPose:

@@ -11,7 +11,6 @@ import numpy as np
 
 from balancebot.controller.control.gains import DEFAULT, GainProfile
 from balancebot.controller.control.odometry import HeadingSource, OdometryParams
-from balancebot.controller.params import RobotParams, default_robot
 from balancebot.controller.sim.mocap import MocapFaults
 from balancebot.controller.tracking.pursuit import PurePursuitTracker, PursuitParams
 from balancebot.controller.tracking.rtr import RtrParams, RtrTracker
@@ -21,6 +20,7 @@ from balancebot.controller.tracking.trajectory import (
     waypoint_times,
 )
 from balancebot.errors import BalanceBotError, ErrorCode
+from balancebot.model.params import RobotParams, default_robot
 
 TRACKERS: tuple[str, ...] = ("rtr", "pursuit", "trajectory")
 

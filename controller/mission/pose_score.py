@@ -16,8 +16,8 @@ import math
 
 import numpy as np
 
-from balancebot.controller.control.odometry import wrap_angle
 from balancebot.controller.control.pose_fusion import FUSED, ODOMETRY
+from balancebot.geometry.angles import wrap_angle
 
 KEYS = ("x", "y", "theta")
 

@@ -4,7 +4,7 @@ Pure: no Zenoh, no clock of its own. The process feeds it the plan, the service'
 ``cmd_vel`` set-points and the estop, each with the wall time ``now`` it happened at, and calls
 :meth:`MissionRunner.step` once per control period; the runner steps the rig (any object with
 ``step(v_ref, omega_ref)``, ``pose``, ``t``, ``dt``, ``fallen``, ``controller`` and ``plant``,
-like :class:`~balancebot.controller.mission.experiments.Rig`; a rig whose ``ready`` is False
+like :class:`~balancebot.controller.sim.rig.SimRig`; a rig whose ``ready`` is False
 is not yet balancing, and the plan waits for it).
 
 States (:class:`MissionState`):
@@ -45,8 +45,9 @@ from balancebot.controller.control.pid import SlewLimiter
 from balancebot.controller.mission.guard import guarded_step
 from balancebot.controller.mission.holds import Deadman, PoseHold
 from balancebot.controller.mission.options import TaskOptions, make_tracker
+from balancebot.controller.rig import Rig
 from balancebot.controller.tracking.trajectory import TrajectoryTracker, waypoint_times
-from balancebot.planner_service.api import Waypoint
+from balancebot.interface.plan import Waypoint
 
 
 class MissionState(StrEnum):
@@ -100,7 +101,7 @@ def plan_trajectory(plan: dict) -> np.ndarray | None:
     plan has none (a service older than CONTRACT section 6)."""
     if "trajectory" not in plan:
         return None
-    from balancebot.planner_service.trajectory.model import from_wire
+    from balancebot.interface.trajectory import from_wire
 
     return from_wire(plan["trajectory"]).rows()
 
@@ -110,7 +111,7 @@ class MissionRunner:
 
     def __init__(
         self,
-        rig,
+        rig: Rig,
         options: TaskOptions | None = None,
         params: MissionParams | None = None,
         *,

@@ -14,39 +14,24 @@ the service's health, none of which ever blocks the control loop.
 
 from __future__ import annotations
 
+import logging
 import threading
 import time
 
 import zenoh
 
-from balancebot.cli.common import info
 from balancebot.errors import BalanceBotError, ErrorCode
-from balancebot.planner_service.service.client import NoReply, PlannerClient
-from balancebot.planner_service.service.replies import MalformedReply
-from balancebot.transport.payload import versioned_numbers
+from balancebot.interface.commands import parse_cmd_vel
+from balancebot.interface.keys import cmd_vel_key, estop_key, telemetry_key
+from balancebot.interface.plan_reply import MalformedReply
+from balancebot.transport.planner_client import NoReply, PlannerClient
 
 RETRY_S = 1.0
 """Seconds between two plan requests that got no reply."""
 HEALTH_PERIOD_S = 0.5
 HEALTH_TIMEOUT_S = 1.0
 
-
-def telemetry_key(namespace: str) -> str:
-    return f"{namespace}/robot/telemetry"
-
-
-def cmd_vel_key(namespace: str) -> str:
-    return f"{namespace}/robot/cmd_vel"
-
-
-def estop_key(namespace: str) -> str:
-    return f"{namespace}/robot/estop"
-
-
-def parse_cmd_vel(payload: bytes) -> tuple[float, float] | None:
-    """(linear m/s, angular rad/s) of a ``cmd_vel`` payload, or None if it is not one."""
-    read = versioned_numbers(payload, ("linear", "angular"))
-    return None if read is None else (read[1][0], read[1][1])
+log = logging.getLogger(__name__)
 
 
 class Inbox:
@@ -170,7 +155,7 @@ class PlanFetch:
             return None
         except MalformedReply as exc:  # not an answer: say so, keep balancing, ask again
             self.malformed = exc.message
-            info(f"balancebot control: {exc.message}; asking again in {RETRY_S:g} s")
+            log.info(f"balancebot control: {exc.message}; asking again in {RETRY_S:g} s")
             self._next_try = now + RETRY_S
             return None
 

@@ -15,21 +15,23 @@ stand-in's captures.
 from __future__ import annotations
 
 import contextlib
+import logging
 import time
 from pathlib import Path
 
 import zenoh
 
-from balancebot.cli.common import info
 from balancebot.controller.mission.pose_score import PoseScore
 from balancebot.controller.mission.report import telemetry_message
 from balancebot.controller.mission.runner import MissionState, plan_trajectory, plan_waypoints
-from balancebot.controller.node.link import ControlLink, HealthMonitor, PlanFetch, telemetry_key
+from balancebot.controller.node.link import ControlLink, HealthMonitor, PlanFetch
 from balancebot.controller.node.mocap_link import MocapLink
 from balancebot.controller.node.plan_share import PlanShare
-from balancebot.controller.node.telemetry_log import TelemetryLog, encode_message
+from balancebot.controller.node.telemetry_log import TelemetryLog
 from balancebot.controller.node.timing import LoopTiming
 from balancebot.errors import BalanceBotError, ErrorCode
+from balancebot.interface.keys import telemetry_key
+from balancebot.interface.telemetry import encode_message
 from balancebot.transport import zconfig
 
 TELEMETRY_PERIOD_S = 0.04
@@ -38,6 +40,8 @@ IDLE_WAIT_S = 0.01
 """Seconds between passes while a simulated robot waits for its plan."""
 MAX_LAG_S = 0.25
 """A loop this far behind its pace starts afresh from now instead of sprinting to catch up."""
+
+log = logging.getLogger(__name__)
 
 
 class Pace:
@@ -126,7 +130,7 @@ class ControlLoop:
                 resources.callback(self._share.close)
             mocap = MocapLink(session, namespace, simulated=self.simulated, standin=self.mocap)
             resources.callback(mocap.close)
-            info(
+            log.info(
                 f"balancebot control: telemetry on {telemetry_key(namespace)} "
                 f"(listen: {', '.join(listen) or 'Zenoh default'}; "
                 f"connect: {', '.join(zconfig.endpoints(config, 'connect')) or 'none'})"
@@ -177,17 +181,19 @@ class ControlLoop:
                 return
             if self._out_of_time():
                 self.timed_out = True
-                info(f"balancebot control: no end after {self.max_time_s:g} s of driving; stopping")
+                log.info(
+                    f"balancebot control: no end after {self.max_time_s:g} s of driving; stopping"
+                )
                 return
             self.pace.wait(rig.t)
         self.interrupted = True
-        info("balancebot control: stopping")
+        log.info("balancebot control: stopping")
 
     def _timed(self) -> None:
         self.timing.end(self.rig.plant)
         warning = self.timing.warning()
         if warning is not None:
-            info(f"balancebot control: {warning}")
+            log.info(f"balancebot control: {warning}")
 
     def _out_of_time(self) -> bool:
         started = self.runner.started_at
@@ -218,7 +224,7 @@ class ControlLoop:
         self.runner.set_plan(plan_waypoints(plan), plan_trajectory(plan))
         if self._share is not None:
             self._share.publish(plan, self.rig.t)
-        info(
+        log.info(
             f"balancebot control: plan by {plan.get('planner')}: {plan.get('length_m', 0):.2f} m, "
             f"{len(plan['waypoints'])} waypoints (request {attempts})"
         )
@@ -228,7 +234,7 @@ class ControlLoop:
         message = self.runner.message
         if message != self._said:
             self._said = message
-            info(f"balancebot control: {message}")
+            log.info(f"balancebot control: {message}")
 
     def _publish(self, link: ControlLink, log, force: bool = False) -> None:
         """The telemetry, when it is due or the mission's state has changed (an estop or a
@@ -268,7 +274,7 @@ def _close(session) -> None:
     except zenoh.ZError as exc:
         # A link that stopped draining (a stalled Wi-Fi link) makes the close time out; the run
         # itself is over and the motors are already free, so this is no failure of the run.
-        info(f"balancebot control: the Zenoh session did not close cleanly ({exc})")
+        log.info(f"balancebot control: the Zenoh session did not close cleanly ({exc})")
 
 
 def _open_log(path, namespace: str) -> TelemetryLog | None:
@@ -277,7 +283,9 @@ def _open_log(path, namespace: str) -> TelemetryLog | None:
 
     def failed(exc: OSError) -> None:  # said once; the robot balances on without its log
         reason = exc.strerror or str(exc)
-        info(f"balancebot control: the log {path} failed ({reason}): logging stopped, driving on")
+        log.info(
+            f"balancebot control: the log {path} failed ({reason}): logging stopped, driving on"
+        )
 
     try:
         return TelemetryLog(Path(path), namespace=namespace, on_error=failed)

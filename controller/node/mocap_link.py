@@ -21,9 +21,9 @@ from collections import deque
 
 import zenoh
 
-from balancebot.controller.control.pose_fusion import MocapSample
 from balancebot.controller.sim.mocap import MocapStandIn
-from balancebot.mocap.wire import encode_mocap, mocap_key, parse_mocap
+from balancebot.interface.keys import mocap_key
+from balancebot.interface.mocap import MocapSample, encode_mocap, parse_mocap
 
 QUEUE = 256
 """Samples kept between two periods (a second of a fast capture system); older ones drop."""

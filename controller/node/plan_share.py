@@ -15,13 +15,10 @@ import threading
 
 import zenoh
 
-from balancebot.controller.node.telemetry_log import encode_message
+from balancebot.interface.keys import robot_plan_key
+from balancebot.interface.telemetry import encode_message
 from balancebot.scenario.model import Scenario
 from balancebot.scenario.resolved import resolved
-
-
-def plan_key(namespace: str) -> str:
-    return f"{namespace}/robot/plan"
 
 
 def plan_message(scenario: Scenario, plan: dict | None) -> dict:
@@ -32,7 +29,7 @@ class PlanShare:
     """Puts the plan message on ``NS/robot/plan`` and answers queries there with it."""
 
     def __init__(self, session: zenoh.Session, namespace: str, scenario: Scenario, log=None):
-        self.key = plan_key(namespace)
+        self.key = robot_plan_key(namespace)
         self.scenario = scenario
         self.log = log
         self.message = plan_message(scenario, None)

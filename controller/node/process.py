@@ -22,7 +22,7 @@ from balancebot.controller.node.loop import ControlLoop
 from balancebot.controller.robot.metrics import RobotMetrics
 from balancebot.controller.sim.mocap import MocapFaults, MocapStandIn
 from balancebot.errors import BalanceBotError, ErrorCode
-from balancebot.planner_service.service.node import check_namespace
+from balancebot.interface.keys import check_namespace
 from balancebot.scenario.model import Scenario
 
 
@@ -126,9 +126,9 @@ def make_rig(plant_name: str, scenario: Scenario, options: TaskOptions):
             raise BalanceBotError.of(ErrorCode.INVALID_REQUEST, str(exc), "--plant") from None
         odometry = nominal_odometry(options.robot, options.heading)
         return RobotRig(plant, odometry, start_pose=start, estimator=FusedPose())
-    from balancebot.controller.mission.experiments import Rig
+    from balancebot.controller.sim.rig import SimRig
 
-    return Rig(
+    return SimRig(
         plant_name,
         options.profile,
         seed=options.seed,

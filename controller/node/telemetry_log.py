@@ -1,6 +1,6 @@
 """Telemetry log: the controller's ``NS/robot/telemetry`` messages in an MCAP file.
 
-Topics and schemas are the live view's (CONTRACT section 7, :mod:`balancebot.viz.topics`), so
+Topics and schemas are the live view's (CONTRACT section 7, :mod:`balancebot.interface.topics`), so
 one Foxglove layout draws a live run and its log: ``/robot/state`` holds each telemetry object
 of CONTRACT section 4 (schema ``balancebot.Telemetry``, a full JSON Schema); ``/tf``
 (``foxglove.FrameTransforms``), ``/robot/pose_odom`` (``foxglove.PoseInFrame``) and ``/log``
@@ -38,7 +38,6 @@ import struct
 import threading
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any
 
 import zstandard
 from mcap.exceptions import McapError
@@ -47,55 +46,17 @@ from mcap.well_known import MessageEncoding, SchemaEncoding
 from mcap.writer import Writer
 
 from balancebot.controller.node.mcap_framing import intact_prefix
-from balancebot.viz import topics
+from balancebot.interface import topics
+from balancebot.interface.telemetry import (
+    SCHEMA_NAME,
+    TELEMETRY_SCHEMA,
+    TELEMETRY_TOPIC,
+    encode_message,
+)
 from balancebot.viz.stream import FoxgloveStream
 
-TELEMETRY_TOPIC = topics.STATE
-"""The telemetry objects' channel."""
-SCHEMA_NAME = topics.STATE_SCHEMA
 DEFAULT_FLUSH_INTERVAL_S = 0.5
 """Seconds between flushes (a new chunk and an fsync); at most this much is lost on a kill."""
-
-_NUMBER = {"type": ["number", "null"], "description": "null when not finite"}
-_POSE = {
-    "type": "object",
-    "properties": {"x": _NUMBER, "y": _NUMBER, "theta": _NUMBER},
-    "required": ["x", "y", "theta"],
-}
-TELEMETRY_SCHEMA: dict[str, Any] = {
-    "$schema": "https://json-schema.org/draft/2020-12/schema",
-    "title": SCHEMA_NAME,
-    "description": "BalanceBot telemetry (CONTRACT section 4); SI units, radians",
-    "type": "object",
-    "properties": {
-        "version": {"type": "integer", "const": 1},
-        "t": {"type": "number", "description": "controller time, s"},
-        "pose_odom": {**_POSE, "description": "odometry pose: m, m, rad"},
-        "pose_true": {
-            "anyOf": [_POSE, {"type": "null"}],
-            "description": "simulator ground truth: m, m, rad; null on the real robot",
-        },
-        "pitch": {**_NUMBER, "description": "body pitch, rad (+ leaning forward)"},
-        "v": {**_NUMBER, "description": "forward speed, m/s"},
-        "omega": {**_NUMBER, "description": "yaw rate, rad/s"},
-        "duty_left": {**_NUMBER, "description": "left PWM duty in [-1, 1]"},
-        "duty_right": {**_NUMBER, "description": "right PWM duty in [-1, 1]"},
-        "state": {"type": "string", "description": "controller state"},
-    },
-    "required": [
-        "version",
-        "t",
-        "pose_odom",
-        "pose_true",
-        "pitch",
-        "v",
-        "omega",
-        "duty_left",
-        "duty_right",
-        "state",
-    ],
-    "additionalProperties": True,
-}
 
 MAX_QUEUED = 25 * 60
 """Messages waiting for the flusher (a minute of telemetry) before the log counts as failed."""
@@ -107,26 +68,6 @@ _DAMAGE_ERRORS = (McapError, struct.error, ValueError, zstandard.ZstdError)
 
 class DamagedLog(McapError):
     """A telemetry log damaged inside (not merely cut short at the end)."""
-
-
-def _finite(obj: Any) -> Any:
-    if isinstance(obj, float):
-        return obj if math.isfinite(obj) else None
-    if isinstance(obj, dict):
-        return {key: _finite(value) for key, value in obj.items()}
-    if isinstance(obj, list | tuple):
-        return [_finite(value) for value in obj]
-    return obj
-
-
-def encode_message(message: dict) -> bytes:
-    """The UTF-8 JSON of ``message`` with non-finite numbers as null."""
-    try:
-        return json.dumps(message, allow_nan=False, separators=(",", ":")).encode()
-    except ValueError:
-        # A NaN or an infinity somewhere (rare): walk the message only then, since the walk
-        # costs the robot's 100 Hz loop as much as the encoding itself.
-        return json.dumps(_finite(message), allow_nan=False, separators=(",", ":")).encode()
 
 
 def _nanoseconds(t: float) -> int:

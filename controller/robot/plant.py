@@ -49,9 +49,9 @@ from collections.abc import Mapping
 from enum import StrEnum
 from types import ModuleType
 
-from balancebot.controller.control.odometry import wrap_angle
 from balancebot.controller.robot.params import RobotPlantParams
 from balancebot.controller.sensors import Sensors
+from balancebot.geometry.angles import wrap_angle
 
 
 class RcpyUnavailable(ImportError):

@@ -1,6 +1,6 @@
 """The real robot as a rig: :class:`~balancebot.controller.robot.plant.RobotPlant` with the cascade
 and the odometry, stepped like the simulators'
-:class:`~balancebot.controller.mission.experiments.Rig`.
+:class:`~balancebot.controller.sim.rig.SimRig`.
 
 Differences from the simulated rig, all from the hardware:
 

@@ -23,7 +23,6 @@ from types import SimpleNamespace
 
 import numpy as np
 
-from balancebot.controller.params import GRAVITY, RobotParams
 from balancebot.controller.robot.params import RobotPlantParams
 from balancebot.controller.sim.linear import (
     N_STATES,
@@ -35,6 +34,7 @@ from balancebot.controller.sim.linear import (
     YAW_RATE,
     linearize_analytic,
 )
+from balancebot.model.params import GRAVITY, RobotParams
 
 RUNNING, PAUSED, EXITING = 1, 2, 3
 COUNTS_PER_RADIAN = 48 * 20.4 / (2.0 * math.pi)

@@ -18,7 +18,6 @@ from typing import Protocol
 
 import numpy as np
 
-from balancebot.controller.params import RobotParams, default_robot
 from balancebot.controller.sensors import Sensors
 from balancebot.controller.sim.dynamics import (
     FLOOR_ANGLE,
@@ -38,8 +37,9 @@ from balancebot.controller.sim.dynamics import (
     pack_params,
     rk4_steps,
 )
-from balancebot.controller.sim.motor import motor_torque, saturate_duty
 from balancebot.controller.sim.sensors import EncoderModel, ImuModel
+from balancebot.model.motor import motor_torque, saturate_duty
+from balancebot.model.params import RobotParams, default_robot
 
 
 class PoseLike(Protocol):

@@ -35,8 +35,6 @@ import math
 import numpy as np
 from numba import njit
 
-from balancebot.controller.params import GRAVITY, RobotParams
-from balancebot.controller.sim import motor
 from balancebot.controller.sim.linear import (
     N_STATES,
     PITCH,
@@ -50,6 +48,8 @@ from balancebot.controller.sim.linear import (
     Y,
     wheel_radii,
 )
+from balancebot.model import motor
+from balancebot.model.params import GRAVITY, RobotParams
 
 # Indices into the flat parameter vector the compiled kernels take.
 _M, _MW, _R, _W, _L, _G, _JP, _JX, _JZ, _JW, _JD, _JG = range(12)

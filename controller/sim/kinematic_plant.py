@@ -12,7 +12,6 @@ import math
 
 import numpy as np
 
-from balancebot.controller.params import RobotParams, default_robot
 from balancebot.controller.sensors import Sensors
 from balancebot.controller.sim.dynamic_plant import (
     PoseInput,
@@ -31,8 +30,9 @@ from balancebot.controller.sim.dynamics import (
     Y,
     wheel_radii,
 )
-from balancebot.controller.sim.motor import no_load_speed
 from balancebot.controller.sim.sensors import EncoderModel, ImuModel
+from balancebot.model.motor import no_load_speed
+from balancebot.model.params import RobotParams, default_robot
 
 DEFAULT_TIME_CONSTANT = 0.1
 """Velocity lag of the kinematic plant, s (assumed: the balancing loop's speed response)."""

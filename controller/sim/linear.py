@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from balancebot.controller.params import GRAVITY, RobotParams
+from balancebot.model.params import GRAVITY, RobotParams
 
 STATE_NAMES = (
     "x",

@@ -22,8 +22,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from balancebot.controller.control.odometry import wrap_angle
-from balancebot.controller.control.pose_fusion import MocapSample
+from balancebot.geometry.angles import wrap_angle
+from balancebot.interface.mocap import MocapSample
 
 STREAM = 0x6D6F636170
 """Mixed into the seed so the stand-in's draws never repeat the sensors' ("mocap")."""

@@ -19,8 +19,6 @@ import math
 
 import numpy as np
 
-from balancebot.controller.control.odometry import wrap_angle
-from balancebot.controller.params import GRAVITY, RobotParams
 from balancebot.controller.sim.linear import (
     PITCH,
     PITCH_RATE,
@@ -29,6 +27,8 @@ from balancebot.controller.sim.linear import (
     YAW_RATE,
     V,
 )
+from balancebot.geometry.angles import wrap_angle
+from balancebot.model.params import GRAVITY, RobotParams
 
 
 def calibrate_pitch(raw: float, offset: float) -> float:

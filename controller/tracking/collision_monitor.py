@@ -50,7 +50,7 @@ class MonitorParams:
     """How the monitor predicts and brakes.
 
     decel_mps2: braking deceleration the robot can hold, m/s²: the report robot's
-        lean-limited braking, ``DriveLimits.decel_mps2`` of ``controller/limits.py`` (1.46),
+        lean-limited braking, ``DriveLimits.decel_mps2`` of ``balancebot/model/limits.py`` (1.46),
         rounded down (a test keeps them together; that module is not imported here, so the
         per-period path stays free of the simulator's compiled motor model).
     reaction_s: seconds of travel at the commanded speed before the braking takes hold: a

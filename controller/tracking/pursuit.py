@@ -36,8 +36,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from balancebot.controller.control.odometry import wrap_angle
 from balancebot.controller.control.pid import SlewLimiter
+from balancebot.geometry.angles import wrap_angle
 
 Point = tuple[float, float]
 PoseTuple = tuple[float, float, float]

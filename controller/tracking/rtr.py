@@ -20,8 +20,8 @@ from dataclasses import dataclass
 
 from balancebot.controller.control.cascade import PoseLoops
 from balancebot.controller.control.gains import GainProfile
-from balancebot.controller.control.odometry import wrap_angle
 from balancebot.controller.control.pid import SlewLimiter
+from balancebot.geometry.angles import wrap_angle
 
 Point = tuple[float, float]
 PoseTuple = tuple[float, float, float]

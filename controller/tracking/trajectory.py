@@ -28,7 +28,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from balancebot.controller.control.odometry import wrap_angle
+from balancebot.geometry.angles import wrap_angle
 
 GRAVITY = 9.81
 AHEAD_S = 2.0

@@ -16,9 +16,6 @@ from dataclasses import replace
 from balancebot.geometry.gates import make_gate
 from balancebot.scenario.model import Scenario
 
-MAX_CLEARANCE_M = 0.5
-"""Largest clearance a request may ask for, in metres."""
-
 GATE_SHARE = 0.45
 """Fraction of a gate's spare width (clear width minus the robot's width) the margin may take
 on each side, so the widened footprint is never exactly as wide as the gate."""

@@ -26,7 +26,8 @@ from dataclasses import dataclass, replace
 
 from balancebot.errors import BalanceBotError, ErrorCode, Problem
 from balancebot.geometry.cspace import ConfigurationSpace
-from balancebot.planner_service.api import (
+from balancebot.interface.plan import (
+    MAX_CLEARANCE_M,
     PLANNER_IDS,
     LapBlock,
     LegResult,
@@ -35,7 +36,7 @@ from balancebot.planner_service.api import (
     Waypoint,
 )
 from balancebot.planner_service.mission import postprocess
-from balancebot.planner_service.mission.clearance import MAX_CLEARANCE_M, usable_clearance, widened
+from balancebot.planner_service.mission.clearance import usable_clearance, widened
 from balancebot.planner_service.mission.sequencing import LegSpec, mission_legs
 from balancebot.planner_service.planners.legs import LegPath, LegPlanner, Point
 from balancebot.scenario.model import Arena, CircleObstacle, Pose, RobotSpec, Scenario

@@ -15,7 +15,7 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
 from balancebot.geometry.plot import DPI, FIGSIZE, plot_path, plot_scenario
-from balancebot.planner_service.api import Plan
+from balancebot.interface.plan import Plan
 from balancebot.scenario.model import Scenario
 
 ARROW_SPACING_M = 0.4

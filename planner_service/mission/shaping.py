@@ -24,9 +24,9 @@ from dataclasses import dataclass
 import numpy as np
 import shapely
 
-from balancebot.controller.limits import DriveLimits
 from balancebot.geometry.gates import make_gate
-from balancebot.planner_service.api import Waypoint
+from balancebot.interface.plan import Waypoint
+from balancebot.model.limits import DriveLimits
 from balancebot.planner_service.trajectory.obstacles import Obstacles
 from balancebot.planner_service.trajectory.path import densify
 from balancebot.planner_service.trajectory.smoothing import (

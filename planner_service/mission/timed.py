@@ -22,13 +22,13 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from balancebot.controller.limits import DriveLimits, default_limits
-from balancebot.planner_service.api import Plan, PlanOptions
+from balancebot.interface.plan import Plan, PlanOptions
+from balancebot.interface.trajectory import Repeat, Trajectory, concat, from_rows
+from balancebot.model.limits import DriveLimits, default_limits
 from balancebot.planner_service.mission import shaping
 from balancebot.planner_service.mission.postprocess import polyline_length
 from balancebot.planner_service.mission.sequencing import LegSpec
 from balancebot.planner_service.trajectory.mission import time_mission
-from balancebot.planner_service.trajectory.model import Repeat, Trajectory, concat, from_rows
 from balancebot.planner_service.trajectory.stops import time_polyline_with_stops
 from balancebot.planner_service.trajectory.timing import time_path
 

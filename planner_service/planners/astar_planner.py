@@ -34,7 +34,7 @@ from scipy import ndimage
 
 from balancebot.errors import BalanceBotError, ErrorCode
 from balancebot.geometry.cspace import ConfigurationSpace
-from balancebot.planner_service.api import PlanOptions
+from balancebot.interface.plan import PlanOptions
 from balancebot.planner_service.planners.grid_astar import GridAStar
 from balancebot.planner_service.planners.legs import LegPath, Point
 from balancebot.planner_service.planners.raster import OccupancyGrid, rasterize, with_blocked

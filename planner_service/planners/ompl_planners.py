@@ -47,7 +47,7 @@ from ompl import util as ou
 from balancebot.errors import BalanceBotError, ErrorCode
 from balancebot.geometry.cspace import ConfigurationSpace
 from balancebot.geometry.world import FclWorld
-from balancebot.planner_service.api import PlanOptions
+from balancebot.interface.plan import PlanOptions
 from balancebot.planner_service.planners.legs import LegPath, Point
 from balancebot.scenario.model import Scenario
 

@@ -5,7 +5,7 @@ An instance declares
 - ``NS/planner/plan``: the shared key; a query there reaches one instance (Zenoh sends it to the
   nearest complete queryable);
 - ``NS/planner/instance/<id>/plan``: this instance alone, for clients that spread their queries
-  over the instances themselves (:mod:`balancebot.planner_service.service.dispatch`);
+  over the instances themselves (:mod:`balancebot.transport.planner_dispatch`);
 - ``NS/planner/health``;
 - the liveliness token ``NS/planner/alive/<id>``, which vanishes when the instance stops or dies.
 
@@ -17,53 +17,29 @@ envelope is checked here, in the main process; the scenario and the plan are han
 
 from __future__ import annotations
 
+import logging
 import os
-import sys
 import time
 from functools import partial
 
 import zenoh
 
 from balancebot.errors import BalanceBotError, ErrorCode
-from balancebot.planner_service.service import replies, wire
+from balancebot.interface import plan_reply, plan_request
+from balancebot.interface.keys import (
+    DEFAULT_NAMESPACE,
+    alive_key,
+    check_namespace,
+    health_key,
+    instance_plan_key,
+    plan_key,
+)
 from balancebot.planner_service.service.workers import Outcome, WorkerPool
+
+log = logging.getLogger(__name__)
 
 KILL_GRACE_S = 0.25
 """Seconds past a request's time limit before its worker is killed and TIMEOUT is replied."""
-DEFAULT_NAMESPACE = "balancebot"
-
-
-def check_namespace(namespace: str) -> str:
-    """``namespace`` if it is a plain key expression (no wildcards); else INVALID_REQUEST."""
-    try:
-        zenoh.KeyExpr(namespace)
-        plain = not any(c in namespace for c in "*$?#")
-    except zenoh.ZError:
-        plain = False
-    if not plain:
-        raise BalanceBotError.of(
-            ErrorCode.INVALID_REQUEST,
-            f"namespace {namespace!r} is not a plain Zenoh key (chunks separated by '/', "
-            "no wildcards)",
-            "--namespace",
-        )
-    return namespace
-
-
-def plan_key(namespace: str) -> str:
-    return f"{namespace}/planner/plan"
-
-
-def health_key(namespace: str) -> str:
-    return f"{namespace}/planner/health"
-
-
-def instance_plan_key(namespace: str, instance: str) -> str:
-    return f"{namespace}/planner/instance/{instance}/plan"
-
-
-def alive_key(namespace: str, instance: str = "*") -> str:
-    return f"{namespace}/planner/alive/{instance}"
 
 
 class PlanningService:
@@ -104,7 +80,7 @@ class PlanningService:
     def _on_plan(self, key: str, query: zenoh.Query) -> None:
         received = time.monotonic()
         try:
-            request = wire.decode_request(_payload(query))
+            request = plan_request.decode_request(_payload(query))
         except BalanceBotError as exc:
             self._answer(key, query, exc)
             return
@@ -120,19 +96,19 @@ class PlanningService:
             try:
                 self._reply(key, query, outcome)
             except zenoh.ZError as exc:  # e.g. the session closed under us: nothing to tell
-                print(f"balancebot serve: could not send a reply: {exc}", file=sys.stderr)
+                log.error("balancebot serve: could not send a reply: %s", exc)
 
     def _reply(self, key: str, query: zenoh.Query, outcome: Outcome) -> None:
         if isinstance(outcome, dict):
             try:
-                payload = replies.ok_reply(outcome, self.instance)
+                payload = plan_reply.ok_reply(outcome, self.instance)
             except ValueError as exc:  # a plan with NaN cannot be written as JSON
                 outcome = _internal(exc)
             else:
                 query.reply(key, payload, encoding=zenoh.Encoding.APPLICATION_JSON)
                 return
         query.reply_err(
-            replies.error_reply(outcome, self.instance), encoding=zenoh.Encoding.APPLICATION_JSON
+            plan_reply.error_reply(outcome, self.instance), encoding=zenoh.Encoding.APPLICATION_JSON
         )
 
     def _on_health(self, key: str, query: zenoh.Query) -> None:
@@ -140,7 +116,7 @@ class PlanningService:
         with query:
             query.reply(
                 key,
-                replies.health_reply(
+                plan_reply.health_reply(
                     workers=stats.size,
                     instance=self.instance,
                     busy=stats.busy,
@@ -159,5 +135,5 @@ def _payload(query: zenoh.Query) -> bytes | None:
 
 
 def _internal(exc: Exception) -> BalanceBotError:
-    print(f"balancebot serve: internal error: {type(exc).__name__}: {exc}", file=sys.stderr)
+    log.error("balancebot serve: internal error: %s: %s", type(exc).__name__, exc)
     return BalanceBotError.of(ErrorCode.INTERNAL, f"the service failed: {type(exc).__name__}")

@@ -12,15 +12,18 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import logging
 import os
 import signal
-import sys
 from collections.abc import Callable
 from multiprocessing.connection import Connection
 
 from balancebot.errors import BalanceBotError, ErrorCode, Problem
-from balancebot.planner_service.service.wire import PlanRequest
+from balancebot.interface.plan_request import PlanRequest
+from balancebot.planner_service.service import intake
 from balancebot.processes import die_with_parent
+
+log = logging.getLogger(__name__)
 
 DEFAULT_PLAN_FUNCTION = "balancebot.planner_service.mission.planner:plan_mission"
 
@@ -56,14 +59,14 @@ kernels are loaded before the first request's time budget starts."""
 def run_job(plan: Callable, request: PlanRequest, *, quiet: bool = False) -> tuple[str, object]:
     """Plan one request: ("ok", plan JSON) or ("error", [problem objects])."""
     try:
-        scenario, options = request.resolve()
+        scenario, options = intake.resolve(request)
         return "ok", plan(scenario, options).to_json()
     except BalanceBotError as exc:
         return "error", [p.to_json() for p in exc.problems]
     except Exception as exc:  # a planner bug: the caller gets INTERNAL, the worker lives on
         message = f"the planner failed: {type(exc).__name__}: {exc}"
         if not quiet:
-            print(f"balancebot serve: {message}", file=sys.stderr, flush=True)
+            log.warning("balancebot serve: %s", message)
         return "error", [Problem(ErrorCode.INTERNAL, message).to_json()]
 
 

@@ -15,6 +15,7 @@ outlives it.
 from __future__ import annotations
 
 import contextlib
+import logging
 import os
 import socket
 import subprocess
@@ -27,8 +28,10 @@ from dataclasses import dataclass
 from multiprocessing.connection import Connection, wait
 
 from balancebot.errors import BalanceBotError, ErrorCode, Problem
-from balancebot.planner_service.service.wire import PlanRequest
+from balancebot.interface.plan_request import PlanRequest
 from balancebot.planner_service.service.worker_process import DEFAULT_PLAN_FUNCTION
+
+log = logging.getLogger(__name__)
 
 STOP_WAIT_S = 5.0
 """Seconds a worker gets to exit after being asked before it is killed."""
@@ -340,7 +343,7 @@ class WorkerPool:
             try:
                 job.on_done(outcome)
             except Exception as exc:  # a reply that cannot be sent must not stop the pool
-                print(f"balancebot serve: could not answer a request: {exc}", file=sys.stderr)
+                log.error("balancebot serve: could not answer a request: %s", exc)
 
     def _wake(self) -> None:
         with contextlib.suppress(OSError):

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from balancebot.planner_service.trajectory.model import Trajectory, wrap
+from balancebot.interface.trajectory import Trajectory, wrap
 
 
 def _worst(name: str, excess: np.ndarray, values: np.ndarray, unit: str, bound: float) -> str:

@@ -21,8 +21,8 @@ import math
 
 import numpy as np
 
-from balancebot.controller.limits import DriveLimits
-from balancebot.planner_service.trajectory.model import Repeat, Trajectory, from_rows, wrap
+from balancebot.interface.trajectory import Repeat, Trajectory, from_rows, wrap
+from balancebot.model.limits import DriveLimits
 from balancebot.planner_service.trajectory.path import densify, joined, path_geometry
 from balancebot.planner_service.trajectory.pieces import PathPiece, sample_pieces
 from balancebot.planner_service.trajectory.timing import (

@@ -15,8 +15,8 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from balancebot.controller.limits import DriveLimits
-from balancebot.planner_service.trajectory.model import Trajectory
+from balancebot.interface.trajectory import Trajectory
+from balancebot.model.limits import DriveLimits
 from balancebot.planner_service.trajectory.obstacles import Obstacles
 from balancebot.planner_service.trajectory.smoothing import (
     Crossing,

@@ -16,8 +16,8 @@ from typing import Protocol
 
 import numpy as np
 
-from balancebot.controller.limits import DriveLimits
-from balancebot.planner_service.trajectory.model import Trajectory, from_rows
+from balancebot.interface.trajectory import Trajectory, from_rows
+from balancebot.model.limits import DriveLimits
 from balancebot.planner_service.trajectory.path import PathGeometry
 
 

@@ -14,8 +14,8 @@ import math
 
 import numpy as np
 
-from balancebot.controller.limits import DriveLimits
-from balancebot.planner_service.trajectory.model import Trajectory
+from balancebot.interface.trajectory import Trajectory
+from balancebot.model.limits import DriveLimits
 from balancebot.planner_service.trajectory.path import drop_repeats
 from balancebot.planner_service.trajectory.pieces import Piece, Straight, sample_pieces
 from balancebot.planner_service.trajectory.timing import DEFAULT_DT_S, turn_to

@@ -33,8 +33,8 @@ import math
 
 import numpy as np
 
-from balancebot.controller.limits import DriveLimits
-from balancebot.planner_service.trajectory.model import Trajectory, wrap
+from balancebot.interface.trajectory import Trajectory, wrap
+from balancebot.model.limits import DriveLimits
 from balancebot.planner_service.trajectory.path import PathGeometry, densify, path_geometry
 from balancebot.planner_service.trajectory.pieces import PathPiece, Piece, Rotation, sample_pieces
 

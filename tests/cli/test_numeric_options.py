@@ -13,7 +13,7 @@ import pytest
 from balancebot.cli import bench
 from balancebot.cli.common import SEED, Bounded, UsageError
 from balancebot.cli.main import COMMANDS, build_parser, main
-from balancebot.planner_service.service.wire import MAX_SEED
+from balancebot.interface.plan_request import MAX_SEED
 
 PROBES = ["inf", "-inf", "nan", "0", "-1", "-0.5", "0.5", "1", "3", "1e300", "1" + "0" * 30]
 

@@ -10,7 +10,7 @@ import pytest
 from plan_checks import plan_problems
 
 from balancebot.cli.main import main
-from balancebot.planner_service.api import PLANNER_IDS
+from balancebot.interface.plan import PLANNER_IDS
 from balancebot.scenario.loader import load_scenario
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"

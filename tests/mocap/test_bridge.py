@@ -14,9 +14,10 @@ from repo_paths import REPO
 from zenoh_fixtures import loopback_endpoint, new_namespace
 
 from balancebot.errors import BalanceBotError
+from balancebot.interface.keys import mocap_key
+from balancebot.interface.mocap import parse_mocap
 from balancebot.mocap.bridge import Bridge, BridgeSetup, connect, run_bridge
 from balancebot.mocap.frames import FrameConversion
-from balancebot.mocap.wire import mocap_key, parse_mocap
 from balancebot.transport import zconfig
 
 motioncapture = pytest.importorskip("motioncapture")

@@ -10,9 +10,8 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from balancebot.controller.control.pose_fusion import MocapSample
+from balancebot.interface.mocap import MocapSample, encode_mocap, parse_mocap
 from balancebot.mocap.frames import FrameConversion, rotation_matrix
-from balancebot.mocap.wire import encode_mocap, parse_mocap
 
 
 def yaw_quaternion(yaw: float, axis=(0.0, 0.0, 1.0)) -> tuple[float, float, float, float]:

@@ -46,9 +46,9 @@ from secure_network import (
 )
 
 from balancebot.cli.main import main
-from balancebot.planner_service.service import wire
-from balancebot.planner_service.service.client import NoReply, PlannerClient
+from balancebot.interface import plan_request
 from balancebot.transport import zconfig
+from balancebot.transport.planner_client import NoReply, PlannerClient
 
 IDENTITIES = ("service", "controller", "teleop", "operator", "viewer", "mocap")
 
@@ -238,7 +238,7 @@ def test_a_peer_without_valid_credentials_reaches_no_key(net, home, router, how)
     intruder = zenoh.open(config)
     try:
         with pytest.raises(NoReply):
-            PlannerClient(intruder, NS).plan(wire.build_request("seed-gates-x10")).result()
+            PlannerClient(intruder, NS).plan(plan_request.build_request("seed-gates-x10")).result()
         sent = {key: send(intruder, key, "intruder") for key in (CMD_VEL, ESTOP, MOCAP)}
         net.settle("teleop")
         net.settle("mocap")
@@ -371,7 +371,7 @@ def test_an_impostor_planner_is_never_asked(net, secure_service):
         assert tokens == [genuine]
         replies = operator.get(
             plan,
-            payload=json.dumps(wire.build_request("seed-gates-x10")).encode(),
+            payload=json.dumps(plan_request.build_request("seed-gates-x10")).encode(),
             target=zenoh.QueryTarget.ALL,
             consolidation=zenoh.ConsolidationMode.NONE,
             timeout=WAIT_S,
@@ -386,7 +386,9 @@ def test_an_impostor_planner_is_never_asked(net, secure_service):
 @pytest.mark.parametrize("who", ["teleop", "viewer", "mocap"])
 def test_only_the_controller_and_the_operator_may_ask_the_planner(net, who):
     with pytest.raises(NoReply):
-        PlannerClient(net.sessions[who], NS).plan(wire.build_request("seed-gates-x10")).result()
+        PlannerClient(net.sessions[who], NS).plan(
+            plan_request.build_request("seed-gates-x10")
+        ).result()
 
 
 # --- the controller process with its identity -------------------------------------------------

@@ -27,9 +27,9 @@ from secure_network import (
 )
 from zenoh_fixtures import free_port
 
-from balancebot.controller.node.telemetry_log import encode_message
-from balancebot.planner_service.service.client import PlannerClient
+from balancebot.interface.telemetry import encode_message
 from balancebot.transport import zconfig
+from balancebot.transport.planner_client import PlannerClient
 
 RECORD_BYTES = 16 * 2**20
 CLEAR_MARKS = (b'"pose_odom"', b'"waypoints"', b'"version"', b'"state"', f"{NS}/robot".encode())

@@ -16,7 +16,7 @@ import websockets
 from live_view import start_control, start_viewer, wait_until
 from mcap.reader import make_reader
 
-from balancebot.viz.topics import SCHEMAS
+from balancebot.interface.topics import SCHEMAS
 
 OPCODE_MESSAGE = 1
 

@@ -6,8 +6,8 @@ import json
 
 from repo_paths import REPO
 
-from balancebot.controller.node.telemetry_log import TELEMETRY_SCHEMA
-from balancebot.viz.topics import SCHEMAS, STATE
+from balancebot.interface.telemetry import TELEMETRY_SCHEMA
+from balancebot.interface.topics import SCHEMAS, STATE
 
 LAYOUT = REPO / "configs" / "foxglove" / "balancebot.json"
 

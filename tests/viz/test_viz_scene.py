@@ -11,12 +11,12 @@ import math
 import foxglove.messages as fm
 import pytest
 
+from balancebot.interface.topics import ARENA, LOG, PLAN, POSE_ODOM, SCHEMAS, STATE, TF
 from balancebot.scenario.loader import load_scenario
 from balancebot.scenario.resolved import resolved
 from balancebot.viz import scene
 from balancebot.viz.frames import LogLines, pose_odom, transforms
 from balancebot.viz.stream import FoxgloveStream, decode_plan_message, open_gates
-from balancebot.viz.topics import ARENA, LOG, PLAN, POSE_ODOM, SCHEMAS, STATE, TF
 
 CLASSES = {
     "pose": fm.Pose,

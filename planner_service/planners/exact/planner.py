@@ -36,7 +36,7 @@ from dataclasses import dataclass, field
 
 from balancebot.errors import BalanceBotError, ErrorCode
 from balancebot.geometry.gates import BAR_HALF_THICKNESS
-from balancebot.planner_service.api import PlanOptions
+from balancebot.interface.plan import PlanOptions
 from balancebot.planner_service.planners.exact.graph import Route, TangentGraph
 from balancebot.planner_service.planners.exact.pieces import (
     Arc,

@@ -8,8 +8,9 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from balancebot.controller.control.odometry import Odometry, OdometryParams, wrap_angle
-from balancebot.controller.control.umbmark import calibrate, umbmark_correction
+from balancebot.controller.control.odometry import Odometry, OdometryParams
+from balancebot.evaluation.umbmark import calibrate, umbmark_correction
+from balancebot.geometry.angles import wrap_angle
 
 D, B = 0.08, 0.2
 CPR = 1000.0

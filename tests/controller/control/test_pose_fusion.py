@@ -15,11 +15,11 @@ from balancebot.controller.control.pose_fusion import (
     FUSED,
     ODOMETRY,
     FusionParams,
-    MocapSample,
     PoseFusion,
     local_increment,
     split_increment,
 )
+from balancebot.interface.mocap import MocapSample
 
 DT = 0.01
 

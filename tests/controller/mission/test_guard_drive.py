@@ -8,12 +8,13 @@ import math
 
 import pytest
 
-from balancebot.controller.mission.experiments import Rig, nominal_odometry
 from balancebot.controller.mission.guard import GuardModes, MissionGuard
+from balancebot.controller.mission.options import nominal_odometry
 from balancebot.controller.mission.runner import MissionParams, MissionRunner
-from balancebot.controller.mission.tasks import TaskOptions
+from balancebot.controller.sim.rig import SimRig
 from balancebot.controller.tracking.collision_monitor import CollisionMonitor
 from balancebot.controller.tracking.monitor_obstacles import monitor_obstacles
+from balancebot.evaluation.tasks import TaskOptions
 from balancebot.scenario.model import Arena, GateSpec, Pose, RobotSpec, Scenario
 
 RANGE = Scenario(
@@ -41,7 +42,7 @@ class Driver:
     def __init__(self, lane: str, guard: str = "on") -> None:
         options = TaskOptions()
         y = LANES[lane][0]
-        self.rig = Rig(
+        self.rig = SimRig(
             "dynamic",
             robot=options.robot,
             odometry=nominal_odometry(options.robot, "gyro"),

@@ -13,7 +13,7 @@ from hypothesis import strategies as st
 from repo_paths import FAKE_RCPY
 
 from balancebot.controller.control.cascade import ZERO_DUTY, ControllerState
-from balancebot.controller.mission.experiments import Rig, nominal_odometry
+from balancebot.controller.mission.options import nominal_odometry
 from balancebot.controller.mission.report import MissionMetrics, telemetry_message
 from balancebot.controller.mission.runner import (
     Deadman,
@@ -22,9 +22,10 @@ from balancebot.controller.mission.runner import (
     MissionState,
     plan_waypoints,
 )
-from balancebot.controller.mission.tasks import TaskOptions, min_clearance
-from balancebot.controller.node.telemetry_log import TELEMETRY_SCHEMA, encode_message
-from balancebot.planner_service.api import Waypoint
+from balancebot.controller.sim.rig import SimRig
+from balancebot.evaluation.tasks import TaskOptions, min_clearance
+from balancebot.interface.plan import Waypoint
+from balancebot.interface.telemetry import TELEMETRY_SCHEMA, encode_message
 from balancebot.scenario.model import Arena, GateSpec, Pose, RobotSpec, Scenario
 
 GATE = GateSpec("g1", left=(0.6, 0.3), right=(0.6, -0.3), post_radius=0.02)
@@ -58,9 +59,9 @@ def two_laps() -> list[Waypoint]:
     ]
 
 
-def make_rig(plant: str = "kinematic") -> Rig:
+def make_rig(plant: str = "kinematic") -> SimRig:
     options = TaskOptions(plant=plant)
-    rig = Rig(
+    rig = SimRig(
         plant, robot=options.robot, odometry=nominal_odometry(options.robot, "gyro"), record=False
     )
     rig.start()
@@ -347,11 +348,11 @@ def test_manual_set_points_wait_until_the_robot_balances(rcpy):
 def test_the_robot_rig_steers_by_its_estimator_restarted_on_arming(rcpy):
     from rcpy._board import ImuSample
 
-    from balancebot.controller.control.pose_fusion import MocapSample
     from balancebot.controller.mission.fused_pose import FusedPose
     from balancebot.controller.mission.pose_score import odometry_pose
     from balancebot.controller.robot.plant import RobotPlant
     from balancebot.controller.robot.rig import RobotRig
+    from balancebot.interface.mocap import MocapSample
 
     lean = {"pitch": 1.2}  # the arming gesture: lying on its side, then held upright
     rcpy._board.BOARD.imu_script = lambda t: ImuSample(tb=(math.pi + lean["pitch"], 0.0, 0.0))

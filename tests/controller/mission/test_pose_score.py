@@ -7,11 +7,11 @@ from types import SimpleNamespace
 
 import pytest
 
-from balancebot.controller.mission.experiments import Trace
 from balancebot.controller.mission.fused_pose import FusedPose
 from balancebot.controller.mission.pose_score import PoseScore, pose_fields
-from balancebot.controller.mission.tasks import TaskOptions, run_square
 from balancebot.controller.sim.mocap import MocapFaults
+from balancebot.controller.sim.rig import Trace
+from balancebot.evaluation.tasks import TaskOptions, run_square
 
 
 def test_means_and_final_errors_of_estimate_and_odometry():

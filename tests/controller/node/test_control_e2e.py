@@ -24,11 +24,11 @@ import pytest
 import zenoh
 from repo_paths import FAKE_RCPY, REPO
 
-from balancebot.cli.control import plan_request
+from balancebot.cli.control import request_for
 from balancebot.controller.node.telemetry_log import read_telemetry
-from balancebot.planner_service.service.client import PlannerClient
 from balancebot.scenario.loader import load_scenario
 from balancebot.transport import zconfig
+from balancebot.transport.planner_client import PlannerClient
 
 ROOT = REPO
 SCENARIO = "seed-gates-x10"
@@ -390,13 +390,13 @@ def test_a_shipped_scenario_goes_by_name_only_as_shipped():
         seed=0,
         objective="length",
     )
-    assert plan_request(args, scenario)["scenario_name"] == SCENARIO
-    assert "clearance_m" not in plan_request(args, scenario)["options"]
-    request = plan_request(replace_args(args, margin=0.05), scenario)
+    assert request_for(args, scenario)["scenario_name"] == SCENARIO
+    assert "clearance_m" not in request_for(args, scenario)["options"]
+    request = request_for(replace_args(args, margin=0.05), scenario)
     assert request["scenario_name"] == SCENARIO
     assert request["options"]["clearance_m"] == pytest.approx(0.05)
-    assert plan_request(replace_args(args, laps=3), scenario)["scenario"]["laps"] == 3
-    assert "scenario_name" in plan_request(replace_args(args, laps=scenario.laps), scenario)
+    assert request_for(replace_args(args, laps=3), scenario)["scenario"]["laps"] == 3
+    assert "scenario_name" in request_for(replace_args(args, laps=scenario.laps), scenario)
 
 
 def replace_args(args: Namespace, **changes) -> Namespace:

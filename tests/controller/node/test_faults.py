@@ -31,15 +31,15 @@ from service_helpers import fake, wait_gone, wait_health
 from zenoh_fixtures import ServiceProcess, loopback_endpoint, new_namespace, start_service
 
 from balancebot.controller.control.cascade import ControllerState
-from balancebot.controller.mission.experiments import Rig
 from balancebot.controller.mission.runner import FINAL_STATES, MissionRunner, MissionState
-from balancebot.controller.mission.tasks import TaskOptions
 from balancebot.controller.node.telemetry_log import read_telemetry
+from balancebot.controller.sim.rig import SimRig
 from balancebot.errors import BalanceBotError
-from balancebot.planner_service.api import Waypoint
-from balancebot.planner_service.service import wire
-from balancebot.planner_service.service.client import NoReply, PlannerClient
+from balancebot.evaluation.tasks import TaskOptions
+from balancebot.interface import plan_request
+from balancebot.interface.plan import Waypoint
 from balancebot.transport import zconfig
+from balancebot.transport.planner_client import NoReply, PlannerClient
 
 WAIT_S = 60.0
 HOLD_S = 1.5
@@ -249,7 +249,7 @@ def test_a_restarted_router_is_rejoined_by_service_controller_and_client(cluster
     # ... and the service is found again, by its liveliness token and its health reply.
     wait_health(client, cluster.service.proc.pid, lambda h: h["ready"] == 2)
     assert client.selector.wait_until(lambda ids: cluster.service.instance in ids, WAIT_S)
-    plan = client.plan(wire.build_request("seed-gates-x10", time_limit_s=5.0)).result()
+    plan = client.plan(plan_request.build_request("seed-gates-x10", time_limit_s=5.0)).result()
     assert plan["scenario"] == "seed-gates-x10"
     last = telemetry.messages[-1]
     assert last["state"] in ("driving", "holding") and proc.poll() is None
@@ -317,10 +317,10 @@ def test_the_telemetry_log_survives_a_sigkill_of_the_controller(cluster, tmp_pat
 AHEAD = [Waypoint(0.0, 0.0, "start"), Waypoint(1.0, 0.0, "goal")]
 
 
-def driving_runner() -> tuple[Rig, MissionRunner]:
+def driving_runner() -> tuple[SimRig, MissionRunner]:
     """A dynamic rig driving a 1 m straight plan, a quarter second in."""
     options = TaskOptions()
-    rig = Rig("dynamic", options.profile, seed=0, robot=options.robot, record=False)
+    rig = SimRig("dynamic", options.profile, seed=0, robot=options.robot, record=False)
     rig.start()
     runner = MissionRunner(rig, options)
     runner.set_plan(AHEAD)

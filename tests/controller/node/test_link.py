@@ -10,7 +10,7 @@ import pytest
 from balancebot.controller.node import link
 from balancebot.controller.node.link import HealthMonitor, PlanFetch
 from balancebot.errors import BalanceBotError, ErrorCode
-from balancebot.planner_service.service.replies import MalformedReply
+from balancebot.interface.plan_reply import MalformedReply
 
 PLAN = {"planner": "astar", "waypoints": []}
 

@@ -41,7 +41,7 @@ from secure_network import (
 )
 
 from balancebot.controller.node.telemetry_log import read_telemetry
-from balancebot.planner_service.service.client import PlannerClient
+from balancebot.transport.planner_client import PlannerClient
 
 SPEED = 0.3
 """m/s the test drives at by cmd_vel."""

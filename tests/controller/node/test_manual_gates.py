@@ -14,8 +14,8 @@ import yaml
 from test_control_e2e import control_args, namespace, summary_of
 
 from balancebot.controller.control.gains import DEFAULT
-from balancebot.controller.mission.gates_task import plan_gates
 from balancebot.controller.tracking.rtr import RtrParams, RtrTracker
+from balancebot.evaluation.gates_task import plan_gates
 from balancebot.scenario.loader import load_scenario
 
 SCENARIO = "task3-manual-gates"

@@ -11,10 +11,10 @@ import pytest
 import zenoh
 from zenoh_fixtures import loopback_endpoint, new_namespace
 
-from balancebot.controller.control.pose_fusion import MocapSample
 from balancebot.controller.node.mocap_link import MocapLink
 from balancebot.controller.sim.mocap import MocapFaults, MocapStandIn
-from balancebot.mocap.wire import encode_mocap, mocap_key
+from balancebot.interface.keys import mocap_key
+from balancebot.interface.mocap import MocapSample, encode_mocap
 from balancebot.transport import zconfig
 
 

@@ -20,14 +20,12 @@ from mcap.exceptions import InvalidMagic, McapError
 from mcap.reader import make_reader
 
 from balancebot.controller.node import telemetry_log
-from balancebot.controller.node.telemetry_log import (
+from balancebot.controller.node.telemetry_log import DamagedLog, TelemetryLog, read_telemetry
+from balancebot.interface.telemetry import (
     SCHEMA_NAME,
     TELEMETRY_SCHEMA,
     TELEMETRY_TOPIC,
-    DamagedLog,
-    TelemetryLog,
     encode_message,
-    read_telemetry,
 )
 
 

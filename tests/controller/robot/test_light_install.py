@@ -27,8 +27,8 @@ import zenoh
 from repo_paths import FAKE_RCPY, REPO, TESTS_DIR
 from zenoh_fixtures import loopback_endpoint
 
-from balancebot.controller.node.link import telemetry_key
 from balancebot.controller.robot.install import LAPTOP_ONLY, ROBOT_IMPORTS, foreign_modules
+from balancebot.interface.keys import telemetry_key
 from balancebot.transport import zconfig
 
 LIGHT_ENV = TESTS_DIR / "light_env"
@@ -47,10 +47,10 @@ included, unless listed in LAPTOP_MODULES."""
 ROBOT_MODULES = (
     "balancebot.errors",
     "balancebot.controller.sim.linear",
-    "balancebot.controller.sim.motor",
-    "balancebot.planner_service.trajectory.model",
-    "balancebot.planner_service.api",
-    "balancebot.planner_service.service.client",
+    "balancebot.model.motor",
+    "balancebot.interface.trajectory",
+    "balancebot.interface.plan",
+    "balancebot.transport.planner_client",
     "balancebot.cli.main",
     "balancebot.cli.control",
     "balancebot.cli.teleop",
@@ -58,12 +58,12 @@ ROBOT_MODULES = (
     "balancebot.cli.bench_control",
 )
 LAPTOP_MODULES = {
-    "balancebot.controller.control.tuning": "SciPy's optimiser on the simulator (balancebot tune)",
-    "balancebot.controller.mission.experiments": "the simulators' rig (numba)",
-    "balancebot.controller.mission.tasks": "the simulated tasks, scored with shapely",
+    "balancebot.evaluation.tuning": "SciPy's optimiser on the simulator (balancebot tune)",
+    "balancebot.evaluation.experiments": "the simulators' rig (numba)",
+    "balancebot.evaluation.tasks": "the simulated tasks, scored with shapely",
     "balancebot.controller.mission.path_metrics": "the simulators' clearance, with shapely",
-    "balancebot.controller.mission.gates_task": "task gates: plans in-process (OMPL, shapely)",
-    "balancebot.controller.mission.plots": "plots of the simulators' runs (numba, matplotlib)",
+    "balancebot.evaluation.gates_task": "task gates: plans in-process (OMPL, shapely)",
+    "balancebot.evaluation.plots": "plots of the simulators' runs (numba, matplotlib)",
     "balancebot.scenario.checks": "shapely: the planning service checks a scenario's geometry",
     "balancebot.transport.certs": "cryptography: certificates are made on the laptop (certs)",
 }

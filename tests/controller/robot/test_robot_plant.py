@@ -17,7 +17,7 @@ from repo_paths import FAKE_RCPY
 from balancebot.controller.control.cascade import ImuCalibration
 from balancebot.controller.robot.params import ArmingRule, ImuMounting, RobotPlantParams, Wiring
 from balancebot.controller.robot.plant import Phase, RcpyUnavailable, RobotPlant
-from balancebot.controller.sim.sensors import wrap_angle
+from balancebot.geometry.angles import wrap_angle
 
 DT = 0.01
 

@@ -10,12 +10,12 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from balancebot.controller.mission.options import nominal_odometry
-from balancebot.controller.params import default_robot
 from balancebot.controller.robot.params import ArmingRule, ImuMounting, RobotPlantParams
 from balancebot.controller.robot.plant import RobotPlant
 from balancebot.controller.robot.rig import RobotRig
 from balancebot.controller.robot.standin import StandInCape, _to_board, zero_order_hold
 from balancebot.controller.sim.linear import PITCH
+from balancebot.model.params import default_robot
 
 
 @given(st.floats(-50.0, 5.0).filter(lambda a: abs(a) > 1e-3), st.floats(-3.0, 3.0))

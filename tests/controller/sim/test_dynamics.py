@@ -10,7 +10,6 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from balancebot.controller.params import NOMINAL_BATTERY_V, RobotParams, SimParams, default_robot
 from balancebot.controller.sim.dynamics import (
     N_STATES,
     PITCH,
@@ -25,7 +24,8 @@ from balancebot.controller.sim.dynamics import (
     rk4_steps,
 )
 from balancebot.controller.sim.linear import linearize_analytic
-from balancebot.controller.sim.motor import motor_torque, no_load_speed, stall_torque
+from balancebot.model.motor import motor_torque, no_load_speed, stall_torque
+from balancebot.model.params import NOMINAL_BATTERY_V, RobotParams, SimParams, default_robot
 
 
 def frictionless(params: RobotParams) -> RobotParams:

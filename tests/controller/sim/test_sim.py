@@ -10,12 +10,13 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from balancebot.controller.params import EncoderParams, ImuParams, SimParams, default_robot
 from balancebot.controller.sensors import Sensors
 from balancebot.controller.sim.dynamic_plant import DynamicPlant
 from balancebot.controller.sim.dynamics import N_STATES, PITCH, WHEEL_L, WHEEL_R
 from balancebot.controller.sim.kinematic_plant import KinematicPlant
-from balancebot.controller.sim.sensors import EncoderModel, calibrate_pitch, wrap_angle
+from balancebot.controller.sim.sensors import EncoderModel, calibrate_pitch
+from balancebot.geometry.angles import wrap_angle
+from balancebot.model.params import EncoderParams, ImuParams, SimParams, default_robot
 from balancebot.scenario.model import Pose
 
 DT = 0.01

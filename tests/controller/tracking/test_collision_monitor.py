@@ -13,7 +13,6 @@ import shapely
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
-from balancebot.controller.limits import default_limits
 from balancebot.controller.tracking.collision_monitor import (
     CollisionMonitor,
     MonitorParams,
@@ -21,6 +20,7 @@ from balancebot.controller.tracking.collision_monitor import (
 )
 from balancebot.controller.tracking.monitor_obstacles import monitor_obstacles
 from balancebot.geometry.gates import BAR_HALF_THICKNESS, make_gate
+from balancebot.model.limits import default_limits
 from balancebot.scenario.loader import load_scenario
 from balancebot.scenario.model import (
     Arena,

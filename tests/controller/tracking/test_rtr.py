@@ -8,23 +8,23 @@ import numpy as np
 import pytest
 
 from balancebot.controller.control.gains import DEFAULT
-from balancebot.controller.mission.experiments import Rig
-from balancebot.controller.params import default_robot
+from balancebot.controller.sim.rig import SimRig
 from balancebot.controller.tracking.pursuit import PurePursuitTracker, PursuitParams, _stops
 from balancebot.controller.tracking.rtr import RtrParams, RtrTracker
+from balancebot.model.params import default_robot
 
 SQUARE = [(1.0, 0.0), (1.0, 1.0), (0.0, 1.0), (0.0, 0.0)]
 
 
-def drive(tracker, start=(0.0, 0.0, 0.0), limit_s: float = 60.0) -> Rig:
-    rig = Rig("kinematic", DEFAULT, seed=2, robot=default_robot(), start_pose=start)
+def drive(tracker, start=(0.0, 0.0, 0.0), limit_s: float = 60.0) -> SimRig:
+    rig = SimRig("kinematic", DEFAULT, seed=2, robot=default_robot(), start_pose=start)
     rig.start()
     while not tracker.done and rig.t < limit_s:
         rig.step(*tracker.step(rig.dt, rig.pose))
     return rig
 
 
-def closest_approach(rig: Rig, point) -> float:
+def closest_approach(rig: SimRig, point) -> float:
     xy = rig.trace.array("truth")[:, :2]
     return float(np.min(np.hypot(xy[:, 0] - point[0], xy[:, 1] - point[1])))
 

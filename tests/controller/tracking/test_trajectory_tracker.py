@@ -8,13 +8,13 @@ import math
 import numpy as np
 import pytest
 
-from balancebot.controller.limits import default_limits
-from balancebot.controller.mission.experiments import Rig
+from balancebot.controller.sim.rig import SimRig
 from balancebot.controller.tracking.trajectory import (
     TrajectoryParams,
     TrajectoryTracker,
     waypoint_times,
 )
+from balancebot.model.limits import default_limits
 from balancebot.planner_service.trajectory.timing import time_path
 
 
@@ -30,7 +30,7 @@ def rows_of(xy: np.ndarray) -> np.ndarray:
     return time_path(xy, default_limits(), start_heading=0.0).rows()
 
 
-def drive(rig: Rig, tracker: TrajectoryTracker, limit_s: float) -> np.ndarray:
+def drive(rig: SimRig, tracker: TrajectoryTracker, limit_s: float) -> np.ndarray:
     rig.start()
     poses = []
     while not tracker.done and rig.t < limit_s and not rig.fallen:
@@ -53,7 +53,7 @@ def circle_rows() -> np.ndarray:
 
 
 def test_the_kinematic_robot_follows_a_circle_on_time(circle_rows):
-    rig = Rig("kinematic", seed=1, start_pose=(0.0, 0.0, 0.0))
+    rig = SimRig("kinematic", seed=1, start_pose=(0.0, 0.0, 0.0))
     tracker = TrajectoryTracker(circle_rows)
     poses = drive(rig, tracker, 30.0)
     assert tracker.done
@@ -63,7 +63,7 @@ def test_the_kinematic_robot_follows_a_circle_on_time(circle_rows):
 
 
 def test_the_balancing_robot_follows_a_circle_at_speed(circle_rows):
-    rig = Rig("dynamic", seed=1, start_pose=(0.0, 0.0, 0.0))
+    rig = SimRig("dynamic", seed=1, start_pose=(0.0, 0.0, 0.0))
     tracker = TrajectoryTracker(circle_rows)
     poses = drive(rig, tracker, 30.0)
     assert tracker.done and not rig.fallen

@@ -9,10 +9,11 @@ from plan_checks import plan_points
 from shapely.geometry import LineString, Point
 
 from balancebot.errors import BalanceBotError, ErrorCode
-from balancebot.planner_service.api import PlanOptions
+from balancebot.interface.plan import PlanOptions
+from balancebot.interface.plan_request import build_request
 from balancebot.planner_service.mission.clearance import usable_clearance
 from balancebot.planner_service.mission.planner import plan_mission
-from balancebot.planner_service.service.wire import build_request, parse_request
+from balancebot.planner_service.service.intake import parse_request
 from balancebot.scenario.loader import load_scenario
 from balancebot.scenario.model import RobotSpec
 

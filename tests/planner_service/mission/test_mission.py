@@ -12,7 +12,7 @@ from plan_checks import assert_plan_ok, plan_points, plan_problems, polyline_len
 
 from balancebot.errors import BalanceBotError, ErrorCode
 from balancebot.geometry.cspace import ConfigurationSpace
-from balancebot.planner_service.api import PLANNER_IDS, PlanOptions
+from balancebot.interface.plan import PLANNER_IDS, PlanOptions
 from balancebot.planner_service.mission.planner import plan_mission
 from balancebot.planner_service.mission.postprocess import line_of_sight, prune
 from balancebot.planner_service.mission.sequencing import mission_legs

@@ -11,7 +11,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from balancebot.geometry.cspace import ConfigurationSpace
-from balancebot.planner_service.api import PlanOptions
+from balancebot.interface.plan import PlanOptions
 from balancebot.planner_service.mission.postprocess import (
     heading_change,
     line_of_sight,

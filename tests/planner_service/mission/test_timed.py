@@ -15,12 +15,13 @@ import numpy as np
 import pytest
 from plan_checks import assert_plan_ok, plan_problems
 
-from balancebot.controller.limits import default_limits
-from balancebot.planner_service.api import PlanOptions
+from balancebot.interface import plan_reply, plan_request
+from balancebot.interface.plan import PlanOptions
+from balancebot.interface.trajectory import from_wire
+from balancebot.model.limits import default_limits
 from balancebot.planner_service.mission.planner import plan_mission
-from balancebot.planner_service.service import replies, wire
+from balancebot.planner_service.service import intake
 from balancebot.planner_service.trajectory.checks import check
-from balancebot.planner_service.trajectory.model import from_wire
 from balancebot.scenario import catalog
 from balancebot.scenario.generate import LayoutOptions, generate_layout
 from balancebot.scenario.loader import load_scenario
@@ -111,24 +112,24 @@ def test_a_length_plan_carries_its_polyline_driven_with_stops():
 def test_many_laps_are_sent_as_a_repeated_block_within_the_wire_limit():
     scenario = replace(load_scenario("seed-gates-x10"), laps=1000)
     plan, traj = timed(scenario)
-    payload = replies.ok_reply(plan.to_json())
-    assert len(payload) <= wire.MAX_PAYLOAD_BYTES
+    payload = plan_reply.ok_reply(plan.to_json())
+    assert len(payload) <= plan_request.MAX_PAYLOAD_BYTES
     sent = json.loads(payload)["plan"]["trajectory"]
     assert "repeat" in sent and sent["repeat"]["count"] > 900
     assert from_wire(sent).duration_s == pytest.approx(traj.duration_s)
 
 
 def test_the_objective_travels_on_the_wire_and_bad_ones_are_refused():
-    request = wire.build_request("seed-gates-x10", objective="time")
-    _, options = wire.parse_request(json.dumps(request).encode())
+    request = plan_request.build_request("seed-gates-x10", objective="time")
+    _, options = intake.parse_request(json.dumps(request).encode())
     assert options.objective == "time"
-    assert wire.parse_request(json.dumps(wire.build_request("seed-gates-x10")).encode())[
+    assert intake.parse_request(json.dumps(plan_request.build_request("seed-gates-x10")).encode())[
         1
     ].objective == ("length")
     for bad in ({"objective": "fast"}, {"options": {"objective": 3}}):
-        payload = json.dumps({**wire.build_request("seed-gates-x10"), **bad}).encode()
+        payload = json.dumps({**plan_request.build_request("seed-gates-x10"), **bad}).encode()
         with pytest.raises(Exception) as caught:
-            wire.parse_request(payload)
+            intake.parse_request(payload)
         assert "objective" in str(caught.value)
 
 
@@ -137,9 +138,9 @@ def test_the_objective_travels_on_the_wire_and_bad_ones_are_refused():
 def test_every_lap_count_fits_the_wire(objective, laps):
     scenario = replace(load_scenario("task4-gates-3laps"), laps=laps)
     plan = plan_mission(scenario, PlanOptions(objective=objective, clearance_m=0.05))
-    payload = replies.ok_reply(plan.to_json())
-    assert len(payload) <= wire.MAX_PAYLOAD_BYTES
-    sent = replies.decode_reply(payload, is_error=False)["plan"]
+    payload = plan_reply.ok_reply(plan.to_json())
+    assert len(payload) <= plan_request.MAX_PAYLOAD_BYTES
+    sent = plan_reply.decode_reply(payload, is_error=False)["plan"]
     traj = from_wire(sent["trajectory"])
     assert check(traj, tol=CONSISTENT) == []
     assert traj.duration_s == pytest.approx(plan.extra["trajectory"]["duration_s"])

@@ -10,7 +10,7 @@ from plan_checks import assert_plan_ok
 
 from balancebot.errors import BalanceBotError, ErrorCode
 from balancebot.geometry.cspace import ConfigurationSpace
-from balancebot.planner_service.api import PlanOptions
+from balancebot.interface.plan import PlanOptions
 from balancebot.planner_service.mission.planner import plan_mission
 from balancebot.planner_service.planners.astar_planner import GridLegPlanner
 from balancebot.scenario.loader import load_scenario, parse_scenario
@@ -114,7 +114,7 @@ def test_mission_with_astar_passes_the_independent_checks():
 
 
 def test_rasters_are_shared_between_planners_of_equal_scenarios():
-    from balancebot.planner_service.api import PlanOptions
+    from balancebot.interface.plan import PlanOptions
     from balancebot.planner_service.planners import astar_planner
     from balancebot.scenario.loader import load_scenario
 
@@ -130,7 +130,7 @@ def test_rasters_are_shared_between_planners_of_equal_scenarios():
 
 
 def test_raster_cache_evicts_to_its_cell_budget():
-    from balancebot.planner_service.api import PlanOptions
+    from balancebot.interface.plan import PlanOptions
     from balancebot.planner_service.planners import astar_planner
     from balancebot.scenario.loader import load_scenario
 

@@ -21,8 +21,8 @@ from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import dijkstra
 
 from balancebot.errors import BalanceBotError, ErrorCode
+from balancebot.evaluation.bench.sets import CIRCLES_DIR, bench_data_dir
 from balancebot.geometry.cspace import ConfigurationSpace
-from balancebot.planner_service.bench.sets import CIRCLES_DIR, bench_data_dir
 from balancebot.planner_service.mission.sequencing import mission_legs
 from balancebot.planner_service.planners.exact.graph import TangentGraph
 from balancebot.planner_service.planners.exact.planner import (

@@ -11,7 +11,7 @@ import shapely
 from shapely.geometry import LineString, Point
 
 from balancebot.errors import BalanceBotError, ErrorCode
-from balancebot.planner_service.api import PlanOptions
+from balancebot.interface.plan import PlanOptions
 from balancebot.planner_service.planners.ompl_planners import PLANNERS, OmplLegPlanner
 from balancebot.scenario.model import (
     Arena,
@@ -142,7 +142,7 @@ def test_a_path_failing_the_exact_check_is_rejected(monkeypatch) -> None:
 def test_process_exit_prints_no_nanobind_leaks() -> None:
     code = (
         "from balancebot.planner_service.planners.ompl_planners import OmplLegPlanner\n"
-        "from balancebot.planner_service.api import PlanOptions\n"
+        "from balancebot.interface.plan import PlanOptions\n"
         "from balancebot.scenario.model import *\n"
         "sc = Scenario(name='d', arena=Arena(-1.5, 1.5, -1.5, 1.5), robot=RobotSpec(0.2),\n"
         "              start=Pose(-1, 0), goal=Pose(1, 0),\n"

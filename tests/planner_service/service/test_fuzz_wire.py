@@ -1,6 +1,6 @@
 """Fuzzing the planning service's payloads: any bytes give a request or a contract error.
 
-The pure part drives :mod:`balancebot.planner_service.service.wire` (both steps: the envelope
+The pure part drives :mod:`balancebot.interface.plan_request` (both steps: the envelope
 check of the service's main process and the scenario check of a worker) with random bytes, mutated
 JSON
 text of real requests (truncations, bit flips, NaN and Infinity tokens, huge numbers, deep
@@ -25,18 +25,21 @@ from hypothesis import strategies as st
 from zenoh_fixtures import all_replies
 
 from balancebot.errors import BalanceBotError, ErrorCode
-from balancebot.planner_service.api import PLANNER_IDS, PlanOptions
-from balancebot.planner_service.service import replies, wire
-from balancebot.planner_service.service.node import plan_key
+from balancebot.interface import plan_reply, plan_request
+from balancebot.interface.keys import plan_key
+from balancebot.interface.plan import PLANNER_IDS, PlanOptions
+from balancebot.planner_service.service import intake
 from balancebot.scenario import catalog
 from balancebot.scenario.loader import load_scenario
 from balancebot.scenario.model import Scenario
 
 VALID = [
-    json.dumps(wire.build_request(name, planner="astar", time_limit_s=1.0)).encode()
+    json.dumps(plan_request.build_request(name, planner="astar", time_limit_s=1.0)).encode()
     for name in ("seed-gates-x10", "slalom")
 ] + [
-    json.dumps(wire.build_request(load_scenario(name).to_mapping(), resolution_m=0.05)).encode()
+    json.dumps(
+        plan_request.build_request(load_scenario(name).to_mapping(), resolution_m=0.05)
+    ).encode()
     for name in ("seed-gates-x10", "cluttered-field", "task1-square")
 ]
 TOKENS = [
@@ -79,15 +82,15 @@ def check_outcome(payload: bytes | None) -> tuple[Scenario, PlanOptions] | None:
     """Both wire steps on ``payload``: the result, or None after checking the error."""
     try:
         with hard_deadline():
-            request = wire.decode_request(payload)
-            result = request.resolve()
+            request = plan_request.decode_request(payload)
+            result = intake.resolve(request)
     except BalanceBotError as exc:
         check_error(exc)
         return None
     scenario, options = result
     assert isinstance(scenario, Scenario)
     assert options.planner in PLANNER_IDS
-    assert 0 < request.time_limit_s <= wire.MAX_TIME_LIMIT_S
+    assert 0 < request.time_limit_s <= plan_request.MAX_TIME_LIMIT_S
     return result
 
 
@@ -98,7 +101,7 @@ def check_error(exc: BalanceBotError) -> None:
         assert problem.field is None or isinstance(problem.field, str)
         assert isinstance(problem.message, str) and problem.message
     with pytest.raises(BalanceBotError) as returned:
-        replies.decode_reply(replies.error_reply(exc, "fuzz"), is_error=True)
+        plan_reply.decode_reply(plan_reply.error_reply(exc, "fuzz"), is_error=True)
     assert [p.code for p in returned.value.problems] == [p.code for p in exc.problems]
 
 
@@ -132,7 +135,7 @@ def mutate(payload: bytes, ops: list[tuple[str, float, int]]) -> bytes:
         else:  # repeat a chunk: long arrays, repeated keys
             chunk = data[i : i + 1 + arg % 60]
             data[i:i] = chunk * (1 + arg % 3000)
-    return bytes(data[: wire.MAX_PAYLOAD_BYTES + 16])
+    return bytes(data[: plan_request.MAX_PAYLOAD_BYTES + 16])
 
 
 OPS = st.lists(
@@ -228,7 +231,7 @@ def test_hostile_numbers_give_a_contract_error(payload, code, field):
     if code is not None:
         assert result is None
         with pytest.raises(BalanceBotError) as caught:
-            wire.parse_request(payload)
+            intake.parse_request(payload)
         assert (caught.value.code, caught.value.field) == (code, field)
 
 
@@ -241,7 +244,7 @@ def test_a_megabyte_payload_of_hostile_shapes_stays_small_in_memory():
         "surrogates": b'{"version":1,"planner":"' + b"\\ud800" * 170_000 + b'"}',
     }
     for name, payload in shapes.items():
-        assert len(payload) <= wire.MAX_PAYLOAD_BYTES, name
+        assert len(payload) <= plan_request.MAX_PAYLOAD_BYTES, name
         tracemalloc.start()
         try:
             check_outcome(payload)
@@ -268,7 +271,7 @@ def e2e_corpus(seed: int = 8) -> list[bytes | None]:
         b"",
         rng.bytes(64),
         b"[" * 200_000,
-        b" " * wire.MAX_PAYLOAD_BYTES + b"{}",
+        b" " * plan_request.MAX_PAYLOAD_BYTES + b"{}",
         (NAMED + '"time_limit_s": 1' + "0" * 400 + "}").encode(),
         (NAMED + '"options": {"resolution_m": 0.00001}}').encode(),
         (NAMED + '"planner": "\\ud800"}').encode(),
@@ -281,7 +284,7 @@ def e2e_corpus(seed: int = 8) -> list[bytes | None]:
         ]
         payload = mutate(base, ops)
         try:
-            if wire.decode_request(payload).time_limit_s > QUICK_LIMIT_S:
+            if plan_request.decode_request(payload).time_limit_s > QUICK_LIMIT_S:
                 continue
         except (BalanceBotError, OverflowError):
             pass
@@ -317,7 +320,7 @@ def test_fuzzed_payloads_over_zenoh_each_get_one_reply(planning_service, planner
 
 def test_the_grid_limit_is_enforced_over_zenoh(planning_service, planner_client):
     payload = json.dumps(
-        wire.build_request("seed-gates-x10", planner="astar", resolution_m=1e-5)
+        plan_request.build_request("seed-gates-x10", planner="astar", resolution_m=1e-5)
     ).encode()
     replies = all_replies(planner_client.session, plan_key(planner_client.namespace), payload, 5.0)
     assert len(replies) == 1 and replies[0][0]

@@ -23,8 +23,8 @@ from fuzz_settings import FUZZ
 from zenoh.handlers import Callback
 
 from balancebot.cli.main import main
-from balancebot.planner_service.service import wire
-from balancebot.planner_service.service.node import plan_key
+from balancebot.interface import plan_request
+from balancebot.interface.keys import plan_key
 
 CLIENTS = 8
 WORKERS = 2
@@ -32,7 +32,9 @@ LOAD_SECONDS = float(os.environ.get("BALANCEBOT_LOAD_SECONDS", 60.0 if FUZZ else
 TIME_LIMIT_S = 5.0
 REPLY_MARGIN_S = 5.0
 """Seconds past a request's time limit a client waits before it counts the request as lost."""
-REQUEST = json.dumps(wire.build_request("seed-gates-x10", time_limit_s=TIME_LIMIT_S)).encode()
+REQUEST = json.dumps(
+    plan_request.build_request("seed-gates-x10", time_limit_s=TIME_LIMIT_S)
+).encode()
 
 
 @dataclass

@@ -19,12 +19,13 @@ from zenoh_fixtures import new_namespace, start_service
 
 from balancebot.cli.main import main
 from balancebot.errors import BalanceBotError, ErrorCode
+from balancebot.interface import plan_request
+from balancebot.interface.keys import plan_key
 from balancebot.planner_service.mission.planner import plan_mission
-from balancebot.planner_service.service import wire
-from balancebot.planner_service.service.client import NoReply, PlannerClient
-from balancebot.planner_service.service.node import plan_key
+from balancebot.planner_service.service import intake
 from balancebot.scenario.loader import load_scenario
 from balancebot.transport import zconfig
+from balancebot.transport.planner_client import NoReply, PlannerClient
 
 
 def children_of(pid: int) -> list[int]:
@@ -44,11 +45,11 @@ def children_of(pid: int) -> list[int]:
 
 
 def test_plan_by_name_is_the_real_planners_plan(planning_service, planner_client):
-    request = wire.build_request("seed-gates-x10", planner="astar", time_limit_s=5.0)
+    request = plan_request.build_request("seed-gates-x10", planner="astar", time_limit_s=5.0)
     handle = planner_client.plan(request)
     plan = handle.result()
     assert handle.instance == planning_service.instance
-    scenario, options = wire.decode_request(json.dumps(request).encode()).resolve()
+    scenario, options = intake.resolve(plan_request.decode_request(json.dumps(request).encode()))
     assert plan["waypoints"] == plan_mission(scenario, options).to_json()["waypoints"]
     kinds = [w["kind"] for w in plan["waypoints"]]
     assert kinds[0] == "start" and kinds[-1] == "goal"
@@ -59,9 +60,9 @@ def test_plan_by_name_is_the_real_planners_plan(planning_service, planner_client
 
 
 def test_plan_by_mapping_equals_plan_by_name(planning_service, planner_client):
-    by_name = planner_client.plan(wire.build_request("seed-gates-x10", time_limit_s=5.0))
+    by_name = planner_client.plan(plan_request.build_request("seed-gates-x10", time_limit_s=5.0))
     mapping = load_scenario("seed-gates-x10").to_mapping()
-    by_mapping = planner_client.plan(wire.build_request(mapping, time_limit_s=5.0))
+    by_mapping = planner_client.plan(plan_request.build_request(mapping, time_limit_s=5.0))
     assert by_mapping.result()["waypoints"] == by_name.result()["waypoints"]
 
 
@@ -92,7 +93,7 @@ MALFORMED = {
         ErrorCode.INVALID_REQUEST,
         None,
     ),
-    "huge": (b" " * (wire.MAX_PAYLOAD_BYTES + 1), ErrorCode.LIMIT_EXCEEDED, None),
+    "huge": (b" " * (plan_request.MAX_PAYLOAD_BYTES + 1), ErrorCode.LIMIT_EXCEEDED, None),
     "deeply nested": (
         b'{"version": 1, "options": ' + b"[" * 5000 + b"]" * 5000 + b"}",
         ErrorCode.LIMIT_EXCEEDED,

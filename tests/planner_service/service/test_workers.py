@@ -12,7 +12,8 @@ from service_helpers import fake
 from zenoh_fixtures import TESTS_DIR
 
 from balancebot.errors import BalanceBotError, ErrorCode
-from balancebot.planner_service.service import wire, workers
+from balancebot.interface import plan_request
+from balancebot.planner_service.service import workers
 from balancebot.planner_service.service.workers import WorkerPool
 
 WAIT_S = 60.0
@@ -41,7 +42,7 @@ def _submit(pool: WorkerPool, request: dict) -> tuple[threading.Event, list]:
         done.set()
 
     payload = json.dumps(request).encode()
-    pool.submit(wire.decode_request(payload), time.monotonic() + 30, on_done)
+    pool.submit(plan_request.decode_request(payload), time.monotonic() + 30, on_done)
     return done, outcome
 
 

@@ -11,7 +11,7 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from balancebot.controller.limits import default_limits
+from balancebot.model.limits import default_limits
 from balancebot.planner_service.trajectory.checks import check
 from balancebot.planner_service.trajectory.obstacles import Obstacles, distance
 from balancebot.planner_service.trajectory.optimize import STOPS, crossing_points, fastest

@@ -11,7 +11,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from balancebot.controller.limits import default_limits
+from balancebot.model.limits import default_limits
 from balancebot.planner_service.trajectory.checks import check
 from balancebot.planner_service.trajectory.mission import time_mission
 from balancebot.planner_service.trajectory.path import path_geometry, resample

@@ -1,0 +1,78 @@
+"""The telemetry of ``NS/robot/telemetry``: its topic, JSON schema and encoding (docs/interface.md).
+
+Pure. The controller publishes one object a period (25 Hz); the viewers, the MCAP log and the
+demo's report read it. Non-finite numbers travel as null.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from typing import Any
+
+from balancebot.interface import topics
+
+TELEMETRY_TOPIC = topics.STATE
+"""The telemetry objects' channel."""
+SCHEMA_NAME = topics.STATE_SCHEMA
+
+_NUMBER = {"type": ["number", "null"], "description": "null when not finite"}
+_POSE = {
+    "type": "object",
+    "properties": {"x": _NUMBER, "y": _NUMBER, "theta": _NUMBER},
+    "required": ["x", "y", "theta"],
+}
+TELEMETRY_SCHEMA: dict[str, Any] = {
+    "$schema": "https://json-schema.org/draft/2020-12/schema",
+    "title": SCHEMA_NAME,
+    "description": "BalanceBot telemetry (CONTRACT section 4); SI units, radians",
+    "type": "object",
+    "properties": {
+        "version": {"type": "integer", "const": 1},
+        "t": {"type": "number", "description": "controller time, s"},
+        "pose_odom": {**_POSE, "description": "odometry pose: m, m, rad"},
+        "pose_true": {
+            "anyOf": [_POSE, {"type": "null"}],
+            "description": "simulator ground truth: m, m, rad; null on the real robot",
+        },
+        "pitch": {**_NUMBER, "description": "body pitch, rad (+ leaning forward)"},
+        "v": {**_NUMBER, "description": "forward speed, m/s"},
+        "omega": {**_NUMBER, "description": "yaw rate, rad/s"},
+        "duty_left": {**_NUMBER, "description": "left PWM duty in [-1, 1]"},
+        "duty_right": {**_NUMBER, "description": "right PWM duty in [-1, 1]"},
+        "state": {"type": "string", "description": "controller state"},
+    },
+    "required": [
+        "version",
+        "t",
+        "pose_odom",
+        "pose_true",
+        "pitch",
+        "v",
+        "omega",
+        "duty_left",
+        "duty_right",
+        "state",
+    ],
+    "additionalProperties": True,
+}
+
+
+def _finite(obj: Any) -> Any:
+    if isinstance(obj, float):
+        return obj if math.isfinite(obj) else None
+    if isinstance(obj, dict):
+        return {key: _finite(value) for key, value in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [_finite(value) for value in obj]
+    return obj
+
+
+def encode_message(message: dict) -> bytes:
+    """The UTF-8 JSON of ``message`` with non-finite numbers as null."""
+    try:
+        return json.dumps(message, allow_nan=False, separators=(",", ":")).encode()
+    except ValueError:
+        # A NaN or an infinity somewhere (rare): walk the message only then, since the walk
+        # costs the robot's 100 Hz loop as much as the encoding itself.
+        return json.dumps(_finite(message), allow_nan=False, separators=(",", ":")).encode()

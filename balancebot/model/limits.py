@@ -1,0 +1,192 @@
+"""Drive limits of the BalanceBot for timed trajectories (CONTRACT section 6), from its physics.
+
+Every limit is derived from the parameters in ``params.py`` with a stated margin; nothing here is
+tuned to make a course fast. Figures are for :func:`default_robot` (11.1 V, report Table 1
+motors, Table 3 wheels) with the default :class:`LimitMargins`.
+
+**Wheel (rim) speed**, each wheel's ``|v ± ω b/2|``. A motor's torque vanishes at its no-load
+speed ``ω_nl = K V / (K² + b_f R)`` (``motor.no_load_speed``: V/K less the gearbox friction, as
+the simulator has it): 38.3 rad/s for the left motor (39.2 rad/s = V/K without friction), 38.8
+for the right; times the 40.03 mm wheel radius, 1.534 m/s for the slower side (report Table 1:
+1.60 / 1.62 m/s without friction). A balancing robot needs voltage above the back-EMF to make
+balancing torque at any speed: rc_balance disarms when the balance duty stays above 0.95
+(research/balancing-robot.md section 2), and the cascade's pitch loop takes its torque from the
+same duty. We keep ``voltage_headroom`` = 15 % of the voltage for balancing, so the rim speed
+bound is 0.85 × 1.534 = 1.30 m/s. Checked on the simulator (tests/test_limits.py): a speed-
+reference step from rest to it is survived with the duty below 1; a ramp to 1.5 m/s (the
+friction no-load speed) saturates the duty and the robot falls forward.
+
+**Forward acceleration and braking.** A balancing robot accelerates by leaning: with the lean
+``ψ`` held, the pitch and wheel equations of ``dynamics.py`` (ψ̇ = ψ̈ = 0) give
+``a = M g L sinψ / (M L cosψ − 2 J_g/R + m_vv R)``, with ``m_vv = M + 2m + 2(J_w + J_g)/R²``
+the wheels' and gears' inertia included (``g tanψ`` holds only for massless wheels: it would
+give 2.63 m/s² at 15°, this 1.63). The lean is bounded by ``lean_max_rad`` = 15° (0.26 rad),
+inside the velocity loop's 0.35 rad set-point clamp (``gains.py``) and rc_balance's
+THETA_REF_MAX of 0.33 rad. The robot is non-minimum-phase: to lean forward it first rolls its
+wheels back, so the lean lags the command; ``lean_derate`` = 0.9 leaves the lean that lag's
+room, giving 1.46 m/s². The motors must also supply ``m_vv R a`` of torque at speed: at the
+rim speed bound with the full battery the weaker motor pair gives 3.1 m/s², so the lean binds.
+Braking is limited by the lean alone (the back-EMF helps the motors brake), so ``decel`` is
+the same 1.46 m/s².
+
+**Lateral acceleration** ``|v ω|``. Two bounds: tyre friction, with ``friction`` μ = 0.5
+(assumed: rubber on a lab floor is 0.5-0.8; the report names wheel slip as its odometry error,
+so we take the low end), of which the tangential acceleration takes its share (friction circle:
+``sqrt((μ g)² − a_t²)`` = 4.68 m/s²); and tipping sideways, which begins at ``g (b/2)/h`` with
+``h`` the height of the whole robot's centre of mass (wheels included) above the floor, 0.112 m:
+9.25 m/s². Well before it tips, the inner wheel loses the load it needs for traction and for
+the balancing torque; keeping ``inner_load_share`` = half its static load allows half of that,
+4.63 m/s². What binds is the robot's own turning, though: ``turn_tracking_mps2`` = 2.0 m/s²,
+the lateral acceleration its cascade follows within the plan's margin (measured; see
+:class:`LimitMargins`).
+
+**Yaw rate**: spinning in place, each wheel's rim speed is ``ω b/2``, so ``ω ≤ v_w / (b/2)``
+= 12.3 rad/s (the wheel bound implies it; it is stated for the in-place rotations). Checked on
+the simulator: a yaw-rate reference ramped to it at the yaw acceleration below is followed.
+In-place rotations also bound each wheel's rim acceleration by ``accel_mps2``, so the yaw
+acceleration is ``accel / (b/2)`` = 13.8 rad/s² (:attr:`DriveLimits.yaw_accel_rps2`).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from balancebot.model.motor import motor_torque, no_load_speed
+from balancebot.model.params import GRAVITY, RobotParams, default_robot
+
+
+@dataclass(frozen=True)
+class DriveLimits:
+    """What a timed trajectory may demand of the robot (CONTRACT section 6)."""
+
+    wheel_speed_mps: float
+    """Bound on each wheel's rim speed ``|v ± ω b/2|``, m/s."""
+    accel_mps2: float
+    """Forward acceleration bound ``dv/dt``, m/s²."""
+    decel_mps2: float
+    """Braking bound ``-dv/dt``, m/s² (positive)."""
+    lateral_accel_mps2: float
+    """Bound on the centripetal acceleration ``|v ω|``, m/s²."""
+    yaw_rate_rps: float
+    """Bound on ``|ω|``, rad/s."""
+    wheel_base_m: float
+    """Track ``b`` between the wheels' contact points, m (the wheel bound needs it)."""
+
+    def __post_init__(self) -> None:
+        for name in (*WIRE_KEYS, "wheel_base_m"):
+            value = getattr(self, name)
+            if not (isinstance(value, int | float) and math.isfinite(value) and value > 0.0):
+                raise ValueError(f"{name} must be a positive finite number, got {value!r}")
+
+    @property
+    def yaw_accel_rps2(self) -> float:
+        """Yaw acceleration of an in-place rotation, rad/s²: each rim within ``accel_mps2``."""
+        return self.accel_mps2 / (0.5 * self.wheel_base_m)
+
+    def as_dict(self) -> dict[str, float]:
+        """The contract's ``limits`` object (the wheel base is the robot's, not a limit)."""
+        return {key: float(getattr(self, key)) for key in WIRE_KEYS}
+
+
+WIRE_KEYS: tuple[str, ...] = (
+    "wheel_speed_mps",
+    "accel_mps2",
+    "decel_mps2",
+    "lateral_accel_mps2",
+    "yaw_rate_rps",
+)
+"""The keys of :meth:`DriveLimits.as_dict`, in the contract's order."""
+
+
+@dataclass(frozen=True)
+class LimitMargins:
+    """The margins :func:`derive_limits` applies (reasons in the module docstring)."""
+
+    voltage_headroom: float = 0.15
+    """Fraction of the battery voltage kept for balancing torque at top speed, dimensionless."""
+    lean_max_rad: float = math.radians(15.0)
+    """Largest forward or backward lean a trajectory may ask for, rad."""
+    lean_derate: float = 0.9
+    """Factor on the steady-lean acceleration for the non-minimum-phase lag, dimensionless."""
+    friction: float = 0.5
+    """Tyre-floor friction coefficient μ, dimensionless (assumed)."""
+    inner_load_share: float = 0.5
+    """Share of its static load the inner wheel keeps in a turn, dimensionless."""
+    turn_tracking_mps2: float = 2.0
+    """Lateral acceleration the cascade's turning loop follows closely, m/s² (measured on the
+    dynamic simulator with the trajectory tracker: at the physical 4.6 m/s² the footprint ran
+    9 cm off its path in cluttered-field's hairpins, more than the plan's 5 cm margin; at 2.0
+    within 4 cm on every shipped scenario). A balancing robot turns by differential duty taken
+    from what balancing leaves, so its yaw response, not its tyres, binds first."""
+
+
+def rim_no_load_speed(robot: RobotParams) -> float:
+    """Rim speed of the slower wheel at full battery voltage and no load, m/s."""
+    volts = robot.sim.battery_voltage
+    slower = min(no_load_speed(m, volts) for m in (robot.left, robot.right))
+    return slower * robot.body.wheel_radius
+
+
+def translational_mass(robot: RobotParams) -> float:
+    """``m_vv``, kg: the mass a wheel force accelerates, with wheel and gear inertia."""
+    b = robot.body
+    return (
+        b.body_mass
+        + 2.0 * b.wheel_mass
+        + 2.0 * (b.wheel_spin_inertia + b.gear_inertia) / (b.wheel_radius**2)
+    )
+
+
+def lean_acceleration(robot: RobotParams, lean_rad: float) -> float:
+    """Steady acceleration, m/s², of the robot holding a lean of ``lean_rad`` (module doc)."""
+    b = robot.body
+    m_vp = b.body_mass * b.com_height * math.cos(lean_rad) - 2.0 * b.gear_inertia / b.wheel_radius
+    denominator = m_vp + translational_mass(robot) * b.wheel_radius
+    return b.body_mass * GRAVITY * b.com_height * math.sin(lean_rad) / denominator
+
+
+def motor_acceleration(robot: RobotParams, speed_mps: float) -> float:
+    """Acceleration, m/s², both motors give at full voltage at ``speed_mps`` (weaker side x 2)."""
+    omega = speed_mps / robot.body.wheel_radius
+    volts = robot.sim.battery_voltage
+    weakest = min(motor_torque(volts, omega, m) for m in (robot.left, robot.right))
+    return 2.0 * weakest / (translational_mass(robot) * robot.body.wheel_radius)
+
+
+def com_height_above_floor(robot: RobotParams) -> float:
+    """Height of the whole robot's centre of mass (body and wheels) above the floor, m."""
+    b = robot.body
+    body = b.body_mass * (b.wheel_radius + b.com_height)
+    wheels = 2.0 * b.wheel_mass * b.wheel_radius
+    return (body + wheels) / (b.body_mass + 2.0 * b.wheel_mass)
+
+
+def derive_limits(
+    robot: RobotParams | None = None, margins: LimitMargins | None = None
+) -> DriveLimits:
+    """The drive limits of ``robot`` (default: the report's) with ``margins`` (module doc)."""
+    robot = robot if robot is not None else default_robot()
+    margins = margins if margins is not None else LimitMargins()
+    half_base = 0.5 * robot.body.wheel_base
+    wheel_speed = (1.0 - margins.voltage_headroom) * rim_no_load_speed(robot)
+    lean = margins.lean_derate * lean_acceleration(robot, margins.lean_max_rad)
+    accel = min(lean, motor_acceleration(robot, wheel_speed))
+    decel = lean
+    grip = margins.friction * GRAVITY
+    friction_left = math.sqrt(max(grip**2 - max(accel, decel) ** 2, 0.0))
+    tipping = GRAVITY * half_base / com_height_above_floor(robot)
+    lateral = min(friction_left, margins.inner_load_share * tipping, margins.turn_tracking_mps2)
+    return DriveLimits(
+        wheel_speed_mps=wheel_speed,
+        accel_mps2=accel,
+        decel_mps2=decel,
+        lateral_accel_mps2=lateral,
+        yaw_rate_rps=wheel_speed / half_base,
+        wheel_base_m=robot.body.wheel_base,
+    )
+
+
+def default_limits() -> DriveLimits:
+    """:func:`derive_limits` of the report's robot with the default margins."""
+    return derive_limits()

@@ -1,0 +1,138 @@
+"""The drive limits: their derivation against the physics, and against the closed-loop simulator."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from balancebot.controller.sim.dynamics import N_STATES, PITCH, PITCH_RATE, V, derivatives
+from balancebot.controller.sim.rig import SimRig
+from balancebot.model.limits import (
+    WIRE_KEYS,
+    DriveLimits,
+    LimitMargins,
+    com_height_above_floor,
+    default_limits,
+    derive_limits,
+    lean_acceleration,
+    rim_no_load_speed,
+)
+from balancebot.model.params import GRAVITY, default_robot
+
+CONTRACT_RIM_SPEED = 1.62
+"""m/s: the report's no-load rim speed (CONTRACT section 6), which no limit may exceed."""
+
+
+def test_limits_stay_inside_what_the_motors_and_a_balancer_can_do():
+    robot, margins, lim = default_robot(), LimitMargins(), default_limits()
+    assert lim.wheel_speed_mps < rim_no_load_speed(robot) < CONTRACT_RIM_SPEED
+    assert lim.wheel_speed_mps == pytest.approx(0.85 * rim_no_load_speed(robot))
+    lean = margins.lean_max_rad
+    assert lim.accel_mps2 < lean_acceleration(robot, lean) < GRAVITY * math.tan(lean)
+    assert lim.decel_mps2 <= lean_acceleration(robot, lean)
+    tipping = GRAVITY * 0.5 * robot.body.wheel_base / com_height_above_floor(robot)
+    assert lim.lateral_accel_mps2 < min(margins.friction * GRAVITY, tipping)
+    assert lim.yaw_rate_rps * 0.5 * robot.body.wheel_base == pytest.approx(lim.wheel_speed_mps)
+    assert lim.wheel_base_m == robot.body.wheel_base
+
+
+def test_as_dict_has_the_contract_keys():
+    obj = default_limits().as_dict()
+    assert tuple(obj) == WIRE_KEYS
+    assert all(isinstance(v, float) and v > 0.0 for v in obj.values())
+
+
+def test_limits_follow_the_battery_and_the_margins():
+    robot = default_robot()
+    low = replace(robot, sim=replace(robot.sim, battery_voltage=9.0))
+    assert derive_limits(low).wheel_speed_mps == pytest.approx(
+        derive_limits(robot).wheel_speed_mps * 9.0 / robot.sim.battery_voltage
+    )
+    cautious = derive_limits(robot, LimitMargins(voltage_headroom=0.3, lean_max_rad=0.1))
+    assert cautious.wheel_speed_mps < default_limits().wheel_speed_mps
+    assert cautious.accel_mps2 < default_limits().accel_mps2
+
+
+def test_bad_limits_are_rejected_by_name():
+    with pytest.raises(ValueError, match="accel_mps2"):
+        replace(default_limits(), accel_mps2=-1.0)
+    with pytest.raises(ValueError, match="yaw_rate_rps"):
+        DriveLimits(1.0, 1.0, 1.0, 1.0, math.nan, 0.2)
+
+
+@pytest.mark.parametrize("lean_deg", [5.0, 15.0])
+def test_lean_acceleration_is_the_simulators_steady_lean(lean_deg):
+    # Oracle: at the lean, the equal motor voltages that hold the pitch still (pitch
+    # acceleration 0; it is affine in the voltage) must give lean_acceleration's forward one.
+    robot = default_robot()
+    state = np.zeros(N_STATES)
+    state[PITCH] = math.radians(lean_deg)
+
+    def pitch_accel(volts: float) -> float:
+        return derivatives(state, np.array([volts, volts]), robot)[PITCH_RATE]
+
+    zero, one = pitch_accel(0.0), pitch_accel(1.0)
+    hold = -zero / (one - zero)
+    forward = derivatives(state, np.array([hold, hold]), robot)[V]
+    assert forward == pytest.approx(lean_acceleration(robot, state[PITCH]), rel=1e-6)
+
+
+def drive(reference, seconds: float, yaw: bool = False):
+    """Run the closed-loop rig on ``reference(t)`` (speed, or yaw rate); return the trace."""
+    rig = SimRig("dynamic", seed=0)
+    rig.start()
+    for k in range(round(seconds / rig.dt)):
+        ref = reference(k * rig.dt)
+        rig.step(0.0 if yaw else ref, ref if yaw else 0.0)
+        if rig.fallen:
+            break
+    truth = rig.trace.array("truth")
+    return rig.fallen, truth, np.abs(rig.trace.array("duty")).max()
+
+
+def trapezoid(accel: float, top: float, hold_s: float = 1.5, t0: float = 0.3):
+    """A speed reference: up at ``accel`` to ``top``, held, then down at ``accel``."""
+    rise = top / accel
+
+    def ref(t: float) -> float:
+        t -= t0
+        if t < 0.0:
+            return 0.0
+        return max(0.0, min(accel * t, top, top - accel * (t - rise - hold_s)))
+
+    return ref
+
+
+def test_a_speed_step_to_the_rim_bound_is_survived_with_duty_to_spare():
+    lim = default_limits()
+    fell, truth, duty = drive(lambda t: lim.wheel_speed_mps if t > 0.3 else 0.0, 5.0)
+    assert not fell
+    assert truth[-1, 4] == pytest.approx(lim.wheel_speed_mps, abs=0.03)
+    assert duty < 0.97
+
+
+def test_a_ramp_to_the_no_load_speed_saturates_and_falls():
+    lim, robot = default_limits(), default_robot()
+    fell, _, duty = drive(trapezoid(lim.accel_mps2, rim_no_load_speed(robot)), 6.0)
+    assert fell and duty >= 0.999
+
+
+def test_the_derived_acceleration_is_followed_and_three_times_it_saturates():
+    lim = default_limits()
+    fell, truth, duty = drive(trapezoid(lim.accel_mps2, lim.wheel_speed_mps), 5.0)
+    assert not fell and duty < 0.97
+    assert abs(truth[-1, 4]) < 0.03
+    fell, _, duty = drive(trapezoid(3.0 * lim.accel_mps2, lim.wheel_speed_mps), 5.0)
+    assert duty >= 0.999
+
+
+def test_a_spin_at_the_yaw_bound_is_followed():
+    lim = default_limits()
+    fell, truth, duty = drive(
+        lambda t: min(lim.yaw_rate_rps, lim.yaw_accel_rps2 * max(0.0, t - 0.3)), 3.0, yaw=True
+    )
+    assert not fell and duty < 0.97
+    assert truth[-1, 5] == pytest.approx(lim.yaw_rate_rps, rel=0.02)
