@@ -1,4 +1,4 @@
-"""Error codes of the public contract (CONTRACT section 3) and the exceptions that carry them.
+"""Error codes of the public contract (docs/interface.md, "Error codes") and the exceptions that carry them.
 
 Every user-facing failure is a :class:`BalanceBotError` with a code, a message and the path of the
 field at fault, so the CLI and the service can report it without a traceback.
@@ -69,7 +69,7 @@ class BalanceBotError(Exception):
         return self.problems[0].field
 
     def to_json(self) -> dict:
-        """The contract's error object; extra problems ride along under ``problems``."""
+        """The interface's error object; extra problems ride along under ``problems``."""
         obj = self.problems[0].to_json()
         if len(self.problems) > 1:
             obj["problems"] = [p.to_json() for p in self.problems]

@@ -1,7 +1,9 @@
 """The mission's obstacles as plain 2-D shapes, shared by the shapely and FCL models.
 
-Both :mod:`balancebot.geometry.cspace` and :mod:`balancebot.geometry.world` build from this one
-description, so they cannot disagree about what an obstacle is:
+Both :mod:`balancebot.geometry.cspace` and :mod:`balancebot.geometry.world` build from this,
+which builds from the one plain description of :mod:`balancebot.geometry.shapes` (the planner's
+smoother, the metrics and the collision monitor start there too), so none can disagree about
+what an obstacle is:
 
 - every gate's two posts (disks of the gate's ``post_radius``), whether the gate is open or not;
 - a closed gate's bar: the rectangle of half-thickness :data:`BAR_HALF_THICKNESS` whose mid-line
@@ -22,7 +24,8 @@ import shapely
 from shapely.geometry import Polygon
 
 from balancebot.geometry.gates import BAR_HALF_THICKNESS, Gate, make_gate
-from balancebot.scenario.model import CircleObstacle, Scenario
+from balancebot.geometry.shapes import obstacle_shapes
+from balancebot.scenario.model import Scenario
 
 MIN_SEGMENT_LENGTH = 1e-12
 """Metres below which both models check a segment as the footprint at its start point."""
@@ -72,17 +75,13 @@ def mission_obstacles(scenario: Scenario) -> MissionObstacles:
     from silently giving the two models different shapes.
     """
     gates = tuple(make_gate(spec, scenario.robot.radius) for spec in scenario.gates)
-    rows = [(*post, g.post_radius) for g in gates for post in (g.left, g.right)]
+    shapes = obstacle_shapes(scenario)
     polygons: list[Polygon] = []
-    for i, ob in enumerate(scenario.obstacles):
-        if isinstance(ob, CircleObstacle):
-            rows.append((*ob.center, ob.radius))
-            continue
-        polygon = Polygon(ob.vertices)
+    for vertices, name in zip(shapes.polygons, shapes.polygon_names, strict=True):
+        polygon = Polygon(vertices)
         if not polygon.is_valid or polygon.area <= 0.0:
-            raise ValueError(f"obstacles[{i}]: not a simple polygon with an area")
+            raise ValueError(f"{name}: not a simple polygon with an area")
         polygons.append(shapely.normalize(polygon))
-    disks = np.array(rows, dtype=float).reshape(-1, 3)
-    disks.setflags(write=False)
+    disks = shapes.disks
     bars = MappingProxyType({g.name: Polygon(bar_corners(g)) for g in gates})
     return MissionObstacles(gates=gates, disks=disks, polygons=tuple(polygons), bars=bars)

@@ -1,4 +1,4 @@
-"""docs/interface.md against the code: the page a public clone has instead of the contract.
+"""docs/interface.md against the code: the page a public clone has instead of a private draft.
 
 A reference page that drifts from the code is worse than none, so this test reads the page and
 holds it to the code in both directions:

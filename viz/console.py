@@ -23,13 +23,13 @@ import queue
 import threading
 import time
 from collections import deque
-from dataclasses import dataclass
 from http import HTTPStatus
 from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 from importlib import resources
 from urllib.parse import urlsplit
 
 from balancebot.errors import BalanceBotError, ErrorCode
+from balancebot.model.limits import MANUAL, ManualCaps
 from balancebot.viz.access import is_loopback, query_token, token_matches
 
 STATIC = {
@@ -43,14 +43,6 @@ LOG_REPLAY = 50
 """Log lines a browser gets when it connects (the latest ones)."""
 KEEPALIVE_S = 1.0
 MAX_BODY = 4096
-
-
-@dataclass(frozen=True)
-class DriveLimits:
-    """Caps on the console's set-points: linear m/s, angular rad/s."""
-
-    linear: float = 0.5
-    angular: float = 2.0
 
 
 class Broadcast:
@@ -101,7 +93,7 @@ class Broadcast:
             return len(self._queues)
 
 
-def parse_set_point(body: bytes, limits: DriveLimits) -> tuple[float, float]:
+def parse_set_point(body: bytes, limits: ManualCaps) -> tuple[float, float]:
     """(linear, angular) from a ``cmd_vel`` request body, clamped to ``limits``; ValueError
     naming the field if it is not one."""
     try:
@@ -126,7 +118,7 @@ class ConsoleServer(ThreadingHTTPServer):
 
     daemon_threads = True
 
-    def __init__(self, host, port, *, bus, commands, token, status, limits=DriveLimits()):
+    def __init__(self, host, port, *, bus, commands, token, status, limits: ManualCaps = MANUAL):
         self.bus, self.commands, self.token, self.status = bus, commands, token, status
         self.limits = limits
         self.stopping = threading.Event()

@@ -1,4 +1,4 @@
-"""Telemetry (CONTRACT section 4) as Foxglove's transforms, poses and log lines (JSON form).
+"""Telemetry (docs/interface.md, "Zenoh") as Foxglove's transforms, poses and log lines (JSON form).
 
 ``/tf`` carries ``world`` -> ``base_link`` at the true pose where there is one (the simulators)
 and at the odometry pose otherwise (the real robot: one parent per frame, so the other pose is a

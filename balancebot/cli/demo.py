@@ -23,11 +23,8 @@ when every lap was completed without a fall, 3 when the mission failed, 130 when
 from __future__ import annotations
 
 import atexit
-import contextlib
 import json
-import os
 import signal
-import subprocess
 import sys
 import tempfile
 import threading
@@ -39,7 +36,6 @@ from rich.console import Console
 from rich.live import Live
 from rich.text import Text
 
-from balancebot.cli import demo_report
 from balancebot.cli.common import (
     LAPS,
     PORT,
@@ -53,8 +49,9 @@ from balancebot.cli.common import (
 from balancebot.cli.demo_viewer import viz_args, wait_for_viewer
 from balancebot.cli.mocap_args import add_mocap_arguments, mocap_argv, mocap_faults
 from balancebot.errors import BalanceBotError, ErrorCode
+from balancebot.evaluation import demo_report
 from balancebot.interface.plan import OBJECTIVES
-from balancebot.processes import subcommand
+from balancebot.processes import ChildGroup, Interrupted
 from balancebot.scenario.loader import load_scenario
 from balancebot.transport import zconfig
 from balancebot.transport.planner_client import PlannerClient
@@ -109,88 +106,6 @@ def register(sub) -> None:
     parser.set_defaults(func=run)
 
 
-class _Interrupted(Exception):
-    """Raised by the signal handlers so that the clean-up in ``finally`` runs."""
-
-
-class Children:
-    """Child processes in their own process groups, stopped by :meth:`stop_all`; each dies
-    with the demo (:func:`balancebot.processes.subcommand`)."""
-
-    def __init__(self, logs: Path) -> None:
-        self.logs = logs
-        self.procs: dict[str, subprocess.Popen] = {}
-        self._signal: int | None = None
-        self._starting = False
-        self._deferred = False
-
-    def on_signal(self, signum, _frame) -> None:
-        """The first signal unwinds the demo (:class:`_Interrupted`), once the child being
-        started, if any, is registered; any later one, during the clean-up, kills them all."""
-        if self._signal is not None:
-            self.kill_all()
-            return
-        self._signal = signum
-        if self._starting:
-            self._deferred = True
-            return
-        raise _Interrupted(signal.Signals(signum).name)
-
-    def start(self, name: str, args: list[str]) -> subprocess.Popen:
-        err_path, out_path = self.logs / f"{name}.err", self.logs / f"{name}.out"
-        self._starting = True
-        try:
-            with open(err_path, "wb") as err, open(out_path, "wb") as out:
-                self.procs[name] = subprocess.Popen(
-                    subcommand(args),
-                    stdin=subprocess.DEVNULL,
-                    stdout=out,
-                    stderr=err,
-                    start_new_session=True,
-                )
-        finally:
-            self._starting = False
-        if self._deferred:
-            raise _Interrupted(signal.Signals(self._signal).name)
-        return self.procs[name]
-
-    def stop(self, name: str) -> None:
-        proc = self.procs.get(name)
-        if proc is None:
-            return
-        # SIGTERM to the child alone: the service stops its own workers in order.
-        with contextlib.suppress(ProcessLookupError):
-            proc.send_signal(signal.SIGTERM)
-        try:
-            proc.wait(GRACE_S)
-        except subprocess.TimeoutExpired:
-            _signal_group(proc, signal.SIGKILL)
-            proc.wait()
-        # The group may hold more than the child (the service's workers): none may outlive it.
-        _signal_group(proc, signal.SIGKILL)
-
-    def stop_all(self) -> None:
-        for name in ("control", "viz", "serve"):  # the controller first: it finalises the log
-            self.stop(name)
-
-    def kill_all(self) -> None:
-        for proc in self.procs.values():
-            _signal_group(proc, signal.SIGKILL)
-
-    def tail(self, name: str, lines: int = 8) -> str:
-        path = self.logs / f"{name}.err"
-        text = path.read_text(errors="replace") if path.exists() else ""
-        return "\n".join(text.strip().splitlines()[-lines:])
-
-    def output(self, name: str) -> str:
-        return (self.logs / f"{name}.out").read_text(errors="replace")
-
-
-def _signal_group(proc: subprocess.Popen, sig: int) -> None:
-    with contextlib.suppress(ProcessLookupError, PermissionError):
-        os.killpg(proc.pid, sig)
-
-
 class Progress:
     """The latest telemetry, drawn as one status line."""
 
@@ -243,12 +158,14 @@ def run(args) -> int:
             ErrorCode.INVALID_REQUEST, f"cannot create {out}: {exc.strerror}", "--out"
         ) from None
     with tempfile.TemporaryDirectory(prefix="balancebot-demo-") as logs:
-        children = Children(Path(logs))
+        children = ChildGroup(
+            Path(logs), stop_order=("control", "viz", "serve"), grace_s=GRACE_S
+        )  # control first: it finalises the log
         atexit.register(children.stop_all)
         previous = _install_handlers(children)
         try:
             return _demo(args, out, children)
-        except _Interrupted:
+        except Interrupted:
             children.stop_all()
             print("balancebot demo: interrupted; every process stopped", file=sys.stderr)
             return 130
@@ -259,15 +176,15 @@ def run(args) -> int:
             atexit.unregister(children.stop_all)
 
 
-def _install_handlers(children: Children) -> dict:
-    """:meth:`Children.on_signal` for SIGINT, SIGTERM and SIGHUP; the handlers it replaced."""
+def _install_handlers(children: ChildGroup) -> dict:
+    """:meth:`balancebot.processes.ChildGroup.on_signal` for SIGINT, SIGTERM and SIGHUP; the handlers it replaced."""
     return {
         sig: signal.signal(sig, children.on_signal)
         for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
     }
 
 
-def _demo(args, out: Path, children: Children) -> int:
+def _demo(args, out: Path, children: ChildGroup) -> int:
     console = Console(stderr=True)
     began = time.monotonic()
     log_path = out / "telemetry.mcap"
@@ -334,7 +251,7 @@ def _control_args(args, connect: list[str], control_ep: str, log_path: Path) -> 
     ]
 
 
-def _wait_for_service(session, children: Children) -> None:
+def _wait_for_service(session, children: ChildGroup) -> None:
     client = PlannerClient(session, NAMESPACE)
     try:
         deadline = time.monotonic() + SERVICE_START_S
@@ -350,7 +267,7 @@ def _wait_for_service(session, children: Children) -> None:
         client.close()
 
 
-def _check_alive(children: Children, name: str) -> None:
+def _check_alive(children: ChildGroup, name: str) -> None:
     proc = children.procs[name]
     if proc.poll() is not None:
         raise BalanceBotError.of(

@@ -2,7 +2,7 @@
 
 Each subcommand module has ``register(subparsers)``, which adds its parser and sets
 ``func=run``; ``run(args) -> int`` returns the exit status or raises :class:`BalanceBotError`.
-User mistakes exit 2 with one line on stderr (and the contract's error object with ``--json``);
+User mistakes exit 2 with one line on stderr (and the interface's error object with ``--json``);
 a failure of the program itself exits 1. Set ``BALANCEBOT_DEBUG=1`` to see tracebacks.
 """
 

@@ -1,4 +1,4 @@
-"""``balancebot serve``: run one instance of the planning service (CONTRACT section 4).
+"""``balancebot serve``: run one instance of the planning service (docs/interface.md, "Zenoh").
 
 Without endpoints it listens on tcp/127.0.0.1:7447, where ``balancebot query`` looks first. To
 join a Zenoh network instead, ``--connect`` to a router (``balancebot router``, or zenohd) and

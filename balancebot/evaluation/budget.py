@@ -37,7 +37,7 @@ from pathlib import Path
 import zenoh
 
 from balancebot.controller.mission.options import TaskOptions, nominal_odometry
-from balancebot.controller.mission.runner import MissionRunner, plan_waypoints
+from balancebot.controller.mission.runner import MissionRunner
 from balancebot.controller.node.loop import ControlLoop
 from balancebot.controller.node.timing import LoopTiming
 from balancebot.controller.robot.install import foreign_modules
@@ -48,6 +48,7 @@ from balancebot.controller.robot.rig import RobotRig
 from balancebot.controller.robot.standin import StandInCape
 from balancebot.errors import BalanceBotError, ErrorCode
 from balancebot.interface.keys import telemetry_key
+from balancebot.interface.plan import Waypoint
 from balancebot.model.params import default_robot
 from balancebot.transport import zconfig
 
@@ -92,7 +93,7 @@ def square_plan(laps: int) -> list:
     """A plan of ``laps`` counter-clockwise 1 m squares from the origin."""
     corners = [(SQUARE_SIDE_M, 0.0), (SQUARE_SIDE_M, SQUARE_SIDE_M), (0.0, SQUARE_SIDE_M)]
     points = [(0.0, 0.0)] + [*corners, (0.0, 0.0)] * laps
-    return plan_waypoints({"waypoints": [{"x": x, "y": y, "kind": "turn"} for x, y in points]})
+    return [Waypoint(float(x), float(y), "turn") for x, y in points]
 
 
 def run_budget(options: BudgetOptions) -> dict:

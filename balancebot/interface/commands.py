@@ -2,7 +2,7 @@
 
 Pure (bytes in, values out). ``cmd_vel`` is ``{"version": 1, "linear": m/s, "angular": rad/s}``;
 a payload that is not one reads as None (ignored and counted). Any message on the estop key
-disarms: a malformed stop request is still one (docs/interface.md, "cmd_vel and estop").
+disarms: a malformed stop request is still one (docs/interface.md, "Velocity commands and estop").
 """
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""Every Zenoh key expression of the system, in one place (docs/interface.md, "Keys").
+"""Every Zenoh key expression of the system, in one place (docs/interface.md, "Zenoh").
 
 Pure: no Zenoh import. ``NS`` is the namespace every node is given (``--namespace``, default
 ``balancebot``); a namespace is a plain key expression: non-empty chunks separated by ``/``,

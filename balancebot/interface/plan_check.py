@@ -1,6 +1,6 @@
 """The client's strict reading of the plan in a reply: the fields a controller drives by.
 
-A plan reply is checked as strictly as the service checks a request (CONTRACT sections 1 and
+A plan reply is checked as strictly as the service checks a request (docs/interface.md sections 1 and
 4): ``planner`` and ``scenario`` strings, ``length_m`` and ``planning_time_s`` finite numbers
 >= 0, at least two ``waypoints`` (``x``, ``y`` finite; ``kind`` one of :data:`WAYPOINT_KINDS`;
 ``gate`` a string or null), ``legs`` objects (``from``, ``to`` strings; ``length_m``,
@@ -14,12 +14,14 @@ from __future__ import annotations
 import math
 
 from balancebot.errors import BalanceBotError, ErrorCode
+from balancebot.interface.plan import LegResult, Plan, Waypoint, expand_plan
+from balancebot.interface.trajectory import Trajectory, from_wire
 
 WAYPOINT_KINDS = ("start", "enter", "exit", "turn", "goal", "cross")
 
 
 class MalformedReply(BalanceBotError):
-    """INTERNAL: the service's reply is not what the contract says (a bug or a stranger on the
+    """INTERNAL: the service's reply is not what docs/interface.md says (a bug or a stranger on the
     key, not an answer): a client may report it and ask again."""
 
 
@@ -99,3 +101,50 @@ def _bad(field_path: str, message: str) -> MalformedReply:
     return MalformedReply.of(
         ErrorCode.INTERNAL, f"the service sent a malformed plan: {field_path} {message}", field_path
     )
+
+
+def decode_plan(obj: object, wheel_base_m: float | None = None) -> tuple[Plan, Trajectory | None]:
+    """The one decoder of a plan object: checked (:func:`check_plan`), a ``repeat`` block
+    written out, as a :class:`Plan` and its trajectory (None when it has none).
+
+    Every reader of plans (the controller, the viewer, the demo's report, the benchmarks'
+    client) decodes with this. A bad trajectory raises MalformedReply naming its field
+    (``plan.trajectory.samples[3][2]``). Keys this version does not know are kept in
+    ``Plan.extra`` (the wire may grow: docs/interface.md, "Replies")."""
+    check_plan(obj)
+    try:
+        flat = expand_plan(obj)
+    except (ValueError, TypeError, KeyError) as exc:
+        raise _bad("plan.repeat", str(exc)) from None
+    trajectory = None
+    if "trajectory" in flat:
+        try:
+            trajectory = from_wire(flat["trajectory"], wheel_base_m)
+        except BalanceBotError as exc:
+            problem = exc.problems[0]
+            where = "plan." + (problem.field or "trajectory")
+            raise _bad(where, problem.message) from None
+    core = {"planner", "scenario", "length_m", "planning_time_s", "waypoints", "legs"}
+    plan = Plan(
+        planner=flat["planner"],
+        scenario=flat["scenario"],
+        length_m=float(flat["length_m"]),
+        planning_time_s=float(flat["planning_time_s"]),
+        waypoints=tuple(
+            Waypoint(float(w["x"]), float(w["y"]), w["kind"], w["gate"]) for w in flat["waypoints"]
+        ),
+        legs=tuple(
+            LegResult(
+                leg["from"],
+                leg["to"],
+                float(leg["length_m"]),
+                float(leg["planning_time_s"]),
+                leg.get("optimal_length_m"),
+                leg["lap"] if type(leg.get("lap")) is int else 1,
+            )
+            for leg in flat["legs"]
+        ),
+        optimal_length_m=flat.get("optimal_length_m"),
+        extra={k: v for k, v in flat.items() if k not in core and k != "optimal_length_m"},
+    )
+    return plan, trajectory

@@ -1,4 +1,4 @@
-"""The planning service's replies (CONTRACT section 4): success, error and health payloads, and
+"""The planning service's replies (docs/interface.md, "Zenoh"): success, error and health payloads, and
 the client's strict reading of them (the plan's fields: :mod:`.plan_check`). The requests are
 :mod:`.wire`'s."""
 
@@ -37,7 +37,7 @@ def health_reply(
     pid: int,
     worker_pids: list[int],
 ) -> bytes:
-    """The health payload: the contract's fields, plus the instance's id, its workers ready and
+    """The health payload: the interface's fields, plus the instance's id, its workers ready and
     busy, requests waiting, and the process ids of the service and its workers. ``ok`` is true
     only while at least one worker is ready to plan."""
     return _dump(
@@ -59,7 +59,7 @@ def health_reply(
 def decode_reply(payload: bytes | None, *, is_error: bool) -> dict:
     """A plan reply object, its plan's ``repeat`` block written out (``expand_plan``) and the
     plan checked (:mod:`.plan_check`); raises the service's error as BalanceBotError, and
-    MalformedReply (INTERNAL) for a reply that breaks the contract."""
+    MalformedReply (INTERNAL) for a reply that breaks docs/interface.md."""
     data = _envelope(payload)
     if is_error or data.get("ok") is not True:
         raise _error_from(data.get("error"))

@@ -1,4 +1,4 @@
-"""The planning service's wire format (CONTRACT section 4), pure: bytes in, validated data out.
+"""The planning service's wire format (docs/interface.md, "Zenoh"), pure: bytes in, validated data out.
 
 A request is checked in two steps. :func:`decode_request` runs in the service's main process on
 every query: it bounds the payload (size, nesting, numbers) and checks the envelope's fields, so
@@ -55,7 +55,7 @@ class PlanRequest:
     time_limit_s: the budget of the whole request, in seconds, in (0, MAX_TIME_LIMIT_S].
     resolution_m: grid cell size in metres (``astar``).
     scenario_name: a shipped scenario's name, or None when ``scenario`` is given.
-    scenario: a scenario mapping (CONTRACT section 2), or None when ``scenario_name`` is given.
+    scenario: a scenario mapping (docs/interface.md, "Scenario files"), or None when ``scenario_name`` is given.
     """
 
     planner: str = "astar"
@@ -232,7 +232,7 @@ def _read_options(data: dict) -> dict:
 
 
 def _read_objective(data: dict) -> dict:
-    """``objective`` at the top (the contract's place) or in ``options``; both must agree."""
+    """``objective`` at the top (the interface's place) or in ``options``; both must agree."""
     found = {}
     for where, holder in (("objective", data), ("options.objective", data.get("options"))):
         if isinstance(holder, dict) and "objective" in holder:

@@ -25,7 +25,7 @@ _POSE = {
 TELEMETRY_SCHEMA: dict[str, Any] = {
     "$schema": "https://json-schema.org/draft/2020-12/schema",
     "title": SCHEMA_NAME,
-    "description": "BalanceBot telemetry (CONTRACT section 4); SI units, radians",
+    "description": "BalanceBot telemetry (docs/interface.md, 'Zenoh'); SI units, radians",
     "type": "object",
     "properties": {
         "version": {"type": "integer", "const": 1},

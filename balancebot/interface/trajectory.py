@@ -1,4 +1,4 @@
-"""A timed trajectory (CONTRACT section 6) and its wire form, bounded for long missions.
+"""A timed trajectory (docs/interface.md, "Timed trajectories") and its wire form, bounded for long missions.
 
 A :class:`Trajectory` holds samples every ``dt_s`` seconds of the unicycle's pose and speeds,
 ``t, x, y, theta, v, omega`` (s, m, m, rad in [-π, π), m/s, rad/s), and the limits it obeys.
@@ -28,7 +28,7 @@ from balancebot.model.params import default_robot
 
 COLUMNS: tuple[str, ...] = ("t", "x", "y", "theta", "v", "omega")
 MAX_DT_S = 0.05
-"""The contract's largest sample period, s."""
+"""The interface's largest sample period, s."""
 MAX_ROWS = 10_000
 """Default bound on the rows of one reply (about 0.45 MB of JSON: a reply carries waypoints
 and legs too, and must stay within the wire's 1 MiB)."""
@@ -130,7 +130,7 @@ class Trajectory:
         return np.column_stack([getattr(self, name)[keep] for name in COLUMNS])
 
     def to_wire(self, max_rows: int = MAX_ROWS) -> dict:
-        """The contract's ``trajectory`` object, compact if the rows exceed ``max_rows``.
+        """The interface's ``trajectory`` object, compact if the rows exceed ``max_rows``.
 
         Raises BalanceBotError (LIMIT_EXCEEDED) when even the compact form has more rows.
         """

@@ -1,4 +1,4 @@
-"""Drive limits of the BalanceBot for timed trajectories (CONTRACT section 6), from its physics.
+"""Drive limits of the BalanceBot for timed trajectories (docs/interface.md, "Timed trajectories"), from its physics.
 
 Every limit is derived from the parameters in ``params.py`` with a stated margin; nothing here is
 tuned to make a course fast. Figures are for :func:`default_robot` (11.1 V, report Table 1
@@ -58,7 +58,7 @@ from balancebot.model.params import GRAVITY, RobotParams, default_robot
 
 @dataclass(frozen=True)
 class DriveLimits:
-    """What a timed trajectory may demand of the robot (CONTRACT section 6)."""
+    """What a timed trajectory may demand of the robot (docs/interface.md, "Timed trajectories")."""
 
     wheel_speed_mps: float
     """Bound on each wheel's rim speed ``|v ± ω b/2|``, m/s."""
@@ -85,7 +85,7 @@ class DriveLimits:
         return self.accel_mps2 / (0.5 * self.wheel_base_m)
 
     def as_dict(self) -> dict[str, float]:
-        """The contract's ``limits`` object (the wheel base is the robot's, not a limit)."""
+        """The interface's ``limits`` object (the wheel base is the robot's, not a limit)."""
         return {key: float(getattr(self, key)) for key in WIRE_KEYS}
 
 
@@ -96,7 +96,7 @@ WIRE_KEYS: tuple[str, ...] = (
     "lateral_accel_mps2",
     "yaw_rate_rps",
 )
-"""The keys of :meth:`DriveLimits.as_dict`, in the contract's order."""
+"""The keys of :meth:`DriveLimits.as_dict`, in the interface's order."""
 
 
 @dataclass(frozen=True)
@@ -190,3 +190,40 @@ def derive_limits(
 def default_limits() -> DriveLimits:
     """:func:`derive_limits` of the report's robot with the default margins."""
     return derive_limits()
+
+
+MANUAL_SPEED_SHARE = 0.6
+"""Share of the rim speed a person may command by hand: the rest is room for balancing and for
+the slew limiter's lag behind a key that is let go."""
+MANUAL_TURN_SHARE = 0.25
+"""Share of the yaw-rate limit a person may command by hand (a quarter keeps a turn on the spot
+gentle enough to stop within one key repeat)."""
+
+
+@dataclass(frozen=True)
+class ManualCaps:
+    """Caps on set-points given by hand: teleop's keys, the web console, a take-over.
+
+    linear: speed cap, m/s. angular: turning-rate cap, rad/s. Every manual path derives its caps
+    from :func:`manual_caps`, so they follow the drive limits (one source, not one per tool).
+    """
+
+    linear: float
+    angular: float
+
+    def __post_init__(self) -> None:
+        if not (self.linear > 0.0 and self.angular > 0.0):
+            raise ValueError("manual speed caps must be positive")
+
+
+def manual_caps(limits: DriveLimits | None = None) -> ManualCaps:
+    """The manual caps under ``limits`` (default: the report's robot's)."""
+    lim = limits if limits is not None else default_limits()
+    return ManualCaps(
+        linear=MANUAL_SPEED_SHARE * lim.wheel_speed_mps,
+        angular=MANUAL_TURN_SHARE * lim.yaw_rate_rps,
+    )
+
+
+MANUAL = manual_caps()
+"""The report's robot's manual caps (about 0.78 m/s and 3.1 rad/s)."""

@@ -1,5 +1,5 @@
 """The resolved scenario: the file's fields plus each gate's centre, normal, width and enter/exit
-points (CONTRACT section 1, ``scenario show``), as plain JSON data. ``balancebot scenario show``
+points (docs/interface.md, "The command line", ``scenario show``), as plain JSON data. ``balancebot scenario show``
 prints it; the controller sends it with its plan on ``NS/robot/plan`` for viewers."""
 
 from __future__ import annotations
@@ -9,7 +9,7 @@ from balancebot.scenario.model import Scenario
 
 
 def resolved(scenario: Scenario) -> dict:
-    """The contract's ``scenario show`` object."""
+    """The interface's ``scenario show`` object."""
     data = scenario.to_mapping()
     data["robot"] = {"max_width": scenario.robot.max_width, "radius": scenario.robot.radius}
     data["start"] = {"x": scenario.start.x, "y": scenario.start.y, "theta": scenario.start.theta}

@@ -5,7 +5,7 @@ every control period and tells which gate it crossed, how, and where the mission
 
 A *crossing* is the robot's centre going from one side of a gate's line to the other between
 its two post centres (a change of side beyond a post is driving round the gate, not through
-it). It is judged against the gate rule of CONTRACT section 2:
+it). It is judged against the gate rule of docs/interface.md, "Scenario files":
 
 - ``counted``: along the gate's normal, and the gate is the next one in the scenario's order;
 - ``wrong_way``: against the normal (whichever gate it is);

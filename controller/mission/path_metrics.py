@@ -17,16 +17,15 @@ import math
 import numpy as np
 import shapely
 
-from balancebot.scenario.model import CircleObstacle, PolygonObstacle, Scenario
+from balancebot.geometry.shapes import obstacle_shapes
+from balancebot.scenario.model import Scenario
 
 _EPS = 1e-9
 
 
 def post_disks(scenario: Scenario) -> np.ndarray:
     """(cx, cy, r) of every post and circle obstacle."""
-    disks = [(*p, g.post_radius) for g in scenario.gates for p in (g.left, g.right)]
-    disks += [(*o.center, o.radius) for o in scenario.obstacles if isinstance(o, CircleObstacle)]
-    return np.asarray(disks, dtype=float).reshape(-1, 3)
+    return obstacle_shapes(scenario).disks
 
 
 class ClearanceField:
@@ -36,11 +35,7 @@ class ClearanceField:
     def __init__(self, scenario: Scenario) -> None:
         self.robot_radius = scenario.robot.radius
         disks = post_disks(scenario)
-        polygons = [
-            shapely.Polygon(o.vertices)
-            for o in scenario.obstacles
-            if isinstance(o, PolygonObstacle)
-        ]
+        polygons = [shapely.Polygon(v) for v in obstacle_shapes(scenario).polygons]
         self._geoms = np.array([*shapely.points(disks[:, :2]), *polygons], dtype=object)
         self._radii = np.concatenate([disks[:, 2], np.zeros(len(polygons))])
         self._r_max = float(self._radii.max()) if len(self._radii) else 0.0

@@ -1,7 +1,7 @@
 """What a mission reports: its telemetry message and the running totals of its summary.
 
 Pure (no Zenoh): :func:`telemetry_message` builds the ``NS/robot/telemetry`` payload of
-CONTRACT section 4 from a rig and its :class:`~balancebot.controller.mission.runner.MissionRunner`;
+docs/interface.md, "Zenoh" from a rig and its :class:`~balancebot.controller.mission.runner.MissionRunner`;
 :class:`MissionMetrics` accumulates the lengths, clearance, pitch and drift of the run.
 """
 
@@ -15,7 +15,7 @@ from balancebot.controller.mission.runner import MissionRunner
 
 
 def telemetry_message(rig, runner: MissionRunner, metrics: MissionMetrics | None = None) -> dict:
-    """The ``NS/robot/telemetry`` payload (CONTRACT section 4) plus the mission's progress
+    """The ``NS/robot/telemetry`` payload (docs/interface.md, "Zenoh") plus the mission's progress
     (and, given the run's ``metrics``, whether the footprint has touched anything: ``contact``).
 
     ``pitch``, ``v`` and ``omega`` are the controller's estimates; the kinematic plant has no

@@ -48,6 +48,7 @@ from balancebot.controller.mission.options import TaskOptions, make_tracker
 from balancebot.controller.rig import Rig
 from balancebot.controller.tracking.trajectory import TrajectoryTracker, waypoint_times
 from balancebot.interface.plan import Waypoint
+from balancebot.model.limits import MANUAL as MANUAL_CAPS
 
 
 class MissionState(StrEnum):
@@ -70,8 +71,9 @@ class MissionParams:
     """Limits and timings of the mission.
 
     deadman_s: a manual set-point falls back to zero this long after the last message, s.
-    max_linear: manual linear set-points are clamped to +-this, m/s.
-    max_angular: manual turning set-points are clamped to +-this, rad/s.
+    max_linear: manual linear set-points are clamped to +-this, m/s (the drive limits' manual
+        caps, :func:`balancebot.model.limits.manual_caps`).
+    max_angular: manual turning set-points are clamped to +-this, rad/s (likewise).
     max_accel: slew limit of the linear reference, m/s^2.
     max_turn_accel: slew limit of the turning reference, rad/s^2.
     settle_s: simulated seconds the robot balances at the goal before the mission counts as
@@ -80,30 +82,12 @@ class MissionParams:
     """
 
     deadman_s: float = 0.5
-    max_linear: float = 0.8
-    max_angular: float = 3.0
+    max_linear: float = MANUAL_CAPS.linear
+    max_angular: float = MANUAL_CAPS.angular
     max_accel: float = 1.0
     max_turn_accel: float = 10.0
     settle_s: float = 1.0
     release_hold_s: float = 1.0
-
-
-def plan_waypoints(plan: dict) -> list[Waypoint]:
-    """The waypoints of a contract plan object (``{"waypoints": [{"x", "y", "kind", "gate"}]}``)."""
-    return [
-        Waypoint(float(w["x"]), float(w["y"]), str(w.get("kind", "turn")), w.get("gate"))
-        for w in plan["waypoints"]
-    ]
-
-
-def plan_trajectory(plan: dict) -> np.ndarray | None:
-    """The rows (t, x, y, theta, v, omega) of a plan's ``trajectory``, expanded; None when the
-    plan has none (a service older than CONTRACT section 6)."""
-    if "trajectory" not in plan:
-        return None
-    from balancebot.interface.trajectory import from_wire
-
-    return from_wire(plan["trajectory"]).rows()
 
 
 class MissionRunner:

@@ -23,7 +23,7 @@ import zenoh
 
 from balancebot.controller.mission.pose_score import PoseScore
 from balancebot.controller.mission.report import telemetry_message
-from balancebot.controller.mission.runner import MissionState, plan_trajectory, plan_waypoints
+from balancebot.controller.mission.runner import MissionState
 from balancebot.controller.node.link import ControlLink, HealthMonitor, PlanFetch
 from balancebot.controller.node.mocap_link import MocapLink
 from balancebot.controller.node.plan_share import PlanShare
@@ -31,6 +31,7 @@ from balancebot.controller.node.telemetry_log import TelemetryLog
 from balancebot.controller.node.timing import LoopTiming
 from balancebot.errors import BalanceBotError, ErrorCode
 from balancebot.interface.keys import telemetry_key
+from balancebot.interface.plan_check import decode_plan
 from balancebot.interface.telemetry import encode_message
 from balancebot.transport import zconfig
 
@@ -221,7 +222,9 @@ class ControlLoop:
 
     def _got_plan(self, link: ControlLink, plan: dict, attempts: int) -> None:
         self.plan = plan
-        self.runner.set_plan(plan_waypoints(plan), plan_trajectory(plan))
+        decoded, trajectory = decode_plan(plan)
+        rows = None if trajectory is None else trajectory.rows()
+        self.runner.set_plan(list(decoded.waypoints), rows)
         if self._share is not None:
             self._share.publish(plan, self.rig.t)
         log.info(

@@ -1,4 +1,4 @@
-"""``NS/robot/plan`` (CONTRACT section 7): the plan the controller drives, for viewers.
+"""``NS/robot/plan`` (docs/interface.md, "Live view"): the plan the controller drives, for viewers.
 
 The message is ``{"version": 1, "plan": {...} | null, "scenario": {...}}``: the plan object as
 the service returned it (null until it comes, and in manual mode) and the resolved scenario (as

@@ -1,8 +1,8 @@
 """Telemetry log: the controller's ``NS/robot/telemetry`` messages in an MCAP file.
 
-Topics and schemas are the live view's (CONTRACT section 7, :mod:`balancebot.interface.topics`), so
+Topics and schemas are the live view's (docs/interface.md, "Live view", :mod:`balancebot.interface.topics`), so
 one Foxglove layout draws a live run and its log: ``/robot/state`` holds each telemetry object
-of CONTRACT section 4 (schema ``balancebot.Telemetry``, a full JSON Schema); ``/tf``
+of docs/interface.md, "Zenoh" (schema ``balancebot.Telemetry``, a full JSON Schema); ``/tf``
 (``foxglove.FrameTransforms``), ``/robot/pose_odom`` (``foxglove.PoseInFrame``) and ``/log``
 (``foxglove.Log``, the controller's state and message changes) are derived from it; ``/arena``
 and ``/plan`` (``foxglove.SceneUpdate``) come from :meth:`TelemetryLog.write_plan`, and

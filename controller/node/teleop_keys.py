@@ -22,6 +22,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass, replace
 
+from balancebot.model.limits import MANUAL
+
 MOVE_BINDINGS: dict[str, tuple[int, int]] = {
     "i": (1, 0),
     "o": (1, -1),
@@ -68,11 +70,12 @@ Esc or Ctrl-C : quit (sends a zero command)"""
 class TeleopLimits:
     """Upper bounds on the speeds the keys can reach.
 
-    max_speed: linear speed cap, m/s. max_turn: angular speed cap, rad/s.
+    max_speed: linear speed cap, m/s. max_turn: angular speed cap, rad/s. By default the drive
+    limits' manual caps (:func:`balancebot.model.limits.manual_caps`).
     """
 
-    max_speed: float = 1.0
-    max_turn: float = 3.0
+    max_speed: float = MANUAL.linear
+    max_turn: float = MANUAL.angular
 
     def __post_init__(self) -> None:
         if not (self.max_speed > 0.0 and self.max_turn > 0.0):
@@ -132,7 +135,7 @@ def handle_key(state: TeleopState, key: str, limits: TeleopLimits | None = None)
 
 
 def twist_message(state: TeleopState) -> dict:
-    """The ``NS/robot/cmd_vel`` payload (CONTRACT section 4) for ``state``."""
+    """The ``NS/robot/cmd_vel`` payload (docs/interface.md, "Zenoh") for ``state``."""
     return {"version": 1, "linear": state.linear, "angular": state.angular}
 
 

@@ -7,8 +7,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from balancebot.geometry.gates import BAR_HALF_THICKNESS, make_gate
-from balancebot.scenario.model import CircleObstacle, Scenario
+from balancebot.geometry.shapes import obstacle_shapes
+from balancebot.scenario.model import Scenario
 
 WALLS: tuple[str, ...] = ("wall xmin", "wall xmax", "wall ymin", "wall ymax")
 
@@ -33,35 +33,25 @@ class MonitorObstacles:
 
 def monitor_obstacles(scenario: Scenario) -> MonitorObstacles:
     """Every post, bar, obstacle and wall of ``scenario`` (bars are masked per check)."""
-    gates = [make_gate(spec, scenario.robot.radius) for spec in scenario.gates]
-    circles, names = [], []
-    for g in gates:
-        for side, post in (("left", g.left), ("right", g.right)):
-            circles.append((*post, g.post_radius))
-            names.append(f"{g.name} {side} post")
-    segments = [(*g.right, *g.left, BAR_HALF_THICKNESS) for g in gates]
-    segment_names = [f"{g.name} bar" for g in gates]
-    for i, ob in enumerate(scenario.obstacles):
-        if isinstance(ob, CircleObstacle):
-            circles.append((*ob.center, ob.radius))
-            names.append(f"obstacles[{i}]")
-            continue
-        vertices = ob.vertices
-        for a, b in zip(vertices, vertices[1:] + vertices[:1], strict=True):
-            segments.append((*a, *b, 0.0))
-            segment_names.append(f"obstacles[{i}]")
-    a = scenario.arena
+    shapes = obstacle_shapes(scenario)
+    edges, edge_names = [], []
+    for vertices, name in zip(shapes.polygons, shapes.polygon_names, strict=True):
+        for a, b in zip(vertices, np.roll(vertices, -1, axis=0), strict=True):
+            edges.append((*a, *b, 0.0))
+            edge_names.append(name)
+    xmin, xmax, ymin, ymax = shapes.box
     sides = (
-        ((a.xmin, a.ymin), (a.xmin, a.ymax)),
-        ((a.xmax, a.ymin), (a.xmax, a.ymax)),
-        ((a.xmin, a.ymin), (a.xmax, a.ymin)),
-        ((a.xmin, a.ymax), (a.xmax, a.ymax)),
+        ((xmin, ymin), (xmin, ymax)),
+        ((xmax, ymin), (xmax, ymax)),
+        ((xmin, ymin), (xmax, ymin)),
+        ((xmin, ymax), (xmax, ymax)),
     )
-    segments += [(*p, *q, 0.0) for p, q in sides]
+    edges += [(*p, *q, 0.0) for p, q in sides]
+    segments = np.vstack([shapes.bars, np.asarray(edges, dtype=float).reshape(-1, 5)])
     return MonitorObstacles(
-        circles=np.asarray(circles, dtype=float).reshape(-1, 3),
-        segments=np.asarray(segments, dtype=float).reshape(-1, 5),
-        bar_count=len(gates),
+        circles=np.array(shapes.disks),
+        segments=segments,
+        bar_count=len(shapes.bars),
         radius=scenario.robot.radius,
-        names=(*names, *segment_names, *WALLS),
+        names=(*shapes.disk_names, *shapes.bar_names, *edge_names, *WALLS),
     )

@@ -1,4 +1,4 @@
-"""Trajectory tracking: drive a timed trajectory (CONTRACT section 6) at the speed it was planned.
+"""Trajectory tracking: drive a timed trajectory (docs/interface.md, "Timed trajectories") at the speed it was planned.
 
 The reference comes from the trajectory at a reference time ``tau``, not from the clock: each
 period ``tau`` advances by ``dt * rate``, and ``rate`` drops below 1 when the robot falls
@@ -29,8 +29,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from balancebot.geometry.angles import wrap_angle
+from balancebot.model.params import GRAVITY
 
-GRAVITY = 9.81
 AHEAD_S = 2.0
 """Seconds of the trajectory ahead handed to the collision monitor: more than any braking
 takes from the robot's top speed (1.3 m/s at 1.45 m/s^2, after 0.3 s of reaction: 1.2 s)."""

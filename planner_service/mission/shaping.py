@@ -1,5 +1,5 @@
 """Shape a planned route for speed: smooth it inside its free corridor, gates crossed anywhere
-between their posts, and verify the result exactly (the time objective, CONTRACT section 6).
+between their posts, and verify the result exactly (the time objective, docs/interface.md, "Timed trajectories").
 
 The route's parts (:class:`~.timed.RouteParts`) are smoothed by the elastic band of
 :mod:`balancebot.planner_service.trajectory.smoothing` against the posts, the obstacles and the
@@ -25,6 +25,7 @@ import numpy as np
 import shapely
 
 from balancebot.geometry.gates import make_gate
+from balancebot.geometry.shapes import obstacle_shapes
 from balancebot.interface.plan import Waypoint
 from balancebot.model.limits import DriveLimits
 from balancebot.planner_service.trajectory.obstacles import Obstacles
@@ -35,7 +36,7 @@ from balancebot.planner_service.trajectory.smoothing import (
     smooth_route,
 )
 from balancebot.planner_service.trajectory.timing import time_path
-from balancebot.scenario.model import CircleObstacle, PolygonObstacle, Scenario
+from balancebot.scenario.model import Scenario
 
 TURN_RADII_M = (0.15, 0.3, 0.5)
 """Smoothing strengths tried in turn (the radius free turns settle at), m: the first whose
@@ -81,11 +82,8 @@ class _Sets:
 def _obstacles(scenario: Scenario) -> Obstacles:
     """What the smoother keeps clear of: posts, obstacles, walls (the closed gates' bars are
     left to the exact check, which rejects a shape that cuts through one)."""
-    a = scenario.arena
-    posts = [(*p, g.post_radius) for g in scenario.gates for p in (g.left, g.right)]
-    circles = [(*o.center, o.radius) for o in scenario.obstacles if isinstance(o, CircleObstacle)]
-    polygons = [o.vertices for o in scenario.obstacles if isinstance(o, PolygonObstacle)]
-    return Obstacles.build(posts + circles, (), polygons, (a.xmin, a.xmax, a.ymin, a.ymax))
+    shapes = obstacle_shapes(scenario)
+    return Obstacles.build(shapes.disks, (), shapes.polygons, shapes.box)
 
 
 def shape_route(scenario: Scenario, parts, spaces, limits: DriveLimits) -> Shaped:

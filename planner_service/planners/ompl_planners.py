@@ -60,7 +60,7 @@ PLANNERS: dict[str, Callable[[ob.SpaceInformation], ob.Planner]] = {
     "fmt": og.FMT,
     "aorrtc": og.AORRTC,
 }
-"""OMPL planner ids of the contract and the OMPL class each one runs."""
+"""OMPL planner ids of docs/interface.md and the OMPL class each one runs."""
 
 THREADED_TERMINATION = frozenset({"prmstar"})
 """Planners that evaluate their termination condition on a thread of their own (PRM* grows its

@@ -1,4 +1,4 @@
-"""The planning service on Zenoh (CONTRACT section 4): queryables in front of a worker pool.
+"""The planning service on Zenoh (docs/interface.md, "Zenoh"): queryables in front of a worker pool.
 
 An instance declares
 

@@ -5,7 +5,7 @@ through a turn but lengthens the path, and what pays depends on the course (the 
 found wider hairpins slower on a stadium). So the route is smoothed at each of a few strengths,
 each result is timed under the limits, and the fastest is kept; the route itself, driven with
 stops as RTR drives it, is a candidate too, so the result is never slower than the length
-objective's plan (CONTRACT section 6: "keeping whichever is faster").
+objective's plan (docs/interface.md, "Timed trajectories": "keeping whichever is faster").
 """
 
 from __future__ import annotations

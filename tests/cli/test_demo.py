@@ -22,6 +22,7 @@ from repo_paths import REPO
 
 from balancebot.cli import demo
 from balancebot.controller.node.telemetry_log import read_telemetry
+from balancebot.processes import ChildGroup, Interrupted
 
 ROOT = REPO
 MARK = "BALANCEBOT_TEST_MARK"
@@ -108,7 +109,7 @@ def test_ctrl_c_stops_every_process_and_finalises_the_log(tmp_path):
 
 
 def test_a_signal_while_a_child_starts_never_orphans_it(tmp_path, monkeypatch):
-    children = demo.Children(tmp_path)
+    children = ChildGroup(tmp_path, stop_order=("control", "viz", "serve"))
     started: list[subprocess.Popen] = []
     real = subprocess.Popen
 
@@ -121,7 +122,7 @@ def test_a_signal_while_a_child_starts_never_orphans_it(tmp_path, monkeypatch):
     monkeypatch.setattr(subprocess, "Popen", popen)
     previous = demo._install_handlers(children)
     try:
-        with pytest.raises(demo._Interrupted):
+        with pytest.raises(Interrupted):
             children.start("serve", ["serve"])
         children.stop_all()
         orphans = [p.pid for p in started if p.poll() is None]

@@ -1,4 +1,4 @@
-"""``balancebot plan``: JSON per the contract for every planner, plots, one-line errors."""
+"""``balancebot plan``: JSON per docs/interface.md for every planner, plots, one-line errors."""
 
 from __future__ import annotations
 

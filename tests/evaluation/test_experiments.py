@@ -14,7 +14,7 @@ from balancebot.controller.control.gains import DEFAULT
 from balancebot.evaluation.experiments import LOOPS, PUSHES, impulse_metrics, run_impulse
 from balancebot.evaluation.tuning import evaluate, itae, quick_specs, tune
 
-CONTRACT_KEYS = {"ok", "loop", "overshoot", "settling_time_s", "peak", "fell", "plant"}
+DOCUMENTED_KEYS = {"ok", "loop", "overshoot", "settling_time_s", "peak", "fell", "plant"}
 
 
 def test_metrics_of_a_damped_cosine():
@@ -48,7 +48,7 @@ def test_each_push_is_caught_and_settles(loop):
     assert result.settling_time_s < result.spec.record_s - 0.5
     assert 0.0 <= result.overshoot < 0.5
     assert abs(result.peak) > 0.0
-    assert set(result.to_json()) >= CONTRACT_KEYS
+    assert set(result.to_json()) >= DOCUMENTED_KEYS
 
 
 @pytest.mark.parametrize("loop", ["velocity", "turn"])
@@ -93,7 +93,7 @@ def test_experiment_cli_json(capsys, tmp_path):
     plot = tmp_path / "turn.png"
     assert main(["experiment", "impulse", "turn", "--json", "--plot", str(plot)]) == 0
     obj = json.loads(capsys.readouterr().out)
-    assert set(obj) >= CONTRACT_KEYS
+    assert set(obj) >= DOCUMENTED_KEYS
     assert obj["ok"] is True and obj["loop"] == "turn" and obj["plant"] == "dynamic"
     assert obj["impulse"]["amplitude"] == PUSHES["turn"].amplitude
     assert plot.stat().st_size > 0

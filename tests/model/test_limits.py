@@ -22,13 +22,13 @@ from balancebot.model.limits import (
 )
 from balancebot.model.params import GRAVITY, default_robot
 
-CONTRACT_RIM_SPEED = 1.62
-"""m/s: the report's no-load rim speed (CONTRACT section 6), which no limit may exceed."""
+DOCUMENTED_RIM_SPEED = 1.62
+"""m/s: the report's no-load rim speed (docs/interface.md, "Timed trajectories"), which no limit may exceed."""
 
 
 def test_limits_stay_inside_what_the_motors_and_a_balancer_can_do():
     robot, margins, lim = default_robot(), LimitMargins(), default_limits()
-    assert lim.wheel_speed_mps < rim_no_load_speed(robot) < CONTRACT_RIM_SPEED
+    assert lim.wheel_speed_mps < rim_no_load_speed(robot) < DOCUMENTED_RIM_SPEED
     assert lim.wheel_speed_mps == pytest.approx(0.85 * rim_no_load_speed(robot))
     lean = margins.lean_max_rad
     assert lim.accel_mps2 < lean_acceleration(robot, lean) < GRAVITY * math.tan(lean)

@@ -36,7 +36,7 @@ from balancebot.scenario.model import Scenario
 
 
 def check_outcome(call) -> Scenario | None:
-    """Run ``call``; a Scenario, or None after checking its error against the contract."""
+    """Run ``call``; a Scenario, or None after checking its error against docs/interface.md."""
     try:
         with hard_deadline():
             result = call()
@@ -54,7 +54,7 @@ def check_error(exc: BalanceBotError) -> None:
         assert problem.code in ErrorCode
         assert problem.field is None or isinstance(problem.field, str)
         assert isinstance(problem.message, str) and problem.message
-    # The error must be sendable as the contract's JSON error object.
+    # The error must be sendable as the interface's JSON error object.
     json.dumps(exc.to_json(), allow_nan=False)
     str(exc)
 

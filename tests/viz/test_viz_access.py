@@ -9,6 +9,7 @@ import threading
 
 import pytest
 
+from balancebot.model.limits import MANUAL
 from balancebot.viz.access import (
     TokenGate,
     is_loopback,
@@ -16,7 +17,7 @@ from balancebot.viz.access import (
     resolve_token,
     token_matches,
 )
-from balancebot.viz.console import Broadcast, ConsoleServer, DriveLimits, parse_set_point
+from balancebot.viz.console import Broadcast, ConsoleServer, parse_set_point
 
 TOKEN = "s3cret-token-123"
 
@@ -67,8 +68,8 @@ def test_estop_and_set_points_reach_the_commands(console):
     server, commands, _ = console
     assert call(server, "POST", "/api/estop", {})[0] == 200
     status, data = call(server, "POST", "/api/cmd_vel", {"linear": 9.0, "angular": -0.5})
-    assert status == 200 and json.loads(data)["sent"] == [DriveLimits().linear, -0.5]
-    assert commands.estops == 1 and commands.set_points == [(DriveLimits().linear, -0.5)]
+    assert status == 200 and json.loads(data)["sent"] == [MANUAL.linear, -0.5]
+    assert commands.estops == 1 and commands.set_points == [(MANUAL.linear, -0.5)]
 
 
 @pytest.mark.parametrize(
@@ -86,7 +87,7 @@ def test_a_bad_set_point_is_refused_naming_its_field(console, body, field):
     assert status == 400 and json.loads(data)["error"].startswith(field)
     assert commands.set_points == []
     with pytest.raises(ValueError, match="finite"):
-        parse_set_point(b'{"linear": NaN, "angular": 0}', DriveLimits())
+        parse_set_point(b'{"linear": NaN, "angular": 0}', MANUAL)
 
 
 def test_other_web_pages_cannot_command_through_the_browser(console):

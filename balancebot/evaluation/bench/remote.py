@@ -24,7 +24,8 @@ from balancebot.evaluation.bench.runs import BenchAbort
 from balancebot.evaluation.bench.sets import BenchCase
 from balancebot.interface import plan_request
 from balancebot.interface.keys import DEFAULT_NAMESPACE
-from balancebot.interface.plan import LegResult, Plan, PlanOptions, Waypoint
+from balancebot.interface.plan import Plan, PlanOptions
+from balancebot.interface.plan_check import decode_plan
 from balancebot.planner_service.service import intake
 from balancebot.transport import zconfig
 from balancebot.transport.planner_client import NoReply, PlannerClient
@@ -42,28 +43,6 @@ def request_budget(case: BenchCase, options: PlanOptions) -> float:
     if options.planner in RUN_TO_COMPLETION:
         return plan_request.MAX_TIME_LIMIT_S
     return options.time_limit_s / intake.leg_time_limit(case.scenario, 1.0)
-
-
-def plan_from_json(obj: dict) -> Plan:
-    """The :class:`Plan` a service reply carries (CONTRACT section 1's plan object)."""
-    return Plan(
-        planner=obj["planner"],
-        scenario=obj["scenario"],
-        length_m=obj["length_m"],
-        planning_time_s=obj["planning_time_s"],
-        waypoints=tuple(Waypoint(w["x"], w["y"], w["kind"], w["gate"]) for w in obj["waypoints"]),
-        legs=tuple(
-            LegResult(
-                leg["from"],
-                leg["to"],
-                leg["length_m"],
-                leg["planning_time_s"],
-                leg.get("optimal_length_m"),
-            )
-            for leg in obj["legs"]
-        ),
-        optimal_length_m=obj.get("optimal_length_m"),
-    )
 
 
 class ServicePlanner:
@@ -95,7 +74,7 @@ class ServicePlanner:
             with self._lock:
                 name = handle.instance or "(shared key)"
                 self.requests_per_instance[name] = self.requests_per_instance.get(name, 0) + 1
-        return plan_from_json(plan)
+        return decode_plan(plan)[0]
 
 
 @contextmanager

@@ -20,11 +20,11 @@ from balancebot.controller.mission.runner import (
     MissionParams,
     MissionRunner,
     MissionState,
-    plan_waypoints,
 )
 from balancebot.controller.sim.rig import SimRig
 from balancebot.evaluation.tasks import TaskOptions, min_clearance
 from balancebot.interface.plan import Waypoint
+from balancebot.interface.plan_check import decode_plan
 from balancebot.interface.telemetry import TELEMETRY_SCHEMA, encode_message
 from balancebot.scenario.model import Arena, GateSpec, Pose, RobotSpec, Scenario
 
@@ -232,8 +232,15 @@ def test_a_plan_needs_a_start_and_a_waypoint_and_is_set_once():
     runner = MissionRunner(make_rig())
     runner.set_plan([Waypoint(0.0, 0.0, "start")])
     assert runner.waypoints == []
-    plan = {"waypoints": [w.to_json() for w in two_laps()]}
-    runner.set_plan(plan_waypoints(plan))
+    plan = {
+        "planner": "exact",
+        "scenario": "two-laps",
+        "length_m": 1.0,
+        "planning_time_s": 0.0,
+        "waypoints": [w.to_json() for w in two_laps()],
+        "legs": [],
+    }
+    runner.set_plan(list(decode_plan(plan)[0].waypoints))
     runner.set_plan([Waypoint(0.0, 0.0, "start"), Waypoint(1.0, 1.0, "goal")])
     assert runner.waypoints == two_laps()
 

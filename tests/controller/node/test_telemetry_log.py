@@ -30,7 +30,7 @@ from balancebot.interface.telemetry import (
 
 
 def telemetry(i: int) -> dict:
-    """A CONTRACT section 4 telemetry message that differs with ``i``."""
+    """A docs/interface.md, "Zenoh" telemetry message that differs with ``i``."""
     return {
         "version": 1,
         "t": i * 0.01,

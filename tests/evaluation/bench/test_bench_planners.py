@@ -45,7 +45,7 @@ from balancebot.scenario.loader import parse_scenario
 
 CIRCLES = bench_sets.bench_data_dir() / bench_sets.CIRCLES_DIR
 FAST = ["--time-limit", "0.05", "--runs", "2"]
-CONTRACT_RUN_KEYS = {"scenario", "planner", "seed", "solved", "planning_time_s", "length_m",
+DOCUMENTED_RUN_KEYS = {"scenario", "planner", "seed", "solved", "planning_time_s", "length_m",
                      "length_ratio", "min_clearance_m", "waypoints"}  # fmt: skip
 
 
@@ -310,7 +310,7 @@ def test_bench_writes_json_csv_plots_and_an_ompl_database(tmp_path, capsys):
     status, out = bench(capsys, *cases, *planners, *FAST, *files)
     assert status == 0 and out["ok"] is True
     runs = out["runs"]
-    assert len(runs) == 2 * 3 * 2 and all(set(r) >= CONTRACT_RUN_KEYS for r in runs)
+    assert len(runs) == 2 * 3 * 2 and all(set(r) >= DOCUMENTED_RUN_KEYS for r in runs)
     assert [s["planner"] for s in out["summary"]] == ["astar", "exact", "rrtconnect"]
     for r in runs:
         assert r["solved"], r

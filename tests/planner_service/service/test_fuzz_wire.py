@@ -294,7 +294,7 @@ def e2e_corpus(seed: int = 8) -> list[bytes | None]:
 
 def test_fuzzed_payloads_over_zenoh_each_get_one_reply(planning_service, planner_client):
     key = plan_key(planner_client.namespace)
-    wrong = []  # every payload whose reply breaks the contract, to see them all at once
+    wrong = []  # every payload whose reply breaks docs/interface.md, to see them all at once
     for i, payload in enumerate(e2e_corpus()):
         replies = all_replies(planner_client.session, key, payload, QUICK_LIMIT_S + 5.0)
         shown = None if payload is None else payload[:60]

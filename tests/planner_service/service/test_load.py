@@ -4,7 +4,7 @@ Each client thread sends its next plan request (seed-gates-x10, astar, the real 
 as the last one has ended, with raw Zenoh queries so that every reply is counted: a query that
 ends without a reply is lost, one with two is duplicated. ``make test`` runs LOAD_SECONDS = 5 s;
 ``BALANCEBOT_FUZZ=1`` (``make fuzz``) runs the issue's 60 s and also ``balancebot bench
-service`` for the contract's figures. ``BALANCEBOT_LOAD_SECONDS`` overrides the duration.
+service`` for the interface's figures. ``BALANCEBOT_LOAD_SECONDS`` overrides the duration.
 The latency percentiles are printed, never asserted: the machine is shared.
 """
 

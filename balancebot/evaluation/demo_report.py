@@ -21,7 +21,7 @@ from rich.table import Table
 
 from balancebot.controller.node.telemetry_log import read_telemetry
 from balancebot.geometry.plot import FIGSIZE, plot_path, plot_scenario
-from balancebot.interface.plan import Plan, Waypoint
+from balancebot.interface.plan_check import decode_plan
 from balancebot.planner_service.mission.plot import save_plan_plot
 from balancebot.scenario.model import Scenario
 
@@ -51,21 +51,8 @@ SUMMARY_KEYS = (
 """What the demo's summary takes from the controller's."""
 
 
-def plan_from_json(plan: dict) -> Plan:
-    """The contract's plan object as a :class:`Plan` (for the plot; legs left out)."""
-    return Plan(
-        planner=plan["planner"],
-        scenario=plan["scenario"],
-        length_m=plan["length_m"],
-        planning_time_s=plan["planning_time_s"],
-        waypoints=tuple(
-            Waypoint(w["x"], w["y"], w["kind"], w.get("gate")) for w in plan["waypoints"]
-        ),
-    )
-
-
 def write_plan_png(scenario: Scenario, plan: dict, out: Path) -> None:
-    save_plan_plot(scenario, plan_from_json(plan), out)
+    save_plan_plot(scenario, decode_plan(plan)[0], out)
 
 
 def write_trajectory_png(scenario: Scenario, plan: dict | None, log: Path, out: Path) -> int:
@@ -112,7 +99,6 @@ def write_speed_png(scenario: Scenario, plan: dict | None, log: Path, out: Path)
     """The true path coloured by speed, and speed against time, planned and driven."""
     import numpy as np
 
-    from balancebot.controller.mission.runner import plan_trajectory
     from balancebot.geometry.speed_plot import save_speed_plot
 
     messages = [
@@ -121,7 +107,8 @@ def write_speed_png(scenario: Scenario, plan: dict | None, log: Path, out: Path)
     driven = np.array(
         [(m["t"], m["pose_true"]["x"], m["pose_true"]["y"], m["v"]) for m in messages]
     ).reshape(-1, 4)
-    planned = None if plan is None else plan_trajectory(plan)
+    trajectory = None if plan is None else decode_plan(plan)[1]
+    planned = None if trajectory is None else trajectory.rows()
     save_speed_plot(scenario, driven, planned, out, scenario.name)
 
 
