@@ -1,4 +1,5 @@
-"""Error codes of the public contract (docs/interface.md, "Error codes") and the exceptions that carry them.
+"""Error codes of the public contract (docs/interface.md, "Error codes") and the exceptions that
+carry them.
 
 Every user-facing failure is a :class:`BalanceBotError` with a code, a message and the path of the
 field at fault, so the CLI and the service can report it without a traceback.

@@ -1,6 +1,7 @@
 """The arena and the plan as ``foxglove.SceneUpdate`` objects (JSON form), built from plain data.
 
-Input is the ``NS/robot/plan`` message of docs/interface.md, "Live view": the resolved ``scenario`` (as
+Input is the ``NS/robot/plan`` message of docs/interface.md, "Live view": the resolved ``scenario``
+(as
 ``balancebot scenario show --json`` prints it) and the ``plan`` (waypoints, and a
 ``trajectory`` with columns ``t, x, y, theta, v, omega`` when the planner timed it).
 Foxglove's pitfalls are handled here once: every colour carries its alpha, every quaternion its

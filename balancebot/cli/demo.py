@@ -177,7 +177,8 @@ def run(args) -> int:
 
 
 def _install_handlers(children: ChildGroup) -> dict:
-    """:meth:`balancebot.processes.ChildGroup.on_signal` for SIGINT, SIGTERM and SIGHUP; the handlers it replaced."""
+    """:meth:`balancebot.processes.ChildGroup.on_signal` for SIGINT, SIGTERM and SIGHUP; the
+    handlers it replaced."""
     return {
         sig: signal.signal(sig, children.on_signal)
         for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)

@@ -1,4 +1,5 @@
-"""``balancebot mocap``: a motion-capture system's rigid body on NS/robot/mocap (docs/interface.md, "External pose").
+"""``balancebot mocap``: a motion-capture system's rigid body on NS/robot/mocap (docs/interface.md,
+"External pose").
 
 Connects to the capture system with the motioncapture library, converts the body's pose to the
 arena's frame (--axes, --origin, --yaw-offset, --body-yaw) and publishes

@@ -1,4 +1,5 @@
-"""The report's impulse experiments (Fig. 5-7) on the simulated rig (:mod:`balancebot.controller.sim.rig`).
+"""The report's impulse experiments (Fig. 5-7) on the simulated rig
+(:mod:`balancebot.controller.sim.rig`).
 
 Impulse experiment, exactly. The robot is calibrated (IMU offsets, duty 0) and balances at rest
 for ``lead_s`` with all references 0; then, at t = 0:

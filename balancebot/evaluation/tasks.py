@@ -1,4 +1,5 @@
-"""The report's tasks 1, 2 and 4 in simulation, scored like the report (docs/interface.md, "The command line").
+"""The report's tasks 1, 2 and 4 in simulation, scored like the report (docs/interface.md, "The
+command line").
 
 - ``square`` (task 1): a 1 m square driven ``laps`` times by RTR on odometry feedback; scored by
   the mean of truth - odometry over the run (the report's Table 4) and at the end; with

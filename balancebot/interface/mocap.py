@@ -1,4 +1,5 @@
-"""``NS/robot/mocap`` on the wire (docs/interface.md, "External pose"): an external pose, encoded and checked.
+"""``NS/robot/mocap`` on the wire (docs/interface.md, "External pose"): an external pose, encoded
+and checked.
 
 ``{"version": 1, "t": seconds, "x": m, "y": m, "theta": rad, "frame": "world"}``. ``t`` is the
 capture time: UNIX seconds from ``balancebot mocap`` (a real capture system), simulated seconds

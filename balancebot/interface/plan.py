@@ -26,7 +26,8 @@ MAX_CLEARANCE_M = 0.5
 """Largest clearance a request may ask for, in metres."""
 OBJECTIVES = ("length", "time")
 """``length``: the shortest path (its trajectory stops at every corner, as RTR drives it);
-``time``: the fastest trajectory the robot can drive without stopping (docs/interface.md, "Timed trajectories")."""
+``time``: the fastest trajectory the robot can drive without stopping (docs/interface.md, "Timed
+trajectories")."""
 
 
 @dataclass(frozen=True)
@@ -105,7 +106,8 @@ class LapBlock:
 
 @dataclass(frozen=True)
 class Plan:
-    """A whole mission's path: all gates, all laps, as labelled waypoints (docs/interface.md, "The command line").
+    """A whole mission's path: all gates, all laps, as labelled waypoints (docs/interface.md, "The
+    command line").
 
     ``lap_block`` marks the laps that repeat exactly; a plan of more than :data:`COMPACT_AT`
     waypoints sends them once, with ``"repeat"`` saying how often (see :func:`expand_plan`),

@@ -1,6 +1,7 @@
 """The client's strict reading of the plan in a reply: the fields a controller drives by.
 
-A plan reply is checked as strictly as the service checks a request (docs/interface.md sections 1 and
+A plan reply is checked as strictly as the service checks a request (docs/interface.md sections 1
+and
 4): ``planner`` and ``scenario`` strings, ``length_m`` and ``planning_time_s`` finite numbers
 >= 0, at least two ``waypoints`` (``x``, ``y`` finite; ``kind`` one of :data:`WAYPOINT_KINDS`;
 ``gate`` a string or null), ``legs`` objects (``from``, ``to`` strings; ``length_m``,

@@ -1,4 +1,5 @@
-"""The planning service's replies (docs/interface.md, "Zenoh"): success, error and health payloads, and
+"""The planning service's replies (docs/interface.md, "Zenoh"): success, error and health payloads,
+and
 the client's strict reading of them (the plan's fields: :mod:`.plan_check`). The requests are
 :mod:`.wire`'s."""
 

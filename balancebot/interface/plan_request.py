@@ -1,4 +1,5 @@
-"""The planning service's wire format (docs/interface.md, "Zenoh"), pure: bytes in, validated data out.
+"""The planning service's wire format (docs/interface.md, "Zenoh"), pure: bytes in, validated data
+out.
 
 A request is checked in two steps. :func:`decode_request` runs in the service's main process on
 every query: it bounds the payload (size, nesting, numbers) and checks the envelope's fields, so
@@ -55,7 +56,8 @@ class PlanRequest:
     time_limit_s: the budget of the whole request, in seconds, in (0, MAX_TIME_LIMIT_S].
     resolution_m: grid cell size in metres (``astar``).
     scenario_name: a shipped scenario's name, or None when ``scenario`` is given.
-    scenario: a scenario mapping (docs/interface.md, "Scenario files"), or None when ``scenario_name`` is given.
+    scenario: a scenario mapping (docs/interface.md, "Scenario files"), or None when
+    ``scenario_name`` is given.
     """
 
     planner: str = "astar"

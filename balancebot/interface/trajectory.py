@@ -1,4 +1,5 @@
-"""A timed trajectory (docs/interface.md, "Timed trajectories") and its wire form, bounded for long missions.
+"""A timed trajectory (docs/interface.md, "Timed trajectories") and its wire form, bounded for long
+missions.
 
 A :class:`Trajectory` holds samples every ``dt_s`` seconds of the unicycle's pose and speeds,
 ``t, x, y, theta, v, omega`` (s, m, m, rad in [-π, π), m/s, rad/s), and the limits it obeys.

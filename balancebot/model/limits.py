@@ -1,4 +1,5 @@
-"""Drive limits of the BalanceBot for timed trajectories (docs/interface.md, "Timed trajectories"), from its physics.
+"""Drive limits of the BalanceBot for timed trajectories (docs/interface.md, "Timed trajectories"),
+from its physics.
 
 Every limit is derived from the parameters in ``params.py`` with a stated margin; nothing here is
 tuned to make a course fast. Figures are for :func:`default_robot` (11.1 V, report Table 1

@@ -181,7 +181,8 @@ def parse_scenario(
     default_name: str | None = None,
     geometry: bool = True,
 ) -> Scenario:
-    """Validate a mapping of the YAML schema (docs/interface.md, "Scenario files") into a Scenario."""
+    """Validate a mapping of the YAML schema (docs/interface.md, "Scenario files") into a
+    Scenario."""
     if not isinstance(data, dict):
         raise BalanceBotError.of(
             ErrorCode.INVALID_SCENARIO,

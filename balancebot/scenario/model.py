@@ -1,4 +1,5 @@
-"""The scenario as validated, frozen data (docs/interface.md, "Scenario files"). Units: metres and radians.
+"""The scenario as validated, frozen data (docs/interface.md, "Scenario files"). Units: metres and
+radians.
 
 Built only by :mod:`balancebot.scenario.loader`, which checks every field first, so code that
 receives a :class:`Scenario` may trust it.

@@ -1,5 +1,6 @@
 """The resolved scenario: the file's fields plus each gate's centre, normal, width and enter/exit
-points (docs/interface.md, "The command line", ``scenario show``), as plain JSON data. ``balancebot scenario show``
+points (docs/interface.md, "The command line", ``scenario show``), as plain JSON data. ``balancebot
+scenario show``
 prints it; the controller sends it with its plan on ``NS/robot/plan`` for viewers."""
 
 from __future__ import annotations

@@ -195,7 +195,8 @@ class PlannerClient:
             self.selector.remove(instance)
 
     def plan(self, request: dict, timeout: float | None = None) -> PlanHandle:
-        """Send a plan request (docs/interface.md, "Zenoh") and return at once. ``timeout`` in seconds
+        """Send a plan request (docs/interface.md, "Zenoh") and return at once. ``timeout`` in
+        seconds
         defaults to the request's ``time_limit_s`` plus REPLY_MARGIN_S."""
         try:
             payload = json.dumps(request, allow_nan=False).encode("utf-8")

@@ -6,7 +6,8 @@ passes each period's command through the collision monitor of the mode in force,
 :meth:`~MissionGuard.observe` scores the pose the period ended at
 (:class:`~balancebot.controller.mission.gate_scoring.GateScorer`).
 
-The monitor's obstacles follow the gate rule of docs/interface.md, "Scenario files" as the robot scores it: the
+The monitor's obstacles follow the gate rule of docs/interface.md, "Scenario files" as the robot
+scores it: the
 posts, obstacles and walls always; the bar of every gate not yet passed in this lap, except
 the next gate's, which is closed only from its exit side (it may be passed, but only in its
 own direction).

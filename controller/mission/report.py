@@ -1,7 +1,8 @@
 """What a mission reports: its telemetry message and the running totals of its summary.
 
 Pure (no Zenoh): :func:`telemetry_message` builds the ``NS/robot/telemetry`` payload of
-docs/interface.md, "Zenoh" from a rig and its :class:`~balancebot.controller.mission.runner.MissionRunner`;
+docs/interface.md, "Zenoh" from a rig and its
+:class:`~balancebot.controller.mission.runner.MissionRunner`;
 :class:`MissionMetrics` accumulates the lengths, clearance, pitch and drift of the run.
 """
 

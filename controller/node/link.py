@@ -31,7 +31,7 @@ RETRY_S = 1.0
 HEALTH_PERIOD_S = 0.5
 HEALTH_TIMEOUT_S = 1.0
 
-log = logging.getLogger(__name__)
+logger = logging.getLogger(__name__)
 
 
 class Inbox:
@@ -155,7 +155,7 @@ class PlanFetch:
             return None
         except MalformedReply as exc:  # not an answer: say so, keep balancing, ask again
             self.malformed = exc.message
-            log.info(f"balancebot control: {exc.message}; asking again in {RETRY_S:g} s")
+            logger.info(f"balancebot control: {exc.message}; asking again in {RETRY_S:g} s")
             self._next_try = now + RETRY_S
             return None
 

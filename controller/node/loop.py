@@ -42,7 +42,7 @@ IDLE_WAIT_S = 0.01
 MAX_LAG_S = 0.25
 """A loop this far behind its pace starts afresh from now instead of sprinting to catch up."""
 
-log = logging.getLogger(__name__)
+logger = logging.getLogger(__name__)
 
 
 class Pace:
@@ -131,7 +131,7 @@ class ControlLoop:
                 resources.callback(self._share.close)
             mocap = MocapLink(session, namespace, simulated=self.simulated, standin=self.mocap)
             resources.callback(mocap.close)
-            log.info(
+            logger.info(
                 f"balancebot control: telemetry on {telemetry_key(namespace)} "
                 f"(listen: {', '.join(listen) or 'Zenoh default'}; "
                 f"connect: {', '.join(zconfig.endpoints(config, 'connect')) or 'none'})"
@@ -182,19 +182,19 @@ class ControlLoop:
                 return
             if self._out_of_time():
                 self.timed_out = True
-                log.info(
+                logger.info(
                     f"balancebot control: no end after {self.max_time_s:g} s of driving; stopping"
                 )
                 return
             self.pace.wait(rig.t)
         self.interrupted = True
-        log.info("balancebot control: stopping")
+        logger.info("balancebot control: stopping")
 
     def _timed(self) -> None:
         self.timing.end(self.rig.plant)
         warning = self.timing.warning()
         if warning is not None:
-            log.info(f"balancebot control: {warning}")
+            logger.info(f"balancebot control: {warning}")
 
     def _out_of_time(self) -> bool:
         started = self.runner.started_at
@@ -227,7 +227,7 @@ class ControlLoop:
         self.runner.set_plan(list(decoded.waypoints), rows)
         if self._share is not None:
             self._share.publish(plan, self.rig.t)
-        log.info(
+        logger.info(
             f"balancebot control: plan by {plan.get('planner')}: {plan.get('length_m', 0):.2f} m, "
             f"{len(plan['waypoints'])} waypoints (request {attempts})"
         )
@@ -237,7 +237,7 @@ class ControlLoop:
         message = self.runner.message
         if message != self._said:
             self._said = message
-            log.info(f"balancebot control: {message}")
+            logger.info(f"balancebot control: {message}")
 
     def _publish(self, link: ControlLink, log, force: bool = False) -> None:
         """The telemetry, when it is due or the mission's state has changed (an estop or a
@@ -277,7 +277,7 @@ def _close(session) -> None:
     except zenoh.ZError as exc:
         # A link that stopped draining (a stalled Wi-Fi link) makes the close time out; the run
         # itself is over and the motors are already free, so this is no failure of the run.
-        log.info(f"balancebot control: the Zenoh session did not close cleanly ({exc})")
+        logger.info(f"balancebot control: the Zenoh session did not close cleanly ({exc})")
 
 
 def _open_log(path, namespace: str) -> TelemetryLog | None:
@@ -286,7 +286,7 @@ def _open_log(path, namespace: str) -> TelemetryLog | None:
 
     def failed(exc: OSError) -> None:  # said once; the robot balances on without its log
         reason = exc.strerror or str(exc)
-        log.info(
+        logger.info(
             f"balancebot control: the log {path} failed ({reason}): logging stopped, driving on"
         )
 

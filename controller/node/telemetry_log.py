@@ -1,6 +1,7 @@
 """Telemetry log: the controller's ``NS/robot/telemetry`` messages in an MCAP file.
 
-Topics and schemas are the live view's (docs/interface.md, "Live view", :mod:`balancebot.interface.topics`), so
+Topics and schemas are the live view's (docs/interface.md, "Live view",
+:mod:`balancebot.interface.topics`), so
 one Foxglove layout draws a live run and its log: ``/robot/state`` holds each telemetry object
 of docs/interface.md, "Zenoh" (schema ``balancebot.Telemetry``, a full JSON Schema); ``/tf``
 (``foxglove.FrameTransforms``), ``/robot/pose_odom`` (``foxglove.PoseInFrame``) and ``/log``

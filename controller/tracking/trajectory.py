@@ -1,4 +1,5 @@
-"""Trajectory tracking: drive a timed trajectory (docs/interface.md, "Timed trajectories") at the speed it was planned.
+"""Trajectory tracking: drive a timed trajectory (docs/interface.md, "Timed trajectories") at the
+speed it was planned.
 
 The reference comes from the trajectory at a reference time ``tau``, not from the clock: each
 period ``tau`` advances by ``dt * rate``, and ``rate`` drops below 1 when the robot falls

@@ -1,4 +1,5 @@
-"""Gate sequencing (docs/interface.md, "Scenario files"): a scenario becomes the ordered legs of its mission.
+"""Gate sequencing (docs/interface.md, "Scenario files"): a scenario becomes the ordered legs of
+its mission.
 
 Each lap visits the waypoints in order, then passes every gate in order: a leg to the gate's
 enter point, the straight pass from enter to exit, and on to the next. At the start of a lap every

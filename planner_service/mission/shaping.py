@@ -1,5 +1,6 @@
 """Shape a planned route for speed: smooth it inside its free corridor, gates crossed anywhere
-between their posts, and verify the result exactly (the time objective, docs/interface.md, "Timed trajectories").
+between their posts, and verify the result exactly (the time objective, docs/interface.md, "Timed
+trajectories").
 
 The route's parts (:class:`~.timed.RouteParts`) are smoothed by the elastic band of
 :mod:`balancebot.planner_service.trajectory.smoothing` against the posts, the obstacles and the

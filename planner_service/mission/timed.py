@@ -1,4 +1,5 @@
-"""Every plan's timing (docs/interface.md, "Timed trajectories"): the objective shapes and times the planned route.
+"""Every plan's timing (docs/interface.md, "Timed trajectories"): the objective shapes and times
+the planned route.
 
 - ``length``: the route as planned (the shortest path) timed as RTR drives it: a stop and a
   rotation in place at every corner, a trapezoidal speed profile on every segment.

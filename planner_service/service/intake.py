@@ -1,4 +1,5 @@
-"""A decoded plan request made ready for the planners, in a worker (docs/interface.md, "Plan request").
+"""A decoded plan request made ready for the planners, in a worker (docs/interface.md, "Plan
+request").
 
 The interface (:mod:`balancebot.interface.plan_request`) checks the envelope; here the service
 applies its own policy: the grid planner's size bound, and the request's budget shared among

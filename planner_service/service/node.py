@@ -36,7 +36,7 @@ from balancebot.interface.keys import (
 )
 from balancebot.planner_service.service.workers import Outcome, WorkerPool
 
-log = logging.getLogger(__name__)
+logger = logging.getLogger(__name__)
 
 KILL_GRACE_S = 0.25
 """Seconds past a request's time limit before its worker is killed and TIMEOUT is replied."""
@@ -96,7 +96,7 @@ class PlanningService:
             try:
                 self._reply(key, query, outcome)
             except zenoh.ZError as exc:  # e.g. the session closed under us: nothing to tell
-                log.error("balancebot serve: could not send a reply: %s", exc)
+                logger.error("balancebot serve: could not send a reply: %s", exc)
 
     def _reply(self, key: str, query: zenoh.Query, outcome: Outcome) -> None:
         if isinstance(outcome, dict):
@@ -135,5 +135,5 @@ def _payload(query: zenoh.Query) -> bytes | None:
 
 
 def _internal(exc: Exception) -> BalanceBotError:
-    log.error("balancebot serve: internal error: %s: %s", type(exc).__name__, exc)
+    logger.error("balancebot serve: internal error: %s: %s", type(exc).__name__, exc)
     return BalanceBotError.of(ErrorCode.INTERNAL, f"the service failed: {type(exc).__name__}")

@@ -23,7 +23,7 @@ from balancebot.interface.plan_request import PlanRequest
 from balancebot.planner_service.service import intake
 from balancebot.processes import die_with_parent
 
-log = logging.getLogger(__name__)
+logger = logging.getLogger(__name__)
 
 DEFAULT_PLAN_FUNCTION = "balancebot.planner_service.mission.planner:plan_mission"
 
@@ -66,7 +66,7 @@ def run_job(plan: Callable, request: PlanRequest, *, quiet: bool = False) -> tup
     except Exception as exc:  # a planner bug: the caller gets INTERNAL, the worker lives on
         message = f"the planner failed: {type(exc).__name__}: {exc}"
         if not quiet:
-            log.warning("balancebot serve: %s", message)
+            logger.warning("balancebot serve: %s", message)
         return "error", [Problem(ErrorCode.INTERNAL, message).to_json()]
 
 

@@ -31,7 +31,7 @@ from balancebot.errors import BalanceBotError, ErrorCode, Problem
 from balancebot.interface.plan_request import PlanRequest
 from balancebot.planner_service.service.worker_process import DEFAULT_PLAN_FUNCTION
 
-log = logging.getLogger(__name__)
+logger = logging.getLogger(__name__)
 
 STOP_WAIT_S = 5.0
 """Seconds a worker gets to exit after being asked before it is killed."""
@@ -343,7 +343,7 @@ class WorkerPool:
             try:
                 job.on_done(outcome)
             except Exception as exc:  # a reply that cannot be sent must not stop the pool
-                log.error("balancebot serve: could not answer a request: %s", exc)
+                logger.error("balancebot serve: could not answer a request: %s", exc)
 
     def _wake(self) -> None:
         with contextlib.suppress(OSError):

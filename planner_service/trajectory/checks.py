@@ -1,4 +1,5 @@
-"""Consistency and limits of a trajectory: what any producer of one must satisfy (docs/interface.md, "Timed trajectories")."""
+"""Consistency and limits of a trajectory: what any producer of one must satisfy
+(docs/interface.md, "Timed trajectories")."""
 
 from __future__ import annotations
 

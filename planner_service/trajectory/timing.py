@@ -1,4 +1,5 @@
-"""The time-optimal speed along a given path under the drive limits (docs/interface.md, "Timed trajectories").
+"""The time-optimal speed along a given path under the drive limits (docs/interface.md, "Timed
+trajectories").
 
 Along a path parameterised by arc length ``s`` with curvature ``κ(s)``, the unicycle's speeds are
 ``v = ṡ`` and ``ω = κ v``, so the limits read

@@ -23,7 +23,8 @@ from balancebot.model.limits import (
 from balancebot.model.params import GRAVITY, default_robot
 
 DOCUMENTED_RIM_SPEED = 1.62
-"""m/s: the report's no-load rim speed (docs/interface.md, "Timed trajectories"), which no limit may exceed."""
+"""m/s: the report's no-load rim speed (docs/interface.md, "Timed trajectories"), which no limit
+may exceed."""
 
 
 def test_limits_stay_inside_what_the_motors_and_a_balancer_can_do():

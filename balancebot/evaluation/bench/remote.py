@@ -4,7 +4,8 @@ A :class:`ServicePlanner` is a ``PlanFn`` for :class:`~.bench_runs.BenchRunner`:
 case's scenario mapping with the run's planner, seed and grid resolution through
 :class:`~.client.PlannerClient`, which spreads the requests over every live instance of the
 service. The bench's time limit is per leg, the wire's is per request (shared among the distinct
-planned legs, :func:`~balancebot.planner_service.service.intake.leg_time_limit`), so each request asks for the budget that gives
+planned legs, :func:`~balancebot.planner_service.service.intake.leg_time_limit`), so each request
+asks for the budget that gives
 every leg the bench's limit: a remote run plans under the same per-leg limit as a local one, and
 deterministic planners return the same plan.
 

@@ -26,6 +26,7 @@ from balancebot.evaluation.tasks import TaskOptions, min_clearance
 from balancebot.interface.plan import Waypoint
 from balancebot.interface.plan_check import decode_plan
 from balancebot.interface.telemetry import TELEMETRY_SCHEMA, encode_message
+from balancebot.model.limits import MANUAL
 from balancebot.scenario.model import Arena, GateSpec, Pose, RobotSpec, Scenario
 
 GATE = GateSpec("g1", left=(0.6, 0.3), right=(0.6, -0.3), post_radius=0.02)
@@ -183,9 +184,9 @@ def test_manual_mode_stays_manual_when_the_set_points_stop():
 def test_manual_set_points_are_clamped_and_non_finite_ones_ignored():
     runner = MissionRunner(make_rig(), manual=True)
     runner.command(5.0, -9.0, 0.0)
-    assert runner.deadman.setpoint(0.0) == (0.8, -3.0)
+    assert runner.deadman.setpoint(0.0) == (MANUAL.linear, -MANUAL.angular)
     runner.command(math.nan, 0.0, 0.1)
-    assert runner.deadman.setpoint(0.1) == (0.8, -3.0)
+    assert runner.deadman.setpoint(0.1) == (MANUAL.linear, -MANUAL.angular)
 
 
 @given(
