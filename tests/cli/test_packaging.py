@@ -46,6 +46,6 @@ def config_globs() -> list[str]:
 def test_every_command_module_is_listed():
     cli = ROOT / "balancebot" / "cli"
     for name in COMMANDS:
-        assert (cli / f"{name}.py").is_file(), name
+        assert (cli / f"{name}.py").is_file() or (cli / name / "__init__.py").is_file(), name
     for name in BENCHES:
-        assert (cli / f"bench_{name}.py").is_file(), name
+        assert (cli / "bench" / f"{name}.py").is_file(), name

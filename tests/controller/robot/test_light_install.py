@@ -55,7 +55,7 @@ ROBOT_MODULES = (
     "balancebot.cli.control",
     "balancebot.cli.teleop",
     "balancebot.cli.bench",
-    "balancebot.cli.bench_control",
+    "balancebot.cli.bench.control",
 )
 LAPTOP_MODULES = {
     "balancebot.evaluation.tuning": "SciPy's optimiser on the simulator (balancebot tune)",

@@ -15,7 +15,7 @@ from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
 
-from balancebot.cli import bench_output
+from balancebot.cli.bench import output as bench_output
 from balancebot.cli.common import (
     add_json_flag,
     bounded_float,

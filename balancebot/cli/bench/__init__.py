@@ -25,6 +25,6 @@ def register(sub, argv: list[str] | None = None) -> None:
     wanted = next((a for a in argv or [] if not a.startswith("-")), None)
     for name, text in BENCHES.items():
         if name == wanted:
-            importlib.import_module(f"balancebot.cli.bench_{name}").register(inner)
+            importlib.import_module(f"balancebot.cli.bench.{name}").register(inner)
         else:
             inner.add_parser(name, help=text, add_help=False)
