@@ -260,12 +260,13 @@ class FaultRelay:
         for i in range(0, len(data), step):
             piece = data[i : i + step]
             await self._until_moving(0.0)
-            dst.write(piece)
-            await dst.drain()
+            # Counted before the write: the peer cannot have a byte the counters do not show.
             seen.bytes += len(piece)
             seen.last_at = time.time()
             room = self.record_bytes - len(seen.recorded)
             if room > 0:
                 seen.recorded += piece[:room]
+            dst.write(piece)
+            await dst.drain()
             if self.bandwidth_bps:
                 await asyncio.sleep(len(piece) / self.bandwidth_bps)
