@@ -1,4 +1,4 @@
-"""Telemetry (CONTRACT section 4) as Foxglove's transforms, poses and log lines (JSON form).
+"""Telemetry (docs/interface.md, "Zenoh") as Foxglove's transforms, poses and log lines (JSON form).
 
 ``/tf`` carries ``world`` -> ``base_link`` at the true pose where there is one (the simulators)
 and at the odometry pose otherwise (the real robot: one parent per frame, so the other pose is a
@@ -10,8 +10,8 @@ from __future__ import annotations
 
 import math
 
+from balancebot.interface.topics import ROBOT_FRAME, WORLD_FRAME
 from balancebot.viz.scene import pose, stamp
-from balancebot.viz.topics import ROBOT_FRAME, WORLD_FRAME
 
 INFO, WARNING, ERROR = 2, 3, 4
 """foxglove.Log levels."""

@@ -1,4 +1,4 @@
-"""``balancebot serve``: run one instance of the planning service (CONTRACT section 4).
+"""``balancebot serve``: run one instance of the planning service (docs/interface.md, "Zenoh").
 
 Without endpoints it listens on tcp/127.0.0.1:7447, where ``balancebot query`` looks first. To
 join a Zenoh network instead, ``--connect`` to a router (``balancebot router``, or zenohd) and
@@ -16,11 +16,8 @@ import threading
 from balancebot.cli.common import bounded_float, bounded_int, formatter, info
 from balancebot.cli.zenoh_args import add_zenoh_arguments
 from balancebot.errors import BalanceBotError, ErrorCode
-from balancebot.planner_service.service.node import (
-    DEFAULT_NAMESPACE,
-    PlanningService,
-    check_namespace,
-)
+from balancebot.interface.keys import DEFAULT_NAMESPACE, check_namespace
+from balancebot.planner_service.service.node import PlanningService
 from balancebot.planner_service.service.workers import DEFAULT_PLAN_FUNCTION, WorkerPool
 from balancebot.transport import zconfig
 

@@ -17,9 +17,6 @@ from dataclasses import replace
 from balancebot.geometry.gates import make_gate
 from balancebot.scenario.model import Scenario
 
-MAX_CLEARANCE_M = 0.5
-"""Largest clearance a request may ask for, in metres."""
-
 TRACKING_MARGIN_M = 0.05
 """Room a time plan always keeps where it fits, m: the planner's own concern, whatever the
 client asks (less asked never gives a slower plan, nor one the tracker cannot drive). The

@@ -26,7 +26,8 @@ from dataclasses import dataclass, replace
 
 from balancebot.errors import BalanceBotError, ErrorCode, Problem
 from balancebot.geometry.cspace import ConfigurationSpace
-from balancebot.planner_service.api import (
+from balancebot.interface.plan import (
+    MAX_CLEARANCE_M,
     PLANNER_IDS,
     LapBlock,
     LegResult,
@@ -36,7 +37,6 @@ from balancebot.planner_service.api import (
 )
 from balancebot.planner_service.mission import postprocess
 from balancebot.planner_service.mission.clearance import (
-    MAX_CLEARANCE_M,
     TRACKING_MARGIN_M,
     usable_clearance,
     widened,

@@ -8,7 +8,7 @@ import itertools
 import numpy as np
 import shapely
 
-from balancebot.planner_service.api import Waypoint
+from balancebot.interface.plan import Waypoint
 from balancebot.planner_service.mission.shaping import Shaped
 from balancebot.scenario.model import Scenario
 

@@ -1,5 +1,6 @@
 """Shape a planned route for speed: smooth it inside its free corridor, gates crossed anywhere
-between their posts, and verify the result exactly (the time objective, CONTRACT section 6).
+between their posts, and verify the result exactly (the time objective, docs/interface.md, "Timed
+trajectories").
 
 The route's parts (:class:`~.timed.RouteParts`) are smoothed by the elastic band of
 :mod:`balancebot.planner_service.trajectory.smoothing` against the posts, the obstacles and the
@@ -26,8 +27,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from balancebot.controller.limits import DriveLimits
-from balancebot.geometry.gates import BAR_HALF_THICKNESS, make_gate, wrong_way_passes
+from balancebot.geometry.gates import make_gate, wrong_way_passes
+from balancebot.geometry.shapes import obstacle_shapes
+from balancebot.model.limits import DriveLimits
 from balancebot.planner_service.trajectory.obstacles import Obstacles
 from balancebot.planner_service.trajectory.path import densify
 from balancebot.planner_service.trajectory.smoothing import (
@@ -36,7 +38,7 @@ from balancebot.planner_service.trajectory.smoothing import (
     smooth_route,
 )
 from balancebot.planner_service.trajectory.timing import time_path
-from balancebot.scenario.model import CircleObstacle, PolygonObstacle, Scenario
+from balancebot.scenario.model import Scenario
 
 TURN_RADII_M = (0.15, 0.3, 0.5)
 """Smoothing strengths tried in turn (the radius free turns settle at), m: the first whose
@@ -81,17 +83,13 @@ def _obstacles(scenario: Scenario) -> dict[str | None, Obstacles]:
     gate's): posts, obstacles, walls, and the bar of every other gate, so that a shape never
     slides back through a gate passed before (a wrong-way pass) nor through one not yet due;
     it sweeps round the post instead. The exact check verifies the result."""
-    a = scenario.arena
-    posts = [(*p, g.post_radius) for g in scenario.gates for p in (g.left, g.right)]
-    circles = [(*o.center, o.radius) for o in scenario.obstacles if isinstance(o, CircleObstacle)]
-    polygons = [o.vertices for o in scenario.obstacles if isinstance(o, PolygonObstacle)]
-    box = (a.xmin, a.xmax, a.ymin, a.ymax)
-    bars = {g.name: (*g.left, *g.right, BAR_HALF_THICKNESS) for g in scenario.gates}
+    shapes = obstacle_shapes(scenario)
+    names = [g.name for g in scenario.gates]
     return {
         own: Obstacles.build(
-            posts + circles, [b for n, b in bars.items() if n != own], polygons, box
+            shapes.disks, shapes.bars[[n != own for n in names]], shapes.polygons, shapes.box
         )
-        for own in (None, *bars)
+        for own in (None, *names)
     }
 
 

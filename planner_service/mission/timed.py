@@ -1,4 +1,5 @@
-"""Every plan's timing (CONTRACT section 6): the objective shapes and times the planned route.
+"""Every plan's timing (docs/interface.md, "Timed trajectories"): the objective shapes and times
+the planned route.
 
 - ``length``: the route as planned (the shortest path) timed as RTR drives it: a stop and a
   rotation in place at every corner, a trapezoidal speed profile on every segment.
@@ -22,15 +23,15 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from balancebot.controller.limits import DriveLimits, default_limits
 from balancebot.errors import BalanceBotError, ErrorCode
 from balancebot.geometry.gates import make_gate, wrong_way_passes
-from balancebot.planner_service.api import Plan, PlanOptions
+from balancebot.interface.plan import Plan, PlanOptions
+from balancebot.interface.trajectory import Repeat, Trajectory, concat, from_rows
+from balancebot.model.limits import DriveLimits, default_limits
 from balancebot.planner_service.mission import shaped_waypoints, shaping
 from balancebot.planner_service.mission.postprocess import polyline_length
 from balancebot.planner_service.mission.sequencing import LegSpec
 from balancebot.planner_service.trajectory.mission import time_mission
-from balancebot.planner_service.trajectory.model import Repeat, Trajectory, concat, from_rows
 from balancebot.planner_service.trajectory.stops import time_polyline_with_stops
 from balancebot.planner_service.trajectory.timing import time_path
 

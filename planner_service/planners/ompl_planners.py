@@ -47,7 +47,7 @@ from ompl import util as ou
 from balancebot.errors import BalanceBotError, ErrorCode
 from balancebot.geometry.cspace import ConfigurationSpace
 from balancebot.geometry.world import FclWorld
-from balancebot.planner_service.api import PlanOptions
+from balancebot.interface.plan import PlanOptions
 from balancebot.planner_service.planners.legs import LegPath, Point
 from balancebot.scenario.model import Scenario
 
@@ -60,7 +60,7 @@ PLANNERS: dict[str, Callable[[ob.SpaceInformation], ob.Planner]] = {
     "fmt": og.FMT,
     "aorrtc": og.AORRTC,
 }
-"""OMPL planner ids of the contract and the OMPL class each one runs."""
+"""OMPL planner ids of docs/interface.md and the OMPL class each one runs."""
 
 THREADED_TERMINATION = frozenset({"prmstar"})
 """Planners that evaluate their termination condition on a thread of their own (PRM* grows its

@@ -13,18 +13,20 @@ from hypothesis import strategies as st
 from repo_paths import FAKE_RCPY
 
 from balancebot.controller.control.cascade import ZERO_DUTY, ControllerState
-from balancebot.controller.mission.experiments import Rig, nominal_odometry
+from balancebot.controller.mission.options import nominal_odometry
 from balancebot.controller.mission.report import MissionMetrics, telemetry_message
 from balancebot.controller.mission.runner import (
     Deadman,
     MissionParams,
     MissionRunner,
     MissionState,
-    plan_waypoints,
 )
-from balancebot.controller.mission.tasks import TaskOptions, min_clearance
-from balancebot.controller.node.telemetry_log import TELEMETRY_SCHEMA, encode_message
-from balancebot.planner_service.api import Waypoint
+from balancebot.controller.sim.rig import SimRig
+from balancebot.evaluation.tasks import TaskOptions, min_clearance
+from balancebot.interface.plan import Waypoint
+from balancebot.interface.plan_check import decode_plan
+from balancebot.interface.telemetry import TELEMETRY_SCHEMA, encode_message
+from balancebot.model.limits import MANUAL
 from balancebot.scenario.model import Arena, GateSpec, Pose, RobotSpec, Scenario
 
 GATE = GateSpec("g1", left=(0.6, 0.3), right=(0.6, -0.3), post_radius=0.02)
@@ -58,9 +60,9 @@ def two_laps() -> list[Waypoint]:
     ]
 
 
-def make_rig(plant: str = "kinematic") -> Rig:
+def make_rig(plant: str = "kinematic") -> SimRig:
     options = TaskOptions(plant=plant)
-    rig = Rig(
+    rig = SimRig(
         plant, robot=options.robot, odometry=nominal_odometry(options.robot, "gyro"), record=False
     )
     rig.start()
@@ -182,9 +184,9 @@ def test_manual_mode_stays_manual_when_the_set_points_stop():
 def test_manual_set_points_are_clamped_and_non_finite_ones_ignored():
     runner = MissionRunner(make_rig(), manual=True)
     runner.command(5.0, -9.0, 0.0)
-    assert runner.deadman.setpoint(0.0) == (0.8, -3.0)
+    assert runner.deadman.setpoint(0.0) == (MANUAL.linear, -MANUAL.angular)
     runner.command(math.nan, 0.0, 0.1)
-    assert runner.deadman.setpoint(0.1) == (0.8, -3.0)
+    assert runner.deadman.setpoint(0.1) == (MANUAL.linear, -MANUAL.angular)
 
 
 @given(
@@ -231,8 +233,15 @@ def test_a_plan_needs_a_start_and_a_waypoint_and_is_set_once():
     runner = MissionRunner(make_rig())
     runner.set_plan([Waypoint(0.0, 0.0, "start")])
     assert runner.waypoints == []
-    plan = {"waypoints": [w.to_json() for w in two_laps()]}
-    runner.set_plan(plan_waypoints(plan))
+    plan = {
+        "planner": "exact",
+        "scenario": "two-laps",
+        "length_m": 1.0,
+        "planning_time_s": 0.0,
+        "waypoints": [w.to_json() for w in two_laps()],
+        "legs": [],
+    }
+    runner.set_plan(list(decode_plan(plan)[0].waypoints))
     runner.set_plan([Waypoint(0.0, 0.0, "start"), Waypoint(1.0, 1.0, "goal")])
     assert runner.waypoints == two_laps()
 
@@ -347,11 +356,11 @@ def test_manual_set_points_wait_until_the_robot_balances(rcpy):
 def test_the_robot_rig_steers_by_its_estimator_restarted_on_arming(rcpy):
     from rcpy._board import ImuSample
 
-    from balancebot.controller.control.pose_fusion import MocapSample
     from balancebot.controller.mission.fused_pose import FusedPose
     from balancebot.controller.mission.pose_score import odometry_pose
     from balancebot.controller.robot.plant import RobotPlant
     from balancebot.controller.robot.rig import RobotRig
+    from balancebot.interface.mocap import MocapSample
 
     lean = {"pitch": 1.2}  # the arming gesture: lying on its side, then held upright
     rcpy._board.BOARD.imu_script = lambda t: ImuSample(tb=(math.pi + lean["pitch"], 0.0, 0.0))

@@ -3,8 +3,8 @@ Gate scoring): the verdicts read the gate scorer's ``wrong_way``, open gate or n
 
 from __future__ import annotations
 
-from balancebot.cli.demo_report import demo_summary
 from balancebot.controller.node.process import _succeeded
+from balancebot.evaluation.demo_report import demo_summary
 
 DONE = {
     "fell": False,

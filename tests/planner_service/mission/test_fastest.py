@@ -9,8 +9,8 @@ import json
 import pytest
 
 from balancebot.cli.main import main
-from balancebot.controller.mission.gates_task import PLAN_MARGIN, plan_gates
-from balancebot.planner_service.api import PlanOptions
+from balancebot.evaluation.gates_task import PLAN_MARGIN, plan_gates
+from balancebot.interface.plan import PlanOptions
 from balancebot.planner_service.mission.clearance import TRACKING_MARGIN_M
 from balancebot.planner_service.mission.planner import plan_mission
 from balancebot.scenario import catalog

@@ -7,12 +7,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from balancebot.controller.limits import default_limits
 from balancebot.errors import BalanceBotError, ErrorCode
-from balancebot.planner_service.api import PlanOptions
+from balancebot.interface.plan import PlanOptions
+from balancebot.interface.trajectory import from_rows, from_wire
+from balancebot.model.limits import default_limits
 from balancebot.planner_service.mission.planner import plan_mission
 from balancebot.planner_service.mission.timed import check_gate_rule
-from balancebot.planner_service.trajectory.model import from_rows, from_wire
 from balancebot.scenario import catalog
 from balancebot.scenario.loader import load_scenario
 

@@ -8,9 +8,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from balancebot.planner_service.api import PlanOptions
+from balancebot.interface.plan import PlanOptions
+from balancebot.interface.trajectory import from_wire
 from balancebot.planner_service.mission.planner import plan_mission
-from balancebot.planner_service.trajectory.model import from_wire
 from balancebot.scenario import catalog
 from balancebot.scenario.generate import LayoutOptions, generate_layout
 from balancebot.scenario.loader import load_scenario
