@@ -28,7 +28,8 @@ demo: $(STAMP)
 	$(BIN)/balancebot demo --out out/demo
 
 # The standard benchmark set (<= 10 minutes here): planners against the exact optimum on the
-# shipped, OMPL's disk and generated sets, and the grid A* on MovingAI maps; out/bench/ gets the
+# shipped, OMPL's disk and generated sets, the time plans driven and against the minimum-time
+# reference (CasADi + IPOPT, 60 s at most a case), and the grid A* on MovingAI maps; out/bench/ gets the
 # tables, box plots, OMPL logs and databases. --resume reuses finished runs: rm -rf out/bench
 # for a fresh one.
 BENCH := $(BIN)/balancebot bench planners --runs 3 --time-limit 0.2 --resume
@@ -39,9 +40,11 @@ bench: $(STAMP)
 	  --csv out/bench/runs.csv --plots out/bench --ompl-log out/bench/bench.log --json \
 	  > out/bench/summary.json
 	$(BENCH) --set standard --results out/bench/runs.jsonl > out/bench/summary.txt
-	$(BENCH) --set standard --planner astar --planner exact --runs 1 --drive dynamic \
+	$(BENCH) --set standard --planner astar --planner exact --runs 1 --drive dynamic --optimal \
 	  --results out/bench/drive/runs.jsonl --csv out/bench/drive/runs.csv --json \
 	  > out/bench/drive/summary.json
+	$(BENCH) --set standard --planner astar --planner exact --runs 1 --drive dynamic --optimal \
+	  --results out/bench/drive/runs.jsonl > out/bench/drive/summary.txt
 	$(BENCH) --set circles --runs 1 \
 	  --results out/bench/circles/runs.jsonl --csv out/bench/circles/runs.csv \
 	  --plots out/bench/circles --ompl-log out/bench/circles/bench.log --json \
@@ -53,7 +56,7 @@ bench: $(STAMP)
 	  $(MOVINGAI)/random512-10-0.map.scen --json > out/bench/grid-random512.json
 	$(BIN)/balancebot bench grid $(MOVINGAI)/Berlin_0_256.map \
 	  $(MOVINGAI)/Berlin_0_256.map.scen --json > out/bench/grid-berlin.json
-	cat out/bench/summary.txt
+	cat out/bench/summary.txt out/bench/drive/summary.txt
 
 # >= 10,000 fuzz cases over the scenario loader and the service's payloads, and the 60 s load
 # test (8 clients, 2 workers). `make test` runs a few hundred of the same cases. The address
