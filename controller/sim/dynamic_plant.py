@@ -200,6 +200,34 @@ class DynamicPlant:
         if not self._resting:
             self._state[[V, PITCH_RATE, YAW_RATE]] += dv, dpitch_rate, dyaw_rate
 
+    def apply_push(self, impulse_ns: float, height_m: float, direction_rad: float) -> None:
+        """A horizontal impulse of ``impulse_ns`` N·s on the body at ``height_m`` above the axle,
+        ``direction_rad`` from the heading (0 = forward, π/2 = from the right towards the left).
+
+        The forward part ``J cos(direction)`` acts on the forward speed and the pitch rate
+        through the same mass matrix as ``dynamics.py`` (the point at height h moves forward at
+        ``v + h cos(ψ) ψ̇``, so its generalised impulse is ``(J_f, J_f h cos ψ)``). The model has
+        no roll and its wheels do not slide sideways, so the sideways part goes into the floor.
+        """
+        for name, value in (("impulse_ns", impulse_ns), ("height_m", height_m)):
+            if not (math.isfinite(value) and value >= 0.0):
+                raise ValueError(f"{name} must be finite and >= 0, got {value!r}")
+        if not math.isfinite(direction_rad):
+            raise ValueError(f"direction_rad must be finite, got {direction_rad!r}")
+        if self._resting:
+            return
+        b = self.params.body
+        forward = impulse_ns * math.cos(direction_rad)
+        cp = math.cos(self._state[PITCH])
+        jw = b.wheel_spin_inertia
+        m_vv = b.body_mass + 2.0 * b.wheel_mass + 2.0 * (jw + b.gear_inertia) / b.wheel_radius**2
+        m_vp = b.body_mass * b.com_height * cp - 2.0 * b.gear_inertia / b.wheel_radius
+        m_pp = b.body_mass * b.com_height**2 + b.pitch_inertia + 2.0 * b.gear_inertia
+        p_v, p_p = forward, forward * height_m * cp
+        det = m_vv * m_pp - m_vp**2
+        self._state[V] += (m_pp * p_v - m_vp * p_p) / det
+        self._state[PITCH_RATE] += (m_vv * p_p - m_vp * p_v) / det
+
     def drive_torques(self) -> tuple[float, float]:
         """Electrical (K·i) torque of each motor now, N·m; exactly zero when disarmed.
 

@@ -228,3 +228,37 @@ def test_reset_returns_to_the_start_pose_with_zeroed_encoders() -> None:
 def test_sim_params_reject_out_of_range_values(field: str, value: float) -> None:
     with pytest.raises(ValueError, match=field):
         SimParams(**{field: value})
+
+
+@pytest.mark.parametrize("height", [0.0, 0.0844, 0.25])
+def test_apply_push_obeys_the_impulse_work_energy_theorem(height: float) -> None:
+    """An impulse J at a point whose forward speed goes from u0 to u1 does work J (u0 + u1)/2
+    (the floor's impulsive reactions do none): checked against ``dynamics.energy``."""
+    from balancebot.controller.sim.dynamics import PITCH_RATE, V, energy
+
+    plant = DynamicPlant(seed=7, start_pitch=0.1)
+    plant._state[[V, PITCH_RATE]] = 0.3, -0.4
+
+    def point_speed() -> float:
+        s = plant.state()
+        return float(s[V] + height * math.cos(s[PITCH]) * s[PITCH_RATE])
+
+    e0, u0 = energy(plant.state(), plant.params), point_speed()
+    plant.apply_push(0.4, height, 0.0)
+    e1, u1 = energy(plant.state(), plant.params), point_speed()
+    assert e1 - e0 == pytest.approx(0.4 * (u0 + u1) / 2.0, rel=1e-9)
+    assert u1 > u0
+
+
+def test_apply_push_sideways_does_nothing_and_backward_mirrors_forward() -> None:
+    plant = DynamicPlant(seed=8)
+    before = plant.state()
+    plant.apply_push(0.5, 0.1, math.pi / 2)
+    np.testing.assert_allclose(plant.state(), before, atol=1e-12)
+    plant.apply_push(0.5, 0.1, 0.0)
+    forward = plant.state() - before
+    plant.reset()
+    plant.apply_push(0.5, 0.1, math.pi)
+    np.testing.assert_allclose(plant.state() - before, -forward, atol=1e-12)
+    with pytest.raises(ValueError, match="impulse_ns"):
+        plant.apply_push(-1.0, 0.1, 0.0)
