@@ -11,10 +11,13 @@ for the right; times the 40.03 mm wheel radius, 1.534 m/s for the slower side (r
 1.60 / 1.62 m/s without friction). A balancing robot needs voltage above the back-EMF to make
 balancing torque at any speed: rc_balance disarms when the balance duty stays above 0.95
 (research/balancing-robot.md section 2), and the cascade's pitch loop takes its torque from the
-same duty. We keep ``voltage_headroom`` = 15 % of the voltage for balancing, so the rim speed
-bound is 0.85 × 1.534 = 1.30 m/s. Checked on the simulator (tests/test_limits.py): a speed-
-reference step from rest to it is survived with the duty below 1; a ramp to 1.5 m/s (the
-friction no-load speed) saturates the duty and the robot falls forward.
+same duty. We keep ``voltage_headroom`` = 15 % of the nominal voltage (1.67 V) for
+balancing, so the rim speed bound is 0.85 × 1.534 = 1.30 m/s. The bound follows the battery
+(``derive_limits``'s ``voltage``): the no-load speed scales with the volts left after that
+reserve, which is the same at any voltage (balancing needs the same torque), so at 9.9 V it is
+1.13 m/s. Checked on the simulator (tests/test_limits.py): a speed-reference step from rest to
+it is survived with the duty below 1; a ramp to 1.5 m/s (the friction no-load speed) saturates
+the duty and the robot falls forward.
 
 **Forward acceleration and braking.** A balancing robot accelerates by leaning: with the lean
 ``ψ`` held, the pitch and wheel equations of ``dynamics.py`` (ψ̇ = ψ̈ = 0) give
@@ -37,8 +40,10 @@ so we take the low end), of which the tangential acceleration takes its share (f
 9.25 m/s². Well before it tips, the inner wheel loses the load it needs for traction and for
 the balancing torque; keeping ``inner_load_share`` = half its static load allows half of that,
 4.63 m/s². What binds is the robot's own turning, though: ``turn_tracking_mps2`` = 2.0 m/s²,
-the lateral acceleration its cascade follows within the plan's margin (measured; see
-:class:`LimitMargins`).
+the lateral acceleration its cascade follows within the plan's margin (measured at the nominal
+11.1 V; see :class:`LimitMargins`). The turning loop gets the duty balancing leaves, so below
+the nominal voltage this bound shrinks as the rim speed bound does, with the volts beyond the
+balancing reserve (1.75 m/s² at 9.9 V); above it, it stays as measured.
 
 **Yaw rate**: spinning in place, each wheel's rim speed is ``ω b/2``, so ``ω ≤ v_w / (b/2)``
 = 12.3 rad/s (the wheel bound implies it; it is stated for the in-place rotations). Checked on
@@ -52,7 +57,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from balancebot.controller.params import GRAVITY, RobotParams, default_robot
+from balancebot.controller.params import GRAVITY, NOMINAL_BATTERY_V, RobotParams, default_robot
 from balancebot.controller.sim.motor import motor_torque, no_load_speed
 
 
@@ -72,9 +77,11 @@ class DriveLimits:
     """Bound on ``|ω|``, rad/s."""
     wheel_base_m: float
     """Track ``b`` between the wheels' contact points, m (the wheel bound needs it)."""
+    battery_v: float = NOMINAL_BATTERY_V
+    """The battery voltage the limits were derived for, V (wire key ``battery_v``)."""
 
     def __post_init__(self) -> None:
-        for name in (*WIRE_KEYS, "wheel_base_m"):
+        for name in (*WIRE_KEYS, "wheel_base_m", "battery_v"):
             value = getattr(self, name)
             if not (isinstance(value, int | float) and math.isfinite(value) and value > 0.0):
                 raise ValueError(f"{name} must be a positive finite number, got {value!r}")
@@ -85,8 +92,22 @@ class DriveLimits:
         return self.accel_mps2 / (0.5 * self.wheel_base_m)
 
     def as_dict(self) -> dict[str, float]:
-        """The contract's ``limits`` object (the wheel base is the robot's, not a limit)."""
-        return {key: float(getattr(self, key)) for key in WIRE_KEYS}
+        """The contract's ``limits`` object (the wheel base is the robot's, not a limit), with
+        the voltage they assumed (``battery_v``, docs/interface.md)."""
+        return {key: float(getattr(self, key)) for key in (*WIRE_KEYS, "battery_v")}
+
+    def time_scale_to(self, other: DriveLimits) -> float:
+        """The largest time rate ``s`` <= 1 at which a trajectory within these limits stays
+        within ``other``: speeds and the yaw rate scale with ``s``, accelerations with ``s²``."""
+        speed = min(
+            other.wheel_speed_mps / self.wheel_speed_mps, other.yaw_rate_rps / self.yaw_rate_rps
+        )
+        accel = min(
+            other.accel_mps2 / self.accel_mps2,
+            other.decel_mps2 / self.decel_mps2,
+            other.lateral_accel_mps2 / self.lateral_accel_mps2,
+        )
+        return min(1.0, speed, accel**0.5)
 
 
 WIRE_KEYS: tuple[str, ...] = (
@@ -104,7 +125,10 @@ class LimitMargins:
     """The margins :func:`derive_limits` applies (reasons in the module docstring)."""
 
     voltage_headroom: float = 0.15
-    """Fraction of the battery voltage kept for balancing torque at top speed, dimensionless."""
+    """Volts kept for balancing torque at top speed, as a fraction of the *nominal* battery
+    voltage (11.1 V: 1.67 V), dimensionless. The torque balancing needs does not shrink with
+    the battery, so neither does the voltage kept for it: at 9.9 V the rim speed bound is
+    (9.9 - 1.67) / (11.1 - 1.67) of the nominal's, not 9.9 / 11.1."""
     lean_max_rad: float = math.radians(15.0)
     """Largest forward or backward lean a trajectory may ask for, rad."""
     lean_derate: float = 0.9
@@ -121,9 +145,10 @@ class LimitMargins:
     from what balancing leaves, so its yaw response, not its tyres, binds first."""
 
 
-def rim_no_load_speed(robot: RobotParams) -> float:
-    """Rim speed of the slower wheel at full battery voltage and no load, m/s."""
-    volts = robot.sim.battery_voltage
+def rim_no_load_speed(robot: RobotParams, volts: float | None = None) -> float:
+    """Rim speed of the slower wheel at full duty from ``volts`` (default: the robot's battery
+    voltage) and no load, m/s."""
+    volts = robot.sim.battery_voltage if volts is None else volts
     slower = min(no_load_speed(m, volts) for m in (robot.left, robot.right))
     return slower * robot.body.wheel_radius
 
@@ -146,10 +171,11 @@ def lean_acceleration(robot: RobotParams, lean_rad: float) -> float:
     return b.body_mass * GRAVITY * b.com_height * math.sin(lean_rad) / denominator
 
 
-def motor_acceleration(robot: RobotParams, speed_mps: float) -> float:
-    """Acceleration, m/s², both motors give at full voltage at ``speed_mps`` (weaker side x 2)."""
+def motor_acceleration(robot: RobotParams, speed_mps: float, volts: float | None = None) -> float:
+    """Acceleration, m/s², both motors give at full duty from ``volts`` (default: the robot's
+    battery voltage) at ``speed_mps`` (weaker side x 2)."""
     omega = speed_mps / robot.body.wheel_radius
-    volts = robot.sim.battery_voltage
+    volts = robot.sim.battery_voltage if volts is None else volts
     weakest = min(motor_torque(volts, omega, m) for m in (robot.left, robot.right))
     return 2.0 * weakest / (translational_mass(robot) * robot.body.wheel_radius)
 
@@ -163,20 +189,32 @@ def com_height_above_floor(robot: RobotParams) -> float:
 
 
 def derive_limits(
-    robot: RobotParams | None = None, margins: LimitMargins | None = None
+    robot: RobotParams | None = None,
+    margins: LimitMargins | None = None,
+    voltage: float | None = None,
 ) -> DriveLimits:
-    """The drive limits of ``robot`` (default: the report's) with ``margins`` (module doc)."""
+    """The drive limits of ``robot`` (default: the report's) with ``margins`` (module doc), for
+    a battery at ``voltage`` V (default: the robot's ``sim.battery_voltage``, 11.1 V): the rim
+    speed bound scales with it, and the motors' acceleration at that speed too."""
     robot = robot if robot is not None else default_robot()
     margins = margins if margins is not None else LimitMargins()
+    volts = robot.sim.battery_voltage if voltage is None else float(voltage)
+    if not (math.isfinite(volts) and volts > 0.0):
+        raise ValueError(f"voltage must be a positive finite number, got {voltage!r}")
     half_base = 0.5 * robot.body.wheel_base
-    wheel_speed = (1.0 - margins.voltage_headroom) * rim_no_load_speed(robot)
+    reserve = margins.voltage_headroom * NOMINAL_BATTERY_V
+    wheel_speed = rim_no_load_speed(robot, max(volts - reserve, 0.05 * volts))
     lean = margins.lean_derate * lean_acceleration(robot, margins.lean_max_rad)
-    accel = min(lean, motor_acceleration(robot, wheel_speed))
+    accel = min(lean, motor_acceleration(robot, wheel_speed, volts))
     decel = lean
     grip = margins.friction * GRAVITY
     friction_left = math.sqrt(max(grip**2 - max(accel, decel) ** 2, 0.0))
     tipping = GRAVITY * half_base / com_height_above_floor(robot)
-    lateral = min(friction_left, margins.inner_load_share * tipping, margins.turn_tracking_mps2)
+    # The turning loop's authority is the duty balancing leaves: the volts beyond the reserve.
+    # Measured at the nominal voltage, it shrinks with them below it (and is not raised above).
+    authority = min(1.0, (volts - reserve) / (NOMINAL_BATTERY_V - reserve))
+    turning = margins.turn_tracking_mps2 * max(authority, 0.05)
+    lateral = min(friction_left, margins.inner_load_share * tipping, turning)
     return DriveLimits(
         wheel_speed_mps=wheel_speed,
         accel_mps2=accel,
@@ -184,6 +222,7 @@ def derive_limits(
         lateral_accel_mps2=lateral,
         yaw_rate_rps=wheel_speed / half_base,
         wheel_base_m=robot.body.wheel_base,
+        battery_v=volts,
     )
 
 

@@ -135,6 +135,10 @@ class ImuParams:
     """Std of the constant per-axis gyro bias drawn at each reset, rad/s (assumed)."""
     accel_noise_std: float = 0.05
     """White noise on each accelerometer axis, m/s² (assumed)."""
+    gyro_bias_pitch: float = 0.0
+    """Constant pitch-gyro bias on top of the drawn one, rad/s (a world's deviation)."""
+    gyro_bias_yaw: float = 0.0
+    """Constant yaw-gyro bias on top of the drawn one, rad/s (a world's deviation)."""
 
 
 @dataclass(frozen=True)
@@ -157,6 +161,9 @@ class SimParams:
     Dimensionless; 0.02 makes encoder yaw over-read turns by 2 %."""
     slip_noise_std: float = 0.0
     """Random extra wheel rotation per metre of wheel travel, rad/√m (assumed; 0 = off)."""
+    sensor_latency_s: float = 0.0
+    """Age of every sensor sample the controller gets, s, rounded to whole control periods
+    (0 = the sample of the step just taken)."""
 
     def __post_init__(self) -> None:
         if not self.physics_rate_hz >= 1000.0:
@@ -172,8 +179,45 @@ class SimParams:
 
 
 @dataclass(frozen=True)
+class BatteryParams:
+    """A 3-cell LiPo with internal resistance and a finite charge (``sim/battery.py``).
+
+    research/robustness-and-racing.md "Batteries": 12.6 V full (4.2 V a cell), 11.1 V nominal,
+    9.9-10.5 V late in a run under load, 9.0 V the usual cut-off; the sag under current is the
+    pack's internal resistance, tens of milliohms a cell for a small pack.
+    """
+
+    initial_voltage: float = NOMINAL_BATTERY_V
+    """Open-circuit voltage at the start of the run, V (it sets the initial state of charge)."""
+    internal_resistance: float = 0.15
+    """Pack resistance, Ω (assumed: 3 cells x 50 mΩ, a small, used 1500 mAh pack)."""
+    capacity_ah: float = 1.5
+    """Charge from full to empty, A·h (BOM: 1500 mAh)."""
+    idle_current_a: float = 0.35
+    """Current the board, IMU and encoders draw besides the motors, A (assumed: ~4 W)."""
+
+    def __post_init__(self) -> None:
+        if not 9.0 <= self.initial_voltage <= 12.6:
+            raise ValueError(
+                f"initial_voltage must be in [9.0, 12.6] V, got {self.initial_voltage}"
+            )
+        if not 0.0 <= self.internal_resistance <= 2.0:
+            raise ValueError(
+                f"internal_resistance must be in [0, 2] ohm, got {self.internal_resistance}"
+            )
+        if not 0.0 < self.capacity_ah <= 20.0:
+            raise ValueError(f"capacity_ah must be in (0, 20] A h, got {self.capacity_ah}")
+        if not 0.0 <= self.idle_current_a <= 5.0:
+            raise ValueError(f"idle_current_a must be in [0, 5] A, got {self.idle_current_a}")
+
+
+@dataclass(frozen=True)
 class RobotParams:
-    """Everything the simulator needs."""
+    """Everything the simulator needs.
+
+    ``battery``: None for an ideal source at ``sim.battery_voltage`` (no sag); otherwise the
+    dynamic plant's voltage follows :class:`BatteryParams` (``sim/battery.py``).
+    """
 
     left: MotorParams
     right: MotorParams
@@ -181,6 +225,7 @@ class RobotParams:
     encoder: EncoderParams = field(default_factory=EncoderParams)
     imu: ImuParams = field(default_factory=ImuParams)
     sim: SimParams = field(default_factory=SimParams)
+    battery: BatteryParams | None = None
 
 
 def report_motors() -> tuple[MotorParams, MotorParams]:

@@ -7,6 +7,7 @@ the robot's install needs nothing of the simulator.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 
@@ -32,3 +33,6 @@ class Sensors:
     """Specific force along body y (left), m/s²."""
     accel_z: float
     """Specific force along body z (up the body), m/s²."""
+    battery_v: float = math.nan
+    """Battery voltage the board measures, V (NaN: not measured; then the controller assumes
+    the nominal 11.1 V)."""

@@ -39,6 +39,8 @@ class PlanOptions:
         (planned for a footprint this much wider; see ``planner_service/clearance.py``); 0 =
         the true footprint, the shortest path.
     objective: one of OBJECTIVES.
+    battery_v: the battery voltage, V, the trajectory's drive limits are derived for
+        (``controller/limits.py``); None = the nominal 11.1 V.
     """
 
     planner: str = "astar"
@@ -47,6 +49,7 @@ class PlanOptions:
     resolution_m: float = 0.01
     clearance_m: float = 0.0
     objective: str = "length"
+    battery_v: float | None = None
 
 
 @dataclass(frozen=True)

@@ -22,16 +22,18 @@ from balancebot.cli.common import (
 )
 from balancebot.cli.guard_args import add_guard_argument, guard_modes
 from balancebot.cli.mocap_args import add_mocap_arguments, mocap_faults
+from balancebot.cli.world_args import add_world_argument, refuse_gate_events, world_from_args
 from balancebot.controller.control.gains import load_profile
 from balancebot.controller.control.odometry import HEADING_SOURCES
 from balancebot.controller.mission.experiments import PLANTS
 from balancebot.controller.mission.gates_task import (
     PLAN_MARGIN,
     plan_gates,
+    plan_voltage,
     run_gates,
     trajectory_rows,
 )
-from balancebot.controller.mission.options import TRACKERS, TaskOptions
+from balancebot.controller.mission.options import TRACKERS, TaskOptions, task_robot
 from balancebot.controller.mission.plots import plot_trajectory
 from balancebot.controller.mission.tasks import (
     LINE_OPTIONS,
@@ -137,6 +139,7 @@ def register(sub) -> None:
         help="write TASK.png (truth vs odometry, like the report's Fig. 8)",
     )
     add_mocap_arguments(parser)
+    add_world_argument(parser)
     add_json_flag(parser)
     parser.set_defaults(func=run)
 
@@ -155,6 +158,11 @@ def _options(args: argparse.Namespace) -> TaskOptions:
             "--tracker trajectory follows a planned trajectory: task gates only",
             "tracker",
         )
+    from balancebot.controller.sim.world import world_robot
+
+    world = world_from_args(args)
+    if args.task != "gates":
+        refuse_gate_events(world, args.task)
     return TaskOptions(
         plant=args.plant,
         tracker=args.tracker or defaults["tracker"],
@@ -162,7 +170,9 @@ def _options(args: argparse.Namespace) -> TaskOptions:
         seed=args.seed,
         speed=args.speed or defaults["speed"],
         profile=load_profile(args.gains),
+        robot=world_robot(task_robot(), world),
         mocap=mocap_faults(args),
+        world=world,
     )
 
 
@@ -226,12 +236,20 @@ def _gates(args, options: TaskOptions) -> dict:
         scenario = replace(scenario, laps=args.laps)
     if args.margin < 0.0:
         raise BalanceBotError.of(ErrorCode.INVALID_REQUEST, "--margin must be >= 0", "margin")
+    if options.world is not None:
+        options.world.check_scenario(scenario)
+    volts = plan_voltage(options)
     plan, margin = plan_gates(
-        scenario, args.planner, margin=args.margin, seed=args.seed, objective=args.objective
+        scenario,
+        args.planner,
+        margin=args.margin,
+        seed=args.seed,
+        objective=args.objective,
+        battery_v=volts,
     )
     info(
         f"planned {plan.length_m:.2f} m, {len(plan.waypoints)} waypoints with {plan.planner}, "
-        f"{100 * margin:.1f} cm tracking margin"
+        f"{100 * margin:.1f} cm tracking margin, limits for {volts:.2f} V"
     )
     result = run_gates(options, scenario, plan, margin, guard_modes(args))
     title = f"task 4: {scenario.name} ({options.plant}, {options.tracker})"

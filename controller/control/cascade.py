@@ -33,6 +33,12 @@ Measurements (report II.B), corrected where the report is wrong:
   ``omega = (v_r - v_l)/b`` (eq. 6 carries a stray 2 pi and a 60 that belong to eq. 4). Both
   pass first-order low-passes (``speed_filter_hz``, ``turn_filter_hz``).
 
+Battery: the duty a loop asks for is a fraction of the battery voltage, so a sagging battery
+would weaken every loop. As rc_balance does (``gain x V_NOMINAL / vBatt``), the loops' outputs
+are scaled by ``nominal_battery_v / battery_v`` (``battery_v`` low-passed from the samples'
+``Sensors.battery_v``; a sample without it, NaN, leaves the scale alone), so the loops see the
+same volts per unit of output at any voltage until the duty saturates.
+
 Safety: ``fallen`` when |pitch| > ``tip_angle`` (0.85 rad, rc_balance's TIP_ANGLE); ``disarmed``
 on a non-finite sensor value or :meth:`BalanceController.estop`. Both latch (duty 0) until
 :meth:`BalanceController.reset`.
@@ -71,6 +77,10 @@ class CascadeConfig:
     turn_rate_source: "encoders" (report eq. 6, corrected) or "gyro" (the yaw gyro).
     pitch_rate_source: the pitch loop's derivative from "angle" (the report: the differenced
         IMU angle, low-passed at 40 Hz) or "gyro" (the pitch gyro, much less noisy).
+    nominal_battery_v: the voltage the gains were tuned at, V (11.1 V, ``params.py``).
+    battery_filter_hz: low-pass cut-off of the measured battery voltage, Hz (the PWM ripple and
+        the current's steps are not the pack's state).
+    voltage_compensation: scale the outputs by nominal / measured voltage (module docstring).
     """
 
     rate_hz: float = 100.0
@@ -82,6 +92,9 @@ class CascadeConfig:
     pitch_rate_compensation: bool = True
     turn_rate_source: str = "gyro"
     pitch_rate_source: str = "gyro"
+    nominal_battery_v: float = 11.1
+    battery_filter_hz: float = 2.0
+    voltage_compensation: bool = True
 
     @property
     def dt(self) -> float:
@@ -197,6 +210,9 @@ class BalanceController:
         self._turn_pid = Pid(self.profile.turn)
         self._v_filter = _LowPass(cfg.speed_filter_hz, cfg.dt)
         self._omega_filter = _LowPass(cfg.turn_filter_hz, cfg.dt)
+        self._battery_filter = _LowPass(cfg.battery_filter_hz, cfg.dt)
+        self.battery_v = math.nan
+        """The low-passed battery voltage, V (NaN until a sample carries one)."""
         self._last_counts: tuple[float, float] | None = None
         self.pitch = 0.0
         self.v = 0.0
@@ -263,6 +279,7 @@ class BalanceController:
             and isfinite(pitch_offset)
         ):
             return self._stop(ControllerState.DISARMED, "non-finite sensor data or reference")
+        self._battery(getattr(sensors, "battery_v", math.nan))
         if state is ControllerState.CALIBRATING:
             self.calibration.add(sensors.pitch_raw, sensors.gyro_pitch, sensors.gyro_yaw)
             self._speeds(sensors, 0.0)
@@ -282,9 +299,11 @@ class BalanceController:
         # The pitch loop's error is measurement - set-point: leaning forward needs forward drive.
         u_pitch = -self._pitch_pid.step(dt, self.pitch_setpoint, self.pitch, rate)
         u_pitch += self.profile.velocity_feedforward * v_ref
+        u_pitch *= self.voltage_scale
         u_pitch = 1.0 if u_pitch > 1.0 else -1.0 if u_pitch < -1.0 else u_pitch
         u_turn = self._turn_pid.step(dt, omega_ref, self.omega)
         u_turn += self.profile.turn_feedforward * omega_ref
+        u_turn *= self.voltage_scale
         headroom = 1.0 - abs(u_pitch)
         u_turn = headroom if u_turn > headroom else -headroom if u_turn < -headroom else u_turn
         # |u_pitch| + |u_turn| <= 1 already; the clamp guards rounding.
@@ -292,6 +311,21 @@ class BalanceController:
         right = max(-1.0, min(1.0, u_pitch + u_turn))
         self.duty = Duty(left, right)
         return self.duty
+
+    def _battery(self, volts: float) -> None:
+        if not (math.isfinite(volts) and volts > 0.0):
+            return
+        if math.isnan(self.battery_v):
+            self._battery_filter.value = volts
+        self.battery_v = self._battery_filter.step(volts)
+
+    @property
+    def voltage_scale(self) -> float:
+        """Factor on the loops' outputs: nominal / measured voltage (1 when unknown or off)."""
+        cfg = self.config
+        if not cfg.voltage_compensation or not math.isfinite(self.battery_v):
+            return 1.0
+        return cfg.nominal_battery_v / self.battery_v
 
 
 class PoseLoops:

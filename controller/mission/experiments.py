@@ -127,6 +127,14 @@ class Rig:
         return self.controller.v if self.kind == "dynamic" else None
 
     @property
+    def battery_v(self) -> float:
+        """The battery voltage the robot reads, V: the cascade's filtered value on the dynamic
+        plant, the last sample's on the kinematic one (NaN before any)."""
+        if self.kind == "dynamic":
+            return self.controller.battery_v
+        return math.nan if self._sensors is None else self._sensors.battery_v
+
+    @property
     def fallen(self) -> bool:
         return self.plant.fallen or (self.kind == "dynamic" and not self.controller.active)
 

@@ -20,6 +20,7 @@ from balancebot.controller.mission.tasks import (
     drive,
     make_tracker,
     min_clearance,
+    rest_voltage,
     task_rig,
 )
 from balancebot.scenario.model import Scenario
@@ -61,6 +62,10 @@ class GatesResult:
     """The guard's summary (gates scored from the pose, its interventions), if it ran."""
     pose: dict = field(default_factory=dict, compare=False)
     """The pose score (``pose_score.pose_report``): mean_diff of the pose steered by, ..."""
+    battery: dict | None = None
+    """The battery watch's summary (``battery_watch.BatteryWatch.summary``)."""
+    events: tuple[dict, ...] = ()
+    """The world's events as they were applied (``controller/sim/world.py``)."""
 
     @property
     def contact(self) -> bool:
@@ -90,6 +95,8 @@ class GatesResult:
             "realtime_factor": self.realtime_factor,
             "plan_length_m": self.plan_length_m,
             "plan_margin_m": self.plan_margin_m,
+            "battery": self.battery,
+            "events": list(self.events),
             **(self.guard or {}),
             **self.pose,
         }
@@ -110,12 +117,14 @@ def plan_gates(
     seed: int = 0,
     time_limit_s: float = 1.0,
     objective: str = "time",
+    battery_v: float | None = None,
 ):
     """Plan the mission in-process keeping ``margin`` metres of clearance where it fits.
 
     Returns ``(plan, margin_used)``: the planner lowers the margin to fit narrow gates and plans
     for the true footprint (margin 0) where the wider one cannot plan
-    (``planner_service/clearance.py``).
+    (``planner_service/clearance.py``). ``battery_v``: the voltage the robot reads, which the
+    trajectory's limits are derived for (None: the nominal).
     """
     # Imported here: only the gates task needs the planners.
     from balancebot.planner_service.api import PlanOptions
@@ -127,6 +136,7 @@ def plan_gates(
         seed=seed,
         clearance_m=margin,
         objective=objective,
+        battery_v=battery_v,
     )
     plan = plan_mission(scenario, options)
     return plan, plan.extra.get("clearance_m", 0.0)
@@ -140,6 +150,19 @@ def trajectory_rows(plan) -> np.ndarray | None:
     return None if wire is None else from_wire(wire).rows()
 
 
+def plan_voltage(options: TaskOptions) -> float:
+    """The battery voltage the simulated robot reads before it plans, V."""
+    return rest_voltage(options.robot)
+
+
+def plan_limits(plan):
+    """The drive limits ``plan``'s trajectory was timed for (None without a trajectory)."""
+    from balancebot.planner_service.trajectory.model import from_wire
+
+    wire = plan.extra.get("trajectory")
+    return None if wire is None else from_wire(wire).limits
+
+
 def run_gates(
     options: TaskOptions,
     scenario: Scenario,
@@ -148,14 +171,24 @@ def run_gates(
     guard: GuardModes | None = None,
 ) -> GatesResult:
     """Task 4: drive ``plan`` (of ``scenario``, planned with ``plan_margin``) and score it,
-    every command through the collision monitor unless ``guard`` turns it off for the plan."""
+    every command through the collision monitor unless ``guard`` turns it off for the plan.
+    The trajectory is time-scaled when the battery no longer allows its limits
+    (``battery_watch.py``), and ``options.world``'s events are applied on the way."""
+    from balancebot.controller.control.battery_watch import BatteryWatch
+    from balancebot.controller.sim.world import WorldEvents
+
     start = (scenario.start.x, scenario.start.y, scenario.start.theta)
     waypoints = [(w.x, w.y) for w in plan.waypoints[1:]]
     tracker = make_tracker(options, waypoints, start, trajectory=trajectory_rows(plan))
     timeout = options.timeout_s or 30.0 + 4.0 * plan.length_m / options.speed
     mission_guard = MissionGuard(scenario, guard)
     rig = task_rig(options, start)
-    result = drive(rig, tracker, timeout + 3.0 * len(waypoints), mission_guard)
+    limits = plan_limits(plan)
+    watch = None if limits is None else BatteryWatch(limits)
+    world = WorldEvents(options.world, scenario)
+    budget = timeout + 3.0 * len(waypoints)
+    result = drive(rig, tracker, budget, mission_guard, watch=watch, world=world)
+    t = np.asarray(result.rig.trace.t) - rig.started_at
     xy = result.rig.trace.array("truth")[:, :2]
     traj = plan.extra.get("trajectory")
     return GatesResult(
@@ -167,7 +200,7 @@ def run_gates(
         planned_time_s=None if traj is None else traj["duration_s"],
         laps_completed=laps_completed(np.vstack([start[:2], xy]), scenario),
         fell=result.fell,
-        min_clearance_m=min_clearance(xy, scenario),
+        min_clearance_m=clearance_in_changing_world(t, xy, scenario, world.changes),
         duration_s=result.duration_s,
         realtime_factor=result.rig.realtime_factor,
         plan_length_m=plan.length_m,
@@ -175,4 +208,23 @@ def run_gates(
         drive=result,
         guard=mission_guard.summary(rig.started_at, rig.dt),
         pose=pose_report(result.rig),
+        battery=None if watch is None else watch.summary(),
+        events=tuple(world.applied),
     )
+
+
+def clearance_in_changing_world(
+    t: np.ndarray, xy: np.ndarray, scenario: Scenario, changes
+) -> float:
+    """Least clearance of the path ``xy`` (at mission times ``t``) to the world as it was at each
+    moment: ``scenario`` until the first of ``changes`` (time, world), and so on."""
+    if len(xy) == 0 or not changes:
+        return min_clearance(xy, scenario)
+    worlds = [(-np.inf, scenario), *changes]
+    least = np.inf
+    for k, (t0, world) in enumerate(worlds):
+        t1 = worlds[k + 1][0] if k + 1 < len(worlds) else np.inf
+        part = xy[(t >= t0) & (t < t1)]
+        if len(part):
+            least = min(least, min_clearance(part, world))
+    return float(least)

@@ -21,6 +21,7 @@ from balancebot.controller.tracking.trajectory import (
     waypoint_times,
 )
 from balancebot.errors import BalanceBotError, ErrorCode
+from balancebot.scenario.world import World
 
 TRACKERS: tuple[str, ...] = ("rtr", "pursuit", "trajectory")
 
@@ -40,7 +41,9 @@ class TaskOptions:
     plant: "dynamic" or "kinematic". tracker: "rtr" or "pursuit". heading: odometry heading
     source. seed: simulator seed. speed: cruise speed, m/s. timeout_s: give up after this
     (simulated seconds); None = a budget from the path length. mocap: the simulator's motion
-    capture (fused with odometry), or None for odometry alone.
+    capture (fused with odometry), or None for odometry alone. world: the world file whose
+    events the simulated missions apply (its robot and battery are already in ``robot``:
+    ``controller/sim/world.py``'s ``world_robot``), or None.
     """
 
     plant: str = "dynamic"
@@ -52,6 +55,7 @@ class TaskOptions:
     profile: GainProfile = DEFAULT
     robot: RobotParams = field(default_factory=task_robot)
     mocap: MocapFaults | None = None
+    world: World | None = None
 
 
 def make_tracker(

@@ -41,7 +41,9 @@ from enum import StrEnum
 
 import numpy as np
 
+from balancebot.controller.control.battery_watch import BatteryWatch
 from balancebot.controller.control.pid import SlewLimiter
+from balancebot.controller.limits import DriveLimits
 from balancebot.controller.mission.guard import guarded_step
 from balancebot.controller.mission.holds import Deadman, PoseHold
 from balancebot.controller.mission.options import TaskOptions, make_tracker
@@ -93,6 +95,19 @@ def plan_waypoints(plan: dict) -> list[Waypoint]:
         Waypoint(float(w["x"]), float(w["y"]), str(w.get("kind", "turn")), w.get("gate"))
         for w in plan["waypoints"]
     ]
+
+
+def _finite_or_none(value: float) -> float | None:
+    return float(value) if math.isfinite(value) else None
+
+
+def plan_limits(plan: dict) -> DriveLimits | None:
+    """The drive limits a plan's trajectory was timed for, with the voltage they assumed."""
+    if "trajectory" not in plan:
+        return None
+    from balancebot.planner_service.trajectory.model import from_wire
+
+    return from_wire(plan["trajectory"]).limits
 
 
 def plan_trajectory(plan: dict) -> np.ndarray | None:
@@ -147,16 +162,26 @@ class MissionRunner:
         self._v = SlewLimiter(self.params.max_accel)
         self._omega = SlewLimiter(self.params.max_turn_accel)
         self._service_alive = True
+        self.battery_watch: BatteryWatch | None = None
+        """Time-scales the trajectory to the limits the battery allows (``battery_watch.py``)."""
 
     # ----- inputs ------------------------------------------------------------------------------
 
-    def set_plan(self, waypoints: Sequence[Waypoint], trajectory: np.ndarray | None = None) -> None:
+    def set_plan(
+        self,
+        waypoints: Sequence[Waypoint],
+        trajectory: np.ndarray | None = None,
+        limits: DriveLimits | None = None,
+    ) -> None:
         """The plan to drive (its first waypoint is the start), with its timed trajectory when
-        it has one (the trajectory tracker needs it). Ignored once one is set."""
+        it has one (the trajectory tracker needs it) and the limits it was timed for (the
+        battery watch time-scales it when the battery no longer allows them). Ignored once one
+        is set."""
         if self.waypoints or len(waypoints) < 2:
             return
         self.waypoints = list(waypoints)
         self.trajectory = trajectory
+        self.battery_watch = None if limits is None else BatteryWatch(limits)
         self.reached = 1
         if self.state == MissionState.WAITING_FOR_PLAN:
             self.message = "plan received: waiting for the robot to balance"
@@ -355,6 +380,9 @@ class MissionRunner:
             self._advance_to(len(self.waypoints))
             self._finish_plan()
             return self._hold.step(dt, self.rig.pose)
+        if self._timed and self.battery_watch is not None:
+            since = self.rig.t - (self.started_at or 0.0)
+            tracker.rate_cap = self.battery_watch.update(since, self.rig.battery_v)
         v, omega = tracker.step(dt, self.rig.pose)
         if self._timed:
             self._tau = max(self._tau, tracker.tau, 1e-9)
@@ -394,6 +422,8 @@ class MissionRunner:
             "plan_laps": self.laps,
             "control": self.control,
             "message": self.message,
+            "battery_v": _finite_or_none(getattr(self.rig, "battery_v", math.nan)),
+            "time_scale": 1.0 if self.battery_watch is None else self.battery_watch.scale,
         }
         if self.guard is not None:
             progress.update(self.guard.progress(self.started_at))

@@ -16,6 +16,7 @@ turns by 1 % (scrub on the spot turns, the report's explanation of its Fig. 8).
 
 from __future__ import annotations
 
+import logging
 from dataclasses import dataclass, field, replace
 
 import numpy as np
@@ -31,6 +32,7 @@ from balancebot.controller.mission.pose_score import PoseScore, pose_report
 from balancebot.controller.tracking.pursuit import PurePursuitTracker
 
 __all__ = ["min_clearance", "post_disks"]  # their home: path_metrics
+LOG = logging.getLogger(__name__)
 HOLD_S = 1.0
 """Seconds the robot keeps balancing after the last waypoint (a fall then still counts)."""
 
@@ -56,12 +58,18 @@ def _references(rig: Rig, tracker) -> tuple[float, float, float]:
     return v, omega, getattr(tracker, "pitch_offset", 0.0)
 
 
-def drive(rig: Rig, tracker, timeout_s: float, guard=None) -> Drive:
+def drive(rig: Rig, tracker, timeout_s: float, guard=None, watch=None, world=None) -> Drive:
     """Step ``tracker`` on the odometry pose until done, fallen or timed out; then hold still.
-    Every command goes through ``guard`` (a ``MissionGuard``, or None) to the cascade."""
+    Every command goes through ``guard`` (a ``MissionGuard``, or None) to the cascade.
+    ``watch`` (a ``BatteryWatch``) time-scales a trajectory tracker to the battery's limits;
+    ``world`` (a ``WorldEvents``) applies a world's events to the simulated world."""
     rig.start()
     began = rig.t
     while not tracker.done and not rig.fallen and rig.t - began < timeout_s:
+        if watch is not None and hasattr(tracker, "rate_cap"):
+            tracker.rate_cap = watch.update(rig.t - began, rig.battery_v)
+        if world is not None:
+            world.update(rig, rig.t - began)
         v, omega, lean = _references(rig, tracker)
         ahead = tracker.ahead(rig.pose) if hasattr(tracker, "ahead") else None
         guarded_step(rig, guard, v, omega, manual=False, pitch_offset=lean, ahead=ahead)
@@ -74,6 +82,37 @@ def drive(rig: Rig, tracker, timeout_s: float, guard=None) -> Drive:
         ahead = tracker.ahead(rig.pose) if hasattr(tracker, "ahead") else None
         guarded_step(rig, guard, v, omega, manual=False, pitch_offset=lean, ahead=ahead)
     return Drive(rig, duration, completed)
+
+
+def rest_voltage(robot) -> float:
+    """What the robot reads from its battery at rest before a mission, V (the planner is asked
+    for limits at this voltage)."""
+    if robot.battery is None:
+        return robot.sim.battery_voltage
+    from balancebot.controller.sim.battery import Battery
+
+    return Battery(robot.battery).voltage
+
+
+def battery_speed_scale(robot) -> float:
+    """The factor on a cruise speed chosen for the nominal robot at the battery the robot reads
+    now: the time scale from the nominal's limits to the limits at this voltage (1 at or above
+    the nominal; ``battery_watch.py`` does the same for a trajectory while it drives)."""
+    from balancebot.controller.limits import derive_limits
+
+    return derive_limits().time_scale_to(derive_limits(voltage=rest_voltage(robot)))
+
+
+def _at_battery(options: TaskOptions) -> TaskOptions:
+    scale = battery_speed_scale(options.robot)
+    if scale < 1.0:
+        LOG.warning(
+            "battery %.2f V: cruise speed %.2f m/s lowered to %.2f m/s",
+            rest_voltage(options.robot),
+            options.speed,
+            options.speed * scale,
+        )
+    return replace(options, speed=options.speed * scale)
 
 
 def task_rig(options: TaskOptions, start=(0.0, 0.0, 0.0), odometry=None) -> Rig:
@@ -133,6 +172,7 @@ def run_square(
 
     ``odometry`` replaces the nominal odometry parameters (UMBmark drives with candidates).
     """
+    options = _at_battery(options)
     waypoints = square_waypoints(side, laps, direction)
     tracker = make_tracker(options, waypoints, (0.0, 0.0, 0.0), final_heading=0.0)
     timeout = options.timeout_s or laps * 4 * (side / options.speed + 6.0)
@@ -182,6 +222,7 @@ LINE_OPTIONS = {"tracker": "pursuit", "speed": 1.35}
 
 def run_line(options: TaskOptions, length: float = 11.0) -> LineResult:
     """Task 2: drive ``length`` metres straight ahead on odometry and stop."""
+    options = _at_battery(options)
     tracker = make_tracker(options, [(length, 0.0)], (0.0, 0.0, 0.0), max_accel=2.0)
     timeout = options.timeout_s or 3.0 * length / options.speed + 5.0
     result = drive(task_rig(options), tracker, timeout)

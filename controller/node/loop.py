@@ -23,7 +23,12 @@ import zenoh
 from balancebot.cli.common import info
 from balancebot.controller.mission.pose_score import PoseScore
 from balancebot.controller.mission.report import telemetry_message
-from balancebot.controller.mission.runner import MissionState, plan_trajectory, plan_waypoints
+from balancebot.controller.mission.runner import (
+    MissionState,
+    plan_limits,
+    plan_trajectory,
+    plan_waypoints,
+)
 from balancebot.controller.node.link import ControlLink, HealthMonitor, PlanFetch, telemetry_key
 from balancebot.controller.node.mocap_link import MocapLink
 from balancebot.controller.node.plan_share import PlanShare
@@ -215,7 +220,7 @@ class ControlLoop:
 
     def _got_plan(self, link: ControlLink, plan: dict, attempts: int) -> None:
         self.plan = plan
-        self.runner.set_plan(plan_waypoints(plan), plan_trajectory(plan))
+        self.runner.set_plan(plan_waypoints(plan), plan_trajectory(plan), plan_limits(plan))
         if self._share is not None:
             self._share.publish(plan, self.rig.t)
         info(

@@ -9,7 +9,10 @@ package runs on machines without the cape.
 rcpy API used (mcdeoliveira/rcpy ``doc/modules.rst``, ``rcpy/{__init__,motor,encoder,
 mpu9250}.py``, ``src/_mpu9250.c``): ``rcpy.set_state(rcpy.RUNNING)`` / ``get_state()``;
 ``rcpy.motor.motorN.set(duty)``, ``.free_spin()``; ``rcpy.encoder.encoderN.get()`` /
-``.reset()``; ``rcpy.mpu9250.IMU(enable_dmp=True, dmp_sample_rate=100, orientation=...)``
+``.reset()``; ``rcpy.adc.battery.get_voltage()`` (librobotcontrol's ``rc_adc_batt()``, read
+every ``BATTERY_EVERY`` samples, 5 Hz as rc_balance's battery thread; a cape library without it
+leaves ``Sensors.battery_v`` NaN, and the controller assumes the nominal voltage);
+``rcpy.mpu9250.IMU(enable_dmp=True, dmp_sample_rate=100, orientation=...)``
 whose ``read()`` blocks until the next DMP sample and returns ``accel`` (m/s²), ``gyro``
 (deg/s), ``quat`` and ``tb`` (Tait-Bryan pitch about x, roll about y, yaw about z, rad).
 
@@ -68,12 +71,19 @@ class Phase(StrEnum):
     """Disarmed until reset()."""
 
 
+BATTERY_EVERY = 20
+"""DMP samples between two battery readings (5 Hz at 100 Hz)."""
+
+
 def _import_rcpy() -> dict[str, ModuleType]:
     try:
-        return {
+        modules = {
             name: importlib.import_module(f"rcpy{name}")
             for name in ("", ".motor", ".encoder", ".mpu9250")
         }
+        with contextlib.suppress(ImportError):
+            modules[".adc"] = importlib.import_module("rcpy.adc")
+        return modules
     except ImportError as exc:
         raise RcpyUnavailable(
             f"--plant robot needs rcpy on a BeagleBone with the Robotics Cape library "
@@ -109,6 +119,10 @@ class RobotPlant:
             getattr(encoder, f"encoder{wiring.left_encoder}"),
             getattr(encoder, f"encoder{wiring.right_encoder}"),
         )
+        adc = modules.get(".adc")
+        self._battery = None if adc is None else getattr(adc, "battery", None)
+        self.battery_v = math.nan
+        """The last battery reading, V (NaN: none)."""
         self._free_spin()
         self._imu = modules[".mpu9250"].IMU(
             enable_dmp=True,
@@ -257,8 +271,19 @@ class RobotPlant:
             self._pitch = mounting.pitch_sign * wrap_angle(tb_pitch - mounting.upright_pitch)
             pitch_raw = wrap_angle(math.pi + self._pitch)
             self._supervise()
+        if self._battery is not None and self._samples % BATTERY_EVERY == 0:
+            self.battery_v = _reading(self._battery)
         return Sensors(
-            self.t, counts[0], counts[1], pitch_raw, gyro[1], gyro[2], accel[0], accel[1], accel[2]
+            self.t,
+            counts[0],
+            counts[1],
+            pitch_raw,
+            gyro[1],
+            gyro[2],
+            accel[0],
+            accel[1],
+            accel[2],
+            battery_v=self.battery_v,
         )
 
     def _supervise(self) -> None:
@@ -299,6 +324,16 @@ class RobotPlant:
             # After the cape library's exit cleanup the motors are off and rcpy raises.
             with contextlib.suppress(self._motor_error):
                 motor.free_spin()
+
+
+def _reading(battery) -> float:
+    """One battery reading, V; NaN when the ADC fails or reads nonsense (then the controller
+    keeps its last filtered value)."""
+    try:
+        volts = float(battery.get_voltage())
+    except Exception:  # the cape library's ADC error types are not part of rcpy's API
+        return math.nan
+    return volts if math.isfinite(volts) and volts > 0.0 else math.nan
 
 
 def _watch(plant_ref: weakref.ReferenceType) -> None:

@@ -81,6 +81,11 @@ class RobotRig:
         )
 
     @property
+    def battery_v(self) -> float:
+        """The battery voltage the cascade reads (low-passed), V; NaN before any reading."""
+        return self.controller.battery_v
+
+    @property
     def fallen(self) -> bool:
         return self.plant.fallen or self.controller.state == ControllerState.FALLEN
 

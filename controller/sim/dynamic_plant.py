@@ -13,6 +13,7 @@ caught with positive duty. Right faster than left turns counter-clockwise (+yaw)
 from __future__ import annotations
 
 import math
+from collections import deque
 from dataclasses import dataclass, replace
 from typing import Protocol
 
@@ -20,6 +21,7 @@ import numpy as np
 
 from balancebot.controller.params import RobotParams, default_robot
 from balancebot.controller.sensors import Sensors
+from balancebot.controller.sim.battery import Battery
 from balancebot.controller.sim.dynamics import (
     FLOOR_ANGLE,
     N_STATES,
@@ -155,6 +157,10 @@ class DynamicPlant:
         self._encoders = EncoderModel(self.params, self._rng)
         self._imu = ImuModel(self.params, self._rng)
         self._inputs = np.zeros(2)
+        self.battery = None if self.params.battery is None else Battery(self.params.battery)
+        self._latency_s = sim.sensor_latency_s
+        self._latency = 0
+        self._delayed: deque[Sensors] = deque()
         self.reset(start_pose, start_pitch)
 
     def reset(self, pose: PoseInput = None, pitch: float = 0.0) -> Sensors:
@@ -167,7 +173,24 @@ class DynamicPlant:
         self._inputs[:] = 0.0
         self._encoders.reset(self._state)
         self._imu.reset()
+        if self.battery is not None:
+            self.battery.reset()
+        self._delayed.clear()
         return self._read()
+
+    @property
+    def battery_voltage(self) -> float:
+        """The battery's terminal voltage now, V (the ideal source's without a battery model)."""
+        return self.params.sim.battery_voltage if self.battery is None else self.battery.voltage
+
+    def _wheel_speeds_rel(self) -> tuple[float, float]:
+        """Each wheel's speed relative to the body, rad/s (what the back-EMF sees)."""
+        p, s = self.params, self._state
+        half = 0.5 * p.body.wheel_base
+        return tuple(
+            (s[V] + sign * half * s[YAW_RATE]) / p.body.wheel_radius - s[PITCH_RATE]
+            for sign in (-1.0, 1.0)
+        )
 
     @property
     def truth(self) -> TruthState:
@@ -235,12 +258,10 @@ class DynamicPlant:
         """
         if not self._armed:
             return 0.0, 0.0
-        p, s = self.params, self._state
-        half = 0.5 * p.body.wheel_base
+        p = self.params
         torques = []
-        sides = ((p.left, self._inputs[0], -1.0), (p.right, self._inputs[1], 1.0))
-        for motor, volts, sign in sides:
-            w_rel = (s[V] + sign * half * s[YAW_RATE]) / p.body.wheel_radius - s[PITCH_RATE]
+        sides = zip((p.left, p.right), self._inputs, self._wheel_speeds_rel(), strict=True)
+        for motor, volts, w_rel in sides:
             ideal = replace(motor, viscous_friction=0.0)
             torques.append(float(motor_torque(float(volts), float(w_rel), ideal)))
         return torques[0], torques[1]
@@ -249,9 +270,16 @@ class DynamicPlant:
         """Hold the duties (saturated to ±1) for ``dt`` seconds, then sample the sensors."""
         if dt <= 0.0:
             raise ValueError(f"dt must be positive, got {dt}")
-        vbat = self.params.sim.battery_voltage
-        self._inputs[0] = saturate_duty(duty_left) * vbat
-        self._inputs[1] = saturate_duty(duty_right) * vbat
+        self._latency = round(self._latency_s / dt) if self._latency_s > 0.0 else 0
+        duties = (saturate_duty(duty_left), saturate_duty(duty_right))
+        if self.battery is None:
+            vbat = self.params.sim.battery_voltage
+        else:
+            motors = (self.params.left, self.params.right)
+            speeds = self._wheel_speeds_rel()
+            vbat = self.battery.step(duties, speeds, motors, dt, self._armed and not self._resting)
+        self._inputs[0] = duties[0] * vbat
+        self._inputs[1] = duties[1] * vbat
         if not self._resting:
             n = max(1, math.ceil(dt / self._h - 1e-9))
             tip = self.params.sim.tip_angle
@@ -271,4 +299,11 @@ class DynamicPlant:
             derivatives_raw(self._state, self._inputs, self._p, self._armed, dstate)
         enc_left, enc_right = self._encoders.read(self._state)
         imu = self._imu.read(self._state, dstate)
-        return Sensors(self._t, enc_left, enc_right, *imu)
+        sample = Sensors(self._t, enc_left, enc_right, *imu, battery_v=self.battery_voltage)
+        if not self._latency:
+            return sample
+        # Sensor latency: the controller gets the sample of ``_latency`` periods ago.
+        self._delayed.append(sample)
+        if len(self._delayed) > self._latency + 1:
+            self._delayed.popleft()
+        return self._delayed[0]

@@ -136,4 +136,7 @@ class KinematicPlant:
         dstate[V], dstate[YAW_RATE] = accel, yaw_accel
         enc_left, enc_right = self._encoders.read(self._state)
         imu = self._imu.read(self._state, dstate)
-        return Sensors(self._t, enc_left, enc_right, *imu)
+        volts = self.params.sim.battery_voltage
+        if self.params.battery is not None:
+            volts = self.params.battery.initial_voltage
+        return Sensors(self._t, enc_left, enc_right, *imu, battery_v=volts)

@@ -84,6 +84,12 @@ class MocapStandIn:
         self.captured = 0
         self.dropped = 0
         self.outliers = 0
+        self.blackouts: list[tuple[float, float]] = []
+        """Extra dropouts ``[start, end)`` in s (a world's ``mocap_dropout`` events)."""
+
+    def black_out(self, t: float, duration_s: float) -> None:
+        """Hide the body from ``t`` for ``duration_s`` seconds, on top of the drawn dropouts."""
+        self.blackouts.append((float(t), float(t) + float(duration_s)))
 
     def capture(self, t: float, pose: tuple[float, float, float]) -> list[MocapSample]:
         """The true ``pose`` at time ``t`` (s); returns the samples delivered by ``t``."""
@@ -103,6 +109,8 @@ class MocapStandIn:
 
     def lost(self, t: float) -> bool:
         """Whether the body is hidden at time ``t`` (inside this window's dropout)."""
+        if any(a <= t < b for a, b in self.blackouts):
+            return True
         f = self.faults
         if f.dropout_every_s <= 0.0 or f.dropout_s <= 0.0:
             return False

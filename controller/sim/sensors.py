@@ -90,6 +90,7 @@ class ImuModel:
     def reset(self) -> None:
         """Draw new constant gyro biases (pitch, yaw axes), as after a power cycle."""
         self._bias = self._imu.gyro_bias_std * self._rng.standard_normal(2)
+        self._bias += (self._imu.gyro_bias_pitch, self._imu.gyro_bias_yaw)
 
     def read(self, state: np.ndarray, dstate: np.ndarray) -> tuple[float, ...]:
         """(pitch_raw, gyro_pitch, gyro_yaw, accel_x, accel_y, accel_z) for ``state``.

@@ -101,6 +101,9 @@ class TrajectoryTracker:
         self.lag_m = 0.0
         """Along-track error of the last step: positive when the robot is behind, metres."""
         self.cross_track_m = 0.0
+        self.rate_cap = 1.0
+        """Upper bound on ``rate`` (1: as planned): a robot whose limits have fallen below the
+        plan's (a sagging battery) drives the whole reference slower (time scaling)."""
         self._overtime = 0.0
         self.done = False
 
@@ -183,7 +186,7 @@ class TrajectoryTracker:
     def _advance(self, dt: float, lag: float, xy: tuple[float, float]) -> None:
         p = self.params
         wanted = 1.0 - p.slow_gain * max(0.0, lag - p.slack_m)
-        wanted = min(1.0, max(0.0, wanted))
+        wanted = min(self.rate_cap, 1.0, max(0.0, wanted))
         step = p.rate_accel * dt
         self.rate = min(self.rate + step, max(self.rate - step, wanted))
         self.tau = min(self.duration, self.tau + dt * self.rate)

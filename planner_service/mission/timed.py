@@ -22,7 +22,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from balancebot.controller.limits import DriveLimits, default_limits
+from balancebot.controller.limits import DriveLimits, derive_limits
 from balancebot.planner_service.api import Plan, PlanOptions
 from balancebot.planner_service.mission import shaping
 from balancebot.planner_service.mission.postprocess import polyline_length
@@ -62,7 +62,8 @@ class RouteParts:
 def with_trajectory(route, options: PlanOptions, limits: DriveLimits | None = None) -> Plan:
     """``route.plan`` with its ``objective`` and ``trajectory`` (and, for ``time``, the shaped
     path's waypoints, lengths and crossings)."""
-    limits = limits if limits is not None else default_limits()
+    if limits is None:
+        limits = derive_limits(voltage=options.battery_v)
     began = time.perf_counter()
     if options.objective == "time":
         plan, traj = _fastest(route, limits)

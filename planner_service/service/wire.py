@@ -49,7 +49,10 @@ REQUEST_KEYS = (
     "objective",
     "options",
 )
-OPTION_KEYS = ("resolution_m", "clearance_m", "objective")
+OPTION_KEYS = ("resolution_m", "clearance_m", "objective", "battery_v")
+BATTERY_V_RANGE = (6.0, 13.0)
+"""Battery voltages, V, a plan may be asked to assume (``options.battery_v``): a 3-cell LiPo
+under load down to well past its 9 V cut-off, up to just above its 12.6 V full charge."""
 
 
 @dataclass(frozen=True)
@@ -68,6 +71,7 @@ class PlanRequest:
     resolution_m: float = PlanOptions.resolution_m
     clearance_m: float = PlanOptions.clearance_m
     objective: str = PlanOptions.objective
+    battery_v: float | None = None
     scenario_name: str | None = None
     scenario: dict | None = field(default=None, hash=False)
 
@@ -86,6 +90,7 @@ class PlanRequest:
             resolution_m=self.resolution_m,
             clearance_m=self.clearance_m,
             objective=self.objective,
+            battery_v=self.battery_v,
         )
         if options.planner == "astar":
             check_grid(scenario, options.resolution_m)
@@ -167,6 +172,7 @@ def build_request(
     resolution_m: float | None = None,
     clearance_m: float | None = None,
     objective: str | None = None,
+    battery_v: float | None = None,
 ) -> dict:
     """A request object: ``scenario`` is a shipped scenario's name or a scenario mapping;
     ``objective`` (``length`` or ``time``) is sent only when given (the service's default is
@@ -183,7 +189,7 @@ def build_request(
         request["scenario_name"] = scenario
     else:
         request["scenario"] = scenario
-    options = {"resolution_m": resolution_m, "clearance_m": clearance_m}
+    options = {"resolution_m": resolution_m, "clearance_m": clearance_m, "battery_v": battery_v}
     request["options"] = {k: v for k, v in options.items() if v is not None}
     return request
 
@@ -282,6 +288,14 @@ def _read_options(data: dict) -> dict:
                 "options.clearance_m",
             )
         read["clearance_m"] = float(value)
+    if "battery_v" in options:
+        value, (lo, hi) = options["battery_v"], BATTERY_V_RANGE
+        if not _is_number(value) or not lo <= value <= hi:
+            raise _invalid(
+                f"battery_v must be between {lo:g} and {hi:g} volts, got {_shown(value)}",
+                "options.battery_v",
+            )
+        read["battery_v"] = float(value)
     return read
 
 

@@ -229,13 +229,16 @@ def _limits(obj: object, wheel_base_m: float) -> DriveLimits:
     if not isinstance(obj, dict):
         raise _invalid(f"expected an object with keys {list(WIRE_KEYS)}", "limits")
     for key in obj:
-        if key not in WIRE_KEYS:
+        if key not in (*WIRE_KEYS, "battery_v"):
             raise _invalid(f"unknown key {key!r}", f"limits.{key}")
     values = {}
     for key in WIRE_KEYS:
         if key not in obj:
             raise _invalid("missing", f"limits.{key}")
         values[key] = _number(obj[key], f"limits.{key}", positive=True)
+    # Optional: a plan of an older service leaves out the voltage; it assumed the nominal.
+    if "battery_v" in obj:
+        values["battery_v"] = _number(obj["battery_v"], "limits.battery_v", positive=True)
     return DriveLimits(**values, wheel_base_m=wheel_base_m)
 
 

@@ -41,16 +41,28 @@ def test_limits_stay_inside_what_the_motors_and_a_balancer_can_do():
 
 def test_as_dict_has_the_contract_keys():
     obj = default_limits().as_dict()
-    assert tuple(obj) == WIRE_KEYS
+    assert tuple(obj) == (*WIRE_KEYS, "battery_v")
     assert all(isinstance(v, float) and v > 0.0 for v in obj.values())
 
 
 def test_limits_follow_the_battery_and_the_margins():
     robot = default_robot()
     low = replace(robot, sim=replace(robot.sim, battery_voltage=9.0))
-    assert derive_limits(low).wheel_speed_mps == pytest.approx(
-        derive_limits(robot).wheel_speed_mps * 9.0 / robot.sim.battery_voltage
-    )
+    # The balancing reserve is 15 % of the nominal volts at any voltage: the rim speed bound
+    # scales with the volts beyond it, and so does the turning bound below the nominal.
+    reserve = 0.15 * robot.sim.battery_voltage
+    ratio = (9.0 - reserve) / (robot.sim.battery_voltage - reserve)
+    nominal = derive_limits(robot)
+    at_nine = derive_limits(low)
+    assert at_nine.wheel_speed_mps == pytest.approx(nominal.wheel_speed_mps * ratio)
+    assert at_nine.lateral_accel_mps2 == pytest.approx(nominal.lateral_accel_mps2 * ratio)
+    assert at_nine.accel_mps2 == nominal.accel_mps2  # the lean binds, at any voltage here
+    # The voltage as an argument is the same derivation, and the limits say which they assumed.
+    assert derive_limits(robot, voltage=9.0) == at_nine
+    assert at_nine.battery_v == 9.0 and nominal.battery_v == robot.sim.battery_voltage
+    full = derive_limits(robot, voltage=12.6)
+    assert full.wheel_speed_mps > nominal.wheel_speed_mps
+    assert full.lateral_accel_mps2 == nominal.lateral_accel_mps2  # measured at 11.1 V: kept
     cautious = derive_limits(robot, LimitMargins(voltage_headroom=0.3, lean_max_rad=0.1))
     assert cautious.wheel_speed_mps < default_limits().wheel_speed_mps
     assert cautious.accel_mps2 < default_limits().accel_mps2

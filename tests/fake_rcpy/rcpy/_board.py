@@ -47,6 +47,8 @@ class Board:
     """Duty the H-bridge applies (clamped to [-1, 1], as librobotcontrol does)."""
     requested: dict[int, list[float]] = field(default_factory=lambda: {ch: [] for ch in CHANNELS})
     """Every duty passed to ``set``, unclamped, for the tests to inspect."""
+    battery_v: float = 11.1
+    """What ``rcpy.adc.battery.get_voltage()`` reads, V (a 3-cell LiPo at its nominal)."""
     free_speed: float = 40.0
     """Wheel speed at full duty, rad/s (report Table 1: ~40 rad/s no-load at 11.1 V)."""
     encoder_polarity: dict[int, int] = field(default_factory=lambda: dict.fromkeys(CHANNELS, 1))

@@ -1,0 +1,1 @@
+"""Shipped world files (``--world NAME``): see docs/interface.md, "World files"."""
