@@ -22,6 +22,10 @@ PLANNER_IDS: tuple[str, ...] = (
 )
 
 WAYPOINT_KINDS = ("start", "enter", "exit", "turn", "goal", "cross")
+BATTERY_V_RANGE = (6.0, 13.0)
+"""Battery voltages, V, a plan may be asked to assume (``PlanOptions.battery_v``, the wire's
+``options.battery_v``): a 3-cell LiPo under load down to well past its 9 V cut-off, up to just
+above its 12.6 V full charge."""
 OBJECTIVES = ("length", "time")
 """``length``: the shortest path (its trajectory stops at every corner, as RTR drives it);
 ``time``: the fastest trajectory the robot can drive without stopping (CONTRACT section 6)."""

@@ -38,6 +38,7 @@ from balancebot.cli.common import (
 )
 from balancebot.cli.guard_args import add_guard_argument, guard_modes
 from balancebot.cli.mocap_args import add_mocap_arguments, mocap_faults
+from balancebot.cli.world_args import add_world_argument, world_from_args
 from balancebot.cli.zenoh_args import add_zenoh_arguments, peer_config_from_args
 from balancebot.controller.control.odometry import HEADING_SOURCES
 from balancebot.controller.mission.options import TRACKERS, TaskOptions, task_robot
@@ -151,6 +152,7 @@ def register(sub) -> None:
     )
     add_guard_argument(parser)
     add_mocap_arguments(parser)
+    add_world_argument(parser)
     add_json_flag(parser)
     parser.set_defaults(func=run)
 
@@ -168,6 +170,11 @@ def _check(args) -> None:
             args.plant == "robot" and args.mocap is not None,
             "--mocap is the simulator's capture system; on the robot run `balancebot mocap`",
             "--mocap",
+        ),
+        (
+            args.plant == "robot" and args.world is not None,
+            "--world is for the simulated plants: the robot is the world",
+            "--world",
         ),
         (
             args.max_time is not None and not args.max_time > 0,
@@ -212,7 +219,13 @@ def run(args) -> int:
     request = None if args.manual else plan_request(args, scenario)
     if args.laps is not None:
         scenario = replace(scenario, laps=args.laps)
+    world = world_from_args(args)
     robot = task_robot() if args.plant != "robot" else default_robot()
+    if world is not None:  # the simulators only (_check): the robot never loads them
+        from balancebot.controller.sim.world import world_robot
+
+        world.check_scenario(scenario)
+        robot = world_robot(robot, world)
     options = TaskOptions(
         plant=args.plant if args.plant != "robot" else "dynamic",
         tracker=_tracker(args),
@@ -220,6 +233,7 @@ def run(args) -> int:
         seed=args.seed,
         speed=args.speed,
         robot=robot,
+        world=world,
     )
     setup = NodeSetup(
         plant=args.plant,

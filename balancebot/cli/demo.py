@@ -52,6 +52,7 @@ from balancebot.cli.common import (
 )
 from balancebot.cli.demo_viewer import viz_args, wait_for_viewer
 from balancebot.cli.mocap_args import add_mocap_arguments, mocap_argv, mocap_faults
+from balancebot.cli.world_args import add_world_argument, world_argv, world_from_args
 from balancebot.errors import BalanceBotError, ErrorCode
 from balancebot.planner_service.api import OBJECTIVES
 from balancebot.planner_service.service.client import PlannerClient
@@ -105,6 +106,7 @@ def register(sub) -> None:
         "--http-port", type=PORT, default=8080, metavar="P", help="the viewer's console port"
     )
     add_mocap_arguments(parser)
+    add_world_argument(parser)
     add_json_flag(parser)
     parser.set_defaults(func=run)
 
@@ -235,6 +237,9 @@ def run(args) -> int:
     if not args.rate >= 0:
         raise BalanceBotError.of(ErrorCode.INVALID_REQUEST, "--rate must be >= 0", "--rate")
     mocap_faults(args)  # checked here, before any process starts
+    world = world_from_args(args)
+    if world is not None:
+        world.check_scenario(load_scenario(SCENARIO))
     out = Path(args.out)
     try:
         out.mkdir(parents=True, exist_ok=True)
@@ -330,6 +335,7 @@ def _control_args(args, connect: list[str], control_ep: str, log_path: Path) -> 
         "--log",
         str(log_path),
         *mocap_argv(args),
+        *world_argv(args),
         "--json",
     ]
 

@@ -47,6 +47,8 @@ SUMMARY_KEYS = (
     "final_pose_error_m",
     "max_pose_error_m",
     "mocap",
+    "battery",
+    "events",
 )
 """What the demo's summary takes from the controller's."""
 

@@ -98,6 +98,15 @@ class MissionMetrics:
                 lap_xy = true[:2] if truth is not None else odom[:2]
                 self._laps.update(rig.t, float(lap_xy[0]), float(lap_xy[1]))
 
+    def world_changed(self, scenario) -> None:
+        """From now on the true world is ``scenario`` (an obstacle appeared, a gate moved):
+        the path so far is scored against the old one, the rest against this."""
+        from balancebot.controller.mission.path_metrics import ClearanceField
+
+        self._flush()
+        self.scenario = scenario
+        self._clearance = ClearanceField(scenario)
+
     def _flush(self) -> None:
         if self._batch:
             self._min_clearance = self._clearance.min_over(self._batch, self._min_clearance)

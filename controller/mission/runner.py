@@ -164,6 +164,8 @@ class MissionRunner:
         self._service_alive = True
         self.battery_watch: BatteryWatch | None = None
         """Time-scales the trajectory to the limits the battery allows (``battery_watch.py``)."""
+        self.world = None
+        """A simulator's ``WorldEvents`` (``controller/sim/world.py``), applied while driving."""
 
     # ----- inputs ------------------------------------------------------------------------------
 
@@ -249,6 +251,8 @@ class MissionRunner:
         if self.state == MissionState.ESTOPPED:
             self.rig.step(0.0, 0.0)
             return 0.0, 0.0
+        if self.world is not None and self.started_at is not None:
+            self.world.update(self.rig, self.rig.t - self.started_at)
         v, omega = self._references(now)
         manual = self.state == MissionState.MANUAL
         ahead = self._tracker.ahead(self.rig.pose) if self._lean_applies() else None

@@ -5,6 +5,8 @@ command line and calls :func:`run_controller`; this module holds everything afte
 
 from __future__ import annotations
 
+import logging
+import math
 import os
 import signal
 import threading
@@ -24,6 +26,8 @@ from balancebot.controller.sim.mocap import MocapFaults, MocapStandIn
 from balancebot.errors import BalanceBotError, ErrorCode
 from balancebot.planner_service.service.node import check_namespace
 from balancebot.scenario.model import Scenario
+
+LOG = logging.getLogger(__name__)
 
 
 @dataclass(frozen=True)
@@ -84,10 +88,16 @@ def run_controller(
     runner = MissionRunner(
         rig, options, manual=setup.manual, guard=MissionGuard(scenario, setup.guard)
     )
+    metrics = make_metrics(setup.plant, scenario, runner)
+    if options.world is not None and setup.plant != "robot":
+        from balancebot.controller.sim.world import WorldEvents
+
+        runner.world = WorldEvents(options.world, scenario, on_change=metrics.world_changed)
+    request = with_battery(request, battery_reading(rig))
     loop = ControlLoop(
         rig=rig,
         runner=runner,
-        metrics=make_metrics(setup.plant, scenario, runner),
+        metrics=metrics,
         rate=0.0 if setup.plant == "robot" else setup.rate,
         stop=stop,
         simulated=setup.plant != "robot",
@@ -110,6 +120,30 @@ def run_controller(
         if hasattr(rig.plant, "close"):
             rig.plant.close()
     return ControllerRun(scenario, setup, loop, time.monotonic() - began)
+
+
+def battery_reading(rig) -> float:
+    """The voltage the robot reads at rest before it asks for a plan, V (NaN: none)."""
+    plant = rig.plant
+    volts = getattr(plant, "battery_voltage", None)  # the simulators
+    if volts is None:
+        volts = getattr(plant, "battery_v", math.nan)  # the robot: rcpy's ADC
+    return float(volts)
+
+
+def with_battery(request: dict | None, volts: float) -> dict | None:
+    """``request`` asking for limits at ``volts`` (``options.battery_v``, docs/interface.md),
+    unless it names a voltage already or the reading is missing or out of the wire's range
+    (then the service assumes the nominal; the battery watch slows the trajectory if need be)."""
+    from balancebot.planner_service.api import BATTERY_V_RANGE
+
+    if request is None or "battery_v" in request.get("options", {}):
+        return request
+    lo, hi = BATTERY_V_RANGE
+    if not (math.isfinite(volts) and lo <= volts <= hi):
+        LOG.warning("battery reading %s V: the plan assumes the nominal voltage", volts)
+        return request
+    return {**request, "options": {**request.get("options", {}), "battery_v": volts}}
 
 
 def make_rig(plant_name: str, scenario: Scenario, options: TaskOptions):
@@ -201,6 +235,8 @@ def summary(setup: NodeSetup, scenario: Scenario, loop, wall_s: float, tracker: 
         "telemetry_messages": loop.published,
         "loop": loop.timing.summary(),
         "log": setup.log_path,
+        "battery": None if runner.battery_watch is None else runner.battery_watch.summary(),
+        "events": [] if runner.world is None else list(runner.world.applied),
         "plan": plan,
     }
     if setup.plant == "robot":

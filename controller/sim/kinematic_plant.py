@@ -77,6 +77,13 @@ class KinematicPlant:
         return truth_from_state(self._t, self._state, False)
 
     @property
+    def battery_voltage(self) -> float:
+        """What the board reads, V: the battery's initial voltage (no motors to sag it here)."""
+        if self.params.battery is not None:
+            return self.params.battery.initial_voltage
+        return self.params.sim.battery_voltage
+
+    @property
     def fallen(self) -> bool:
         """A unicycle never falls."""
         return False
@@ -136,7 +143,4 @@ class KinematicPlant:
         dstate[V], dstate[YAW_RATE] = accel, yaw_accel
         enc_left, enc_right = self._encoders.read(self._state)
         imu = self._imu.read(self._state, dstate)
-        volts = self.params.sim.battery_voltage
-        if self.params.battery is not None:
-            volts = self.params.battery.initial_voltage
-        return Sensors(self._t, enc_left, enc_right, *imu, battery_v=volts)
+        return Sensors(self._t, enc_left, enc_right, *imu, battery_v=self.battery_voltage)

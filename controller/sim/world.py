@@ -105,8 +105,10 @@ class WorldEvents:
     """Applies a world's events to a rig driving ``scenario``; :attr:`applied` records them and
     :attr:`scenario` is the true world now (obstacles appeared, gates moved)."""
 
-    def __init__(self, world: World | None, scenario: Scenario) -> None:
+    def __init__(self, world: World | None, scenario: Scenario, on_change=None) -> None:
+        """``on_change(scenario)`` is told each new true world (a mission's metrics)."""
         self.events: tuple[Event, ...] = () if world is None else world.events
+        self._on_change = on_change
         self.scenario = scenario
         self.applied: list[dict] = []
         self.changes: list[tuple[float, Scenario]] = []
@@ -171,6 +173,8 @@ class WorldEvents:
     def _change(self, t: float, scenario: Scenario) -> dict:
         self.scenario = scenario
         self.changes.append((t, scenario))
+        if self._on_change is not None:
+            self._on_change(scenario)
         return {"applied": True}
 
 

@@ -21,7 +21,7 @@ from functools import lru_cache
 from typing import Any
 
 from balancebot.errors import BalanceBotError, ErrorCode, Problem
-from balancebot.planner_service.api import OBJECTIVES, PLANNER_IDS, PlanOptions
+from balancebot.planner_service.api import BATTERY_V_RANGE, OBJECTIVES, PLANNER_IDS, PlanOptions
 from balancebot.planner_service.mission.clearance import MAX_CLEARANCE_M
 from balancebot.planner_service.service import strict_json
 from balancebot.scenario import catalog
@@ -50,9 +50,6 @@ REQUEST_KEYS = (
     "options",
 )
 OPTION_KEYS = ("resolution_m", "clearance_m", "objective", "battery_v")
-BATTERY_V_RANGE = (6.0, 13.0)
-"""Battery voltages, V, a plan may be asked to assume (``options.battery_v``): a 3-cell LiPo
-under load down to well past its 9 V cut-off, up to just above its 12.6 V full charge."""
 
 
 @dataclass(frozen=True)
