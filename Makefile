@@ -28,7 +28,8 @@ demo: $(STAMP)
 	$(BIN)/balancebot demo --out out/demo
 
 # The standard benchmark set (<= 10 minutes here): planners against the exact optimum on the
-# shipped, OMPL's disk and generated sets, and the grid A* on MovingAI maps; out/bench/ gets the
+# shipped, OMPL's disk and generated sets, task4 in 10 worlds that differ from the model (bench
+# robust; 100 for the issue-24 figures), and the grid A* on MovingAI maps; out/bench/ gets the
 # tables, box plots, OMPL logs and databases. --resume reuses finished runs: rm -rf out/bench
 # for a fresh one.
 BENCH := $(BIN)/balancebot bench planners --runs 3 --time-limit 0.2 --resume
@@ -49,6 +50,9 @@ bench: $(STAMP)
 	$(BENCH) --set generated --runs 1 --results out/bench/generated/runs.jsonl \
 	  --csv out/bench/generated/runs.csv --plots out/bench/generated \
 	  --ompl-log out/bench/generated/bench.log --json > out/bench/generated/summary.json
+	mkdir -p out/bench/robust
+	$(BIN)/balancebot bench robust --runs 10 --workers 2 --results out/bench/robust/runs.jsonl \
+	  --resume --plot out/bench/robust/robust.png --json > out/bench/robust/summary.json
 	$(BIN)/balancebot bench grid $(MOVINGAI)/random512-10-0.map \
 	  $(MOVINGAI)/random512-10-0.map.scen --json > out/bench/grid-random512.json
 	$(BIN)/balancebot bench grid $(MOVINGAI)/Berlin_0_256.map \

@@ -12,6 +12,7 @@ BENCHES: dict[str, str] = {
     "planners": "compare planners: success, time, length against the exact optimum",
     "service": "latency and throughput of the planning service",
     "control": "CPU time per control period of what the robot runs",
+    "robust": "a mission in many worlds that differ from the model",
 }
 
 

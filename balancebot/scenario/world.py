@@ -382,9 +382,7 @@ def _gate_moves(problems: _WorldProblems, path: str, value: object) -> GateMoves
 
 
 def _dropout(problems: _WorldProblems, path: str, value: object) -> MocapDropout | None:
-    if problems.mapping(path, value, required=("duration_s",)) is None:
-        return None
-    if "duration_s" not in value:
+    if problems.mapping(path, value, required=("duration_s",)) is None or "duration_s" not in value:
         return None
     duration = problems.ranged(f"{path}.duration_s", value["duration_s"], 0.0, MAX_DROPOUT_S)
     if duration is not None and duration <= 0.0:

@@ -102,3 +102,26 @@ def nominal_odometry(robot: RobotParams, heading: HeadingSource = "encoders") ->
     return OdometryParams(
         d, d, robot.body.wheel_base, robot.encoder.counts_per_wheel_rev, heading_source=heading
     )
+
+
+@dataclass(frozen=True)
+class MissionParams:
+    """Limits and timings of the mission.
+
+    deadman_s: a manual set-point falls back to zero this long after the last message, s.
+    max_linear: manual linear set-points are clamped to +-this, m/s.
+    max_angular: manual turning set-points are clamped to +-this, rad/s.
+    max_accel: slew limit of the linear reference, m/s^2.
+    max_turn_accel: slew limit of the turning reference, rad/s^2.
+    settle_s: simulated seconds the robot balances at the goal before the mission counts as
+        finished (a fall then still counts).
+    release_hold_s: seconds a released robot holds still before it goes back to the plan.
+    """
+
+    deadman_s: float = 0.5
+    max_linear: float = 0.8
+    max_angular: float = 3.0
+    max_accel: float = 1.0
+    max_turn_accel: float = 10.0
+    settle_s: float = 1.0
+    release_hold_s: float = 1.0

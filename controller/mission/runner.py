@@ -36,7 +36,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass, replace
+from dataclasses import replace
 from enum import StrEnum
 
 import numpy as np
@@ -46,7 +46,7 @@ from balancebot.controller.control.pid import SlewLimiter
 from balancebot.controller.limits import DriveLimits
 from balancebot.controller.mission.guard import guarded_step
 from balancebot.controller.mission.holds import Deadman, PoseHold
-from balancebot.controller.mission.options import TaskOptions, make_tracker
+from balancebot.controller.mission.options import MissionParams, TaskOptions, make_tracker
 from balancebot.controller.tracking.trajectory import TrajectoryTracker, waypoint_times
 from balancebot.planner_service.api import Waypoint
 
@@ -66,58 +66,8 @@ FINAL_STATES = frozenset({MissionState.ESTOPPED, MissionState.FALLEN})
 """States the mission never leaves (``done`` is left for ``fallen`` if the robot falls there)."""
 
 
-@dataclass(frozen=True)
-class MissionParams:
-    """Limits and timings of the mission.
-
-    deadman_s: a manual set-point falls back to zero this long after the last message, s.
-    max_linear: manual linear set-points are clamped to +-this, m/s.
-    max_angular: manual turning set-points are clamped to +-this, rad/s.
-    max_accel: slew limit of the linear reference, m/s^2.
-    max_turn_accel: slew limit of the turning reference, rad/s^2.
-    settle_s: simulated seconds the robot balances at the goal before the mission counts as
-        finished (a fall then still counts).
-    release_hold_s: seconds a released robot holds still before it goes back to the plan.
-    """
-
-    deadman_s: float = 0.5
-    max_linear: float = 0.8
-    max_angular: float = 3.0
-    max_accel: float = 1.0
-    max_turn_accel: float = 10.0
-    settle_s: float = 1.0
-    release_hold_s: float = 1.0
-
-
-def plan_waypoints(plan: dict) -> list[Waypoint]:
-    """The waypoints of a contract plan object (``{"waypoints": [{"x", "y", "kind", "gate"}]}``)."""
-    return [
-        Waypoint(float(w["x"]), float(w["y"]), str(w.get("kind", "turn")), w.get("gate"))
-        for w in plan["waypoints"]
-    ]
-
-
 def _finite_or_none(value: float) -> float | None:
     return float(value) if math.isfinite(value) else None
-
-
-def plan_limits(plan: dict) -> DriveLimits | None:
-    """The drive limits a plan's trajectory was timed for, with the voltage they assumed."""
-    if "trajectory" not in plan:
-        return None
-    from balancebot.planner_service.trajectory.model import from_wire
-
-    return from_wire(plan["trajectory"]).limits
-
-
-def plan_trajectory(plan: dict) -> np.ndarray | None:
-    """The rows (t, x, y, theta, v, omega) of a plan's ``trajectory``, expanded; None when the
-    plan has none (a service older than CONTRACT section 6)."""
-    if "trajectory" not in plan:
-        return None
-    from balancebot.planner_service.trajectory.model import from_wire
-
-    return from_wire(plan["trajectory"]).rows()
 
 
 class MissionRunner:

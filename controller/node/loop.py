@@ -21,14 +21,10 @@ from pathlib import Path
 import zenoh
 
 from balancebot.cli.common import info
+from balancebot.controller.mission.plan_parts import plan_limits, plan_trajectory, plan_waypoints
 from balancebot.controller.mission.pose_score import PoseScore
 from balancebot.controller.mission.report import telemetry_message
-from balancebot.controller.mission.runner import (
-    MissionState,
-    plan_limits,
-    plan_trajectory,
-    plan_waypoints,
-)
+from balancebot.controller.mission.runner import MissionState
 from balancebot.controller.node.link import ControlLink, HealthMonitor, PlanFetch, telemetry_key
 from balancebot.controller.node.mocap_link import MocapLink
 from balancebot.controller.node.plan_share import PlanShare
