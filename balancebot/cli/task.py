@@ -25,25 +25,25 @@ from balancebot.cli.mocap_args import add_mocap_arguments, mocap_faults
 from balancebot.cli.world_args import add_world_argument, refuse_gate_events, world_from_args
 from balancebot.controller.control.gains import load_profile
 from balancebot.controller.control.odometry import HEADING_SOURCES
-from balancebot.controller.mission.experiments import PLANTS
-from balancebot.controller.mission.gates_task import (
+from balancebot.controller.mission.options import TRACKERS, TaskOptions, task_robot
+from balancebot.errors import BalanceBotError, ErrorCode
+from balancebot.evaluation.experiments import PLANTS
+from balancebot.evaluation.gates_task import (
     PLAN_MARGIN,
     plan_gates,
     plan_voltage,
     run_gates,
     trajectory_rows,
 )
-from balancebot.controller.mission.options import TRACKERS, TaskOptions, task_robot
-from balancebot.controller.mission.plots import plot_trajectory
-from balancebot.controller.mission.tasks import (
+from balancebot.evaluation.plots import plot_trajectory
+from balancebot.evaluation.tasks import (
     LINE_OPTIONS,
     post_disks,
     run_line,
     run_square,
     run_umbmark,
 )
-from balancebot.errors import BalanceBotError, ErrorCode
-from balancebot.planner_service.api import OBJECTIVES
+from balancebot.interface.plan import OBJECTIVES
 
 TASKS = ("square", "line", "gates", "umbmark")
 MISSION_FAILED = 3

@@ -25,10 +25,19 @@ import logging
 import math
 from dataclasses import dataclass, field
 
-from balancebot.controller.limits import DriveLimits, LimitMargins, derive_limits
-from balancebot.controller.params import RobotParams, default_robot
+from balancebot.model.limits import DriveLimits, LimitMargins, derive_limits
+from balancebot.model.params import NOMINAL_BATTERY_V, RobotParams, default_robot
 
 LOG = logging.getLogger(__name__)
+
+
+def planning_voltage(reading: float) -> float:
+    """The voltage a plan is asked for on a battery that reads ``reading`` V: the reading, but
+    never above the nominal 11.1 V. The limits were validated on the simulator up to the
+    nominal (the lateral bound and the balancing reserve were measured there); a full pack
+    would allow a rim speed of 1.51 m/s no tracker has been checked at (a 12.5 V world of
+    ``bench robust`` touched a post at it), so above the nominal the robot keeps its limits."""
+    return min(float(reading), NOMINAL_BATTERY_V)
 
 
 @dataclass(frozen=True)
@@ -93,3 +102,11 @@ class BatteryWatch:
             "min_time_scale": self.min_scale,
             "time_scale_changes": len(self.changes),
         }
+
+
+def battery_fields(watch: BatteryWatch | None, volts: float) -> dict:
+    """The telemetry's ``battery_v`` (null before a reading) and ``time_scale``."""
+    return {
+        "battery_v": float(volts) if math.isfinite(volts) else None,
+        "time_scale": 1.0 if watch is None else watch.scale,
+    }

@@ -4,7 +4,7 @@ Pure: no Zenoh, no clock of its own. The process feeds it the plan, the service'
 ``cmd_vel`` set-points and the estop, each with the wall time ``now`` it happened at, and calls
 :meth:`MissionRunner.step` once per control period; the runner steps the rig (any object with
 ``step(v_ref, omega_ref)``, ``pose``, ``t``, ``dt``, ``fallen``, ``controller`` and ``plant``,
-like :class:`~balancebot.controller.mission.experiments.Rig`; a rig whose ``ready`` is False
+like :class:`~balancebot.controller.sim.rig.SimRig`; a rig whose ``ready`` is False
 is not yet balancing, and the plan waits for it).
 
 States (:class:`MissionState`):
@@ -36,19 +36,20 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import replace
+from dataclasses import dataclass, replace
 from enum import StrEnum
 
 import numpy as np
 
-from balancebot.controller.control.battery_watch import BatteryWatch
+from balancebot.controller.control.battery_watch import BatteryWatch, battery_fields
 from balancebot.controller.control.pid import SlewLimiter
-from balancebot.controller.limits import DriveLimits
 from balancebot.controller.mission.guard import guarded_step
 from balancebot.controller.mission.holds import Deadman, PoseHold
-from balancebot.controller.mission.options import MissionParams, TaskOptions, make_tracker
+from balancebot.controller.mission.options import TaskOptions, make_tracker
+from balancebot.controller.rig import Rig
 from balancebot.controller.tracking.trajectory import TrajectoryTracker, waypoint_times
-from balancebot.planner_service.api import Waypoint
+from balancebot.interface.plan import Waypoint
+from balancebot.model.limits import MANUAL as MANUAL_CAPS
 
 
 class MissionState(StrEnum):
@@ -66,8 +67,28 @@ FINAL_STATES = frozenset({MissionState.ESTOPPED, MissionState.FALLEN})
 """States the mission never leaves (``done`` is left for ``fallen`` if the robot falls there)."""
 
 
-def _finite_or_none(value: float) -> float | None:
-    return float(value) if math.isfinite(value) else None
+@dataclass(frozen=True)
+class MissionParams:
+    """Limits and timings of the mission.
+
+    deadman_s: a manual set-point falls back to zero this long after the last message, s.
+    max_linear: manual linear set-points are clamped to +-this, m/s (the drive limits' manual
+        caps, :func:`balancebot.model.limits.manual_caps`).
+    max_angular: manual turning set-points are clamped to +-this, rad/s (likewise).
+    max_accel: slew limit of the linear reference, m/s^2.
+    max_turn_accel: slew limit of the turning reference, rad/s^2.
+    settle_s: simulated seconds the robot balances at the goal before the mission counts as
+        finished (a fall then still counts).
+    release_hold_s: seconds a released robot holds still before it goes back to the plan.
+    """
+
+    deadman_s: float = 0.5
+    max_linear: float = MANUAL_CAPS.linear
+    max_angular: float = MANUAL_CAPS.angular
+    max_accel: float = 1.0
+    max_turn_accel: float = 10.0
+    settle_s: float = 1.0
+    release_hold_s: float = 1.0
 
 
 class MissionRunner:
@@ -75,7 +96,7 @@ class MissionRunner:
 
     def __init__(
         self,
-        rig,
+        rig: Rig,
         options: TaskOptions | None = None,
         params: MissionParams | None = None,
         *,
@@ -112,23 +133,15 @@ class MissionRunner:
         self._v = SlewLimiter(self.params.max_accel)
         self._omega = SlewLimiter(self.params.max_turn_accel)
         self._service_alive = True
-        self.battery_watch: BatteryWatch | None = None
-        """Time-scales the trajectory to the limits the battery allows (``battery_watch.py``)."""
-        self.world = None
-        """A simulator's ``WorldEvents`` (``controller/sim/world.py``), applied while driving."""
+        self.battery_watch: BatteryWatch | None = None  # time-scales to the battery's limits
+        self.world = None  # a simulator's WorldEvents (controller/sim/world.py) while driving
 
     # ----- inputs ------------------------------------------------------------------------------
 
-    def set_plan(
-        self,
-        waypoints: Sequence[Waypoint],
-        trajectory: np.ndarray | None = None,
-        limits: DriveLimits | None = None,
-    ) -> None:
-        """The plan to drive (its first waypoint is the start), with its timed trajectory when
-        it has one (the trajectory tracker needs it) and the limits it was timed for (the
-        battery watch time-scales it when the battery no longer allows them). Ignored once one
-        is set."""
+    def set_plan(self, waypoints: Sequence[Waypoint], trajectory=None, limits=None) -> None:
+        """The plan to drive (its first waypoint is the start), with its timed trajectory's rows
+        when it has one (the trajectory tracker needs them) and the ``DriveLimits`` it was timed
+        for (for the battery watch). Ignored once one is set."""
         if self.waypoints or len(waypoints) < 2:
             return
         self.waypoints = list(waypoints)
@@ -335,8 +348,8 @@ class MissionRunner:
             self._finish_plan()
             return self._hold.step(dt, self.rig.pose)
         if self._timed and self.battery_watch is not None:
-            since = self.rig.t - (self.started_at or 0.0)
-            tracker.rate_cap = self.battery_watch.update(since, self.rig.battery_v)
+            t = self.rig.t - (self.started_at or 0.0)
+            tracker.rate_cap = self.battery_watch.update(t, self.rig.battery_v)
         v, omega = tracker.step(dt, self.rig.pose)
         if self._timed:
             self._tau = max(self._tau, tracker.tau, 1e-9)
@@ -376,8 +389,7 @@ class MissionRunner:
             "plan_laps": self.laps,
             "control": self.control,
             "message": self.message,
-            "battery_v": _finite_or_none(getattr(self.rig, "battery_v", math.nan)),
-            "time_scale": 1.0 if self.battery_watch is None else self.battery_watch.scale,
+            **battery_fields(self.battery_watch, getattr(self.rig, "battery_v", math.nan)),
         }
         if self.guard is not None:
             progress.update(self.guard.progress(self.started_at))

@@ -24,7 +24,7 @@ from balancebot.controller.node.loop import ControlLoop
 from balancebot.controller.robot.metrics import RobotMetrics
 from balancebot.controller.sim.mocap import MocapFaults, MocapStandIn
 from balancebot.errors import BalanceBotError, ErrorCode
-from balancebot.planner_service.service.node import check_namespace
+from balancebot.interface.keys import check_namespace
 from balancebot.scenario.model import Scenario
 
 LOG = logging.getLogger(__name__)
@@ -135,7 +135,8 @@ def with_battery(request: dict | None, volts: float) -> dict | None:
     """``request`` asking for limits at ``volts`` (``options.battery_v``, docs/interface.md),
     unless it names a voltage already or the reading is missing or out of the wire's range
     (then the service assumes the nominal; the battery watch slows the trajectory if need be)."""
-    from balancebot.planner_service.api import BATTERY_V_RANGE
+    from balancebot.controller.control.battery_watch import planning_voltage
+    from balancebot.interface.plan import BATTERY_V_RANGE
 
     if request is None or "battery_v" in request.get("options", {}):
         return request
@@ -143,6 +144,7 @@ def with_battery(request: dict | None, volts: float) -> dict | None:
     if not (math.isfinite(volts) and lo <= volts <= hi):
         LOG.warning("battery reading %s V: the plan assumes the nominal voltage", volts)
         return request
+    volts = planning_voltage(volts)
     return {**request, "options": {**request.get("options", {}), "battery_v": volts}}
 
 
@@ -160,9 +162,9 @@ def make_rig(plant_name: str, scenario: Scenario, options: TaskOptions):
             raise BalanceBotError.of(ErrorCode.INVALID_REQUEST, str(exc), "--plant") from None
         odometry = nominal_odometry(options.robot, options.heading)
         return RobotRig(plant, odometry, start_pose=start, estimator=FusedPose())
-    from balancebot.controller.mission.experiments import Rig
+    from balancebot.controller.sim.rig import SimRig
 
-    return Rig(
+    return SimRig(
         plant_name,
         options.profile,
         seed=options.seed,

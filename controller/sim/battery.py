@@ -19,7 +19,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from balancebot.controller.params import BatteryParams, MotorParams
+from balancebot.model.params import BatteryParams, MotorParams
 
 CELLS = 3
 CELL_CURVE: tuple[tuple[float, float], ...] = (

@@ -25,7 +25,7 @@ from dataclasses import replace
 
 import numpy as np
 
-from balancebot.controller.params import BatteryParams, RobotParams
+from balancebot.model.params import BatteryParams, RobotParams
 from balancebot.scenario.model import GateSpec, Scenario
 from balancebot.scenario.world import (
     Event,

@@ -1,10 +1,11 @@
-"""Consistency and limits of a trajectory: what any producer of one must satisfy (CONTRACT §6)."""
+"""Consistency and limits of a trajectory: what any producer of one must satisfy
+(docs/interface.md, "Timed trajectories")."""
 
 from __future__ import annotations
 
 import numpy as np
 
-from balancebot.planner_service.trajectory.model import Trajectory, wrap
+from balancebot.interface.trajectory import Trajectory, wrap
 
 
 def _worst(name: str, excess: np.ndarray, values: np.ndarray, unit: str, bound: float) -> str:

@@ -10,8 +10,8 @@ import pytest
 from balancebot.controller.control.battery_watch import BatteryWatch
 from balancebot.controller.control.cascade import BalanceController
 from balancebot.controller.control.gains import DEFAULT
-from balancebot.controller.limits import derive_limits
 from balancebot.controller.sensors import Sensors
+from balancebot.model.limits import derive_limits
 
 
 def test_time_scale_keeps_speeds_within_s_and_accelerations_within_s_squared() -> None:
@@ -58,3 +58,10 @@ def test_the_cascade_gives_the_same_volts_at_any_battery_voltage(volts: float) -
     for _ in range(5):
         c = unknown.step(_sample(math.nan), 0.3, 0.5)
     assert c == a  # no reading: the nominal is assumed
+
+
+def test_plans_are_asked_for_the_reading_but_never_above_the_nominal() -> None:
+    from balancebot.controller.control.battery_watch import planning_voltage
+
+    assert planning_voltage(9.9) == 9.9
+    assert planning_voltage(12.6) == 11.1

@@ -7,7 +7,6 @@ from dataclasses import replace
 
 import pytest
 
-from balancebot.controller.params import BatteryParams, default_robot
 from balancebot.controller.sim.battery import (
     Battery,
     open_circuit_voltage,
@@ -15,6 +14,7 @@ from balancebot.controller.sim.battery import (
 )
 from balancebot.controller.sim.dynamic_plant import DynamicPlant
 from balancebot.controller.sim.world import world_robot
+from balancebot.model.params import BatteryParams, default_robot
 from balancebot.scenario.world import load_world, parse_world
 
 DT = 0.01
