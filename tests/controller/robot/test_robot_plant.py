@@ -422,3 +422,16 @@ def test_params_are_frozen() -> None:
     with pytest.raises(AttributeError):
         params.max_duty = 0.5  # type: ignore[misc]
     assert replace(params, max_duty=0.5).max_duty == 0.5
+
+
+def test_the_battery_is_read_through_rcpy_adc_at_5_hz(rcpy, scene) -> None:
+    board(rcpy).battery_v = 10.4
+    plant = RobotPlant()
+    assert plant.step(0.0, 0.0, DT).battery_v == 10.4
+    board(rcpy).battery_v = 9.8
+    samples = [plant.step(0.0, 0.0, DT).battery_v for _ in range(25)]
+    assert samples[0] == 10.4 and 9.8 in samples  # read again after 20 samples, not before
+    assert samples.index(9.8) >= 18
+    board(rcpy).battery_v = math.nan  # a broken reading: NaN, the controller keeps its own
+    later = [plant.step(0.0, 0.0, DT).battery_v for _ in range(25)]
+    assert math.isnan(later[-1])
