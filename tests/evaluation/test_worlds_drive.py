@@ -115,3 +115,18 @@ def test_clearance_is_measured_against_the_world_as_it_was_at_each_moment() -> N
     assert clearance_in_changing_world(t, xy, sc, [(0.5, rock)]) > 0.0
     # Had it been there from the start, it would have been hit.
     assert clearance_in_changing_world(t, xy, sc, [(0.0, rock)]) < 0.0
+
+
+def test_a_mocap_dropout_hides_the_robot_from_the_simulated_capture_system() -> None:
+    from balancebot.controller.sim.mocap import MocapFaults
+
+    world = load_world("pushes-and-changes")
+    faults = MocapFaults(dropout_every_s=0.0, outlier_probability=0.0)
+    options = TaskOptions(tracker="trajectory", world=world, mocap=faults)
+    sc = load_scenario("seed-gates-x10")
+    plan, margin = plan_gates(sc)
+    result = run_gates(options, sc, plan, margin)
+    dropout = next(e for e in result.events if e["kind"] == "mocap_dropout")
+    assert dropout["applied"] and dropout["t"] == pytest.approx(6.0, abs=0.011)
+    stats = result.pose["mocap"]
+    assert stats["dropped"] == pytest.approx(2.0 * faults.rate_hz, abs=2)  # the 2 s, no other
