@@ -97,7 +97,7 @@ def foreign_credential(folder: Path, name: str) -> Path:
     now = dt.datetime.now(dt.UTC)
     authority = certs.make_authority(now, name="someone else's CA")
     issued = certs.issue(
-        authority, name, certs.host_names([]), not_before=now, not_after=now + dt.timedelta(1)
+        authority, name, serves=_serves(name), not_before=now, not_after=now + dt.timedelta(1)
     )
     return _write(folder, issued)
 
@@ -110,11 +110,17 @@ def network_credential(home: Path, folder: Path, name: str, *, days: tuple[int, 
     issued = certs.issue(
         authority,
         name,
-        certs.host_names([]),
+        serves=_serves(name),
         not_before=now + dt.timedelta(days=days[0], minutes=-5),
         not_after=now + dt.timedelta(days=days[1]),
     )
     return _write(folder, issued)
+
+
+def _serves(name: str) -> list:
+    """The loopback names for a server identity's certificate, as ``balancebot certs`` gives
+    them; none for the others (client only)."""
+    return certs.host_names([]) if name in certs.SERVERS else []
 
 
 def expired_credential(home: Path, folder: Path, name: str) -> Path:

@@ -3,12 +3,13 @@
 Writes to --out a certificate authority (ca.pem, and ca.key to issue more later) and, for each
 identity of configs/zenoh-secure/ (router, service, controller, teleop, operator, viewer,
 mocap), NAME.key and NAME.pem signed by it, whose common name is the identity the router's
-access control knows. Private keys are readable by their owner only (mode 0600). Each
-certificate names every --host (the names and addresses the router is reached by) and
-localhost and 127.0.0.1. A folder that already holds ca.key and ca.pem keeps that CA, so
-certificates issued before stay valid; the identities' keys and certificates are written anew.
-The configs refer to the files as certs/NAME.pem from the working directory: run this with the
-default --out from the folder you start the processes in.
+access control knows. Private keys are readable by their owner only (mode 0600). Only the
+router's certificate may serve: it names every --host (the names and addresses the router is
+reached by) and localhost and 127.0.0.1; the other identities' may only connect. A folder that
+already holds ca.key and ca.pem keeps that CA, so certificates issued before stay valid; the
+identities' keys and certificates are written anew. The configs refer to the files as
+certs/NAME.pem from the working directory: run this with the default --out from the folder you
+start the processes in.
 """
 
 from __future__ import annotations

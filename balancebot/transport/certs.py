@@ -13,11 +13,14 @@ Layout of the output folder (``configs/zenoh-secure/`` refers to it as ``certs/`
 - ``NAME.pem`` and ``NAME.key`` for each identity: its certificate and private key.
 
 Keys are ECDSA P-256 (what rustls, under Zenoh, and every TLS stack accept), written in PKCS#8
-and readable by their owner only (mode 0600). Every certificate names the given hosts (DNS names
-or IP addresses) and ``localhost`` and ``127.0.0.1`` as subject alternative names, so a client
-checking the router's name (``verify_name_on_connect``) accepts it on any of them; each one may
-serve and connect (both extended key usages), since a router connects to other routers and a
-peer listens. A folder that already holds a CA keeps it: certificates issued before stay valid.
+and readable by their owner only (mode 0600). Only the router's certificate may serve (extended
+key usage serverAuth, and clientAuth since a router connects to other routers): it names the
+given hosts (DNS names or IP addresses) and ``localhost`` and ``127.0.0.1`` as subject
+alternative names, so a client checking the router's name (``verify_name_on_connect``) accepts
+it on any of them. Every other identity's certificate may only connect (clientAuth, and a
+``urn:balancebot:identity:NAME`` subject alternative name instead of host names): a stolen robot
+key cannot pose as the router toward teleop, the operator or the viewer. A folder that already
+holds a CA keeps it: certificates issued before stay valid.
 """
 
 from __future__ import annotations
@@ -39,6 +42,9 @@ from balancebot.errors import BalanceBotError, ErrorCode
 
 IDENTITIES = ("router", "service", "controller", "teleop", "operator", "viewer", "mocap")
 """The identities of configs/zenoh-secure/, each a common name the router's rules know."""
+SERVERS = ("router",)
+"""The identities whose certificate may serve TLS (serverAuth, host names); the others only
+connect (clientAuth)."""
 LOOPBACK_HOSTS = ("localhost", "127.0.0.1")
 CA_NAME = "balancebot CA"
 CA_DAYS = 3650
@@ -50,6 +56,7 @@ BACKDATE = dt.timedelta(minutes=5)
 _DNS_LABEL = re.compile(r"(?!-)[A-Za-z0-9-]{1,63}(?<!-)")
 Key = ec.EllipticCurvePrivateKey
 _BOTH_ENDS = [ExtendedKeyUsageOID.SERVER_AUTH, ExtendedKeyUsageOID.CLIENT_AUTH]
+_CLIENT_ONLY = [ExtendedKeyUsageOID.CLIENT_AUTH]
 
 
 @dataclass(frozen=True)
@@ -98,6 +105,12 @@ def _general_name(host: str) -> x509.GeneralName:
     return x509.DNSName(host.rstrip(".").lower())
 
 
+def identity_uri(name: str) -> x509.UniformResourceIdentifier:
+    """``urn:balancebot:identity:NAME``: the one name a client-only certificate carries, no
+    host a TLS client could check a server against."""
+    return x509.UniformResourceIdentifier(f"urn:balancebot:identity:{name}")
+
+
 def new_key() -> Key:
     return ec.generate_private_key(ec.SECP256R1())
 
@@ -126,18 +139,24 @@ def make_authority(now: dt.datetime, days: int = CA_DAYS, name: str = CA_NAME) -
 def issue(
     authority: Authority,
     name: str,
-    hosts: Sequence[x509.GeneralName],
     *,
+    serves: Sequence[x509.GeneralName] = (),
     not_before: dt.datetime,
     not_after: dt.datetime,
 ) -> Credential:
-    """A key and a certificate for the common name ``name``, signed by ``authority``."""
+    """A key and a certificate for the common name ``name``, signed by ``authority``.
+
+    ``serves``: the host names a TLS server with this certificate is reached by (see
+    :func:`host_names`); the certificate then may serve and connect. Empty (the default): it
+    may only connect (clientAuth) and names no host, only :func:`identity_uri` (a client
+    certificate's subject alternative name, which path validators such as webpki require).
+    """
     key = new_key()
     public = key.public_key()
     issuer_key = authority.certificate.extensions.get_extension_for_class(
         x509.SubjectKeyIdentifier
     ).value
-    certificate = (
+    builder = (
         x509.CertificateBuilder()
         .subject_name(x509.Name([x509.NameAttribute(NameOID.COMMON_NAME, name)]))
         .issuer_name(authority.certificate.subject)
@@ -147,16 +166,18 @@ def issue(
         .not_valid_after(not_after)
         .add_extension(x509.BasicConstraints(ca=False, path_length=None), critical=True)
         .add_extension(_key_usage(ca=False), critical=True)
-        .add_extension(x509.ExtendedKeyUsage(_BOTH_ENDS), critical=False)
-        .add_extension(x509.SubjectAlternativeName(list(hosts)), critical=False)
+        .add_extension(
+            x509.ExtendedKeyUsage(_BOTH_ENDS if serves else _CLIENT_ONLY), critical=False
+        )
         .add_extension(x509.SubjectKeyIdentifier.from_public_key(public), critical=False)
         .add_extension(
             x509.AuthorityKeyIdentifier.from_issuer_subject_key_identifier(issuer_key),
             critical=False,
         )
-        .sign(authority.key, hashes.SHA256())
     )
-    return Credential(name, key, certificate)
+    names = list(serves) if serves else [identity_uri(name)]
+    builder = builder.add_extension(x509.SubjectAlternativeName(names), critical=False)
+    return Credential(name, key, builder.sign(authority.key, hashes.SHA256()))
 
 
 def _key_usage(*, ca: bool) -> x509.KeyUsage:
@@ -245,7 +266,13 @@ def write_bundle(
     not_after = min(now + dt.timedelta(days=days), authority.certificate.not_valid_after_utc)
     written = []
     for name in identities:
-        credential = issue(authority, name, names, not_before=now - BACKDATE, not_after=not_after)
+        credential = issue(
+            authority,
+            name,
+            serves=names if name in SERVERS else (),
+            not_before=now - BACKDATE,
+            not_after=not_after,
+        )
         write_credential(folder, name, credential.key, credential.certificate)
         written.append(
             {

@@ -249,19 +249,43 @@ def test_a_peer_without_valid_credentials_reaches_no_key(net, home, router, how)
         intruder.close()
 
 
-def test_a_router_with_another_cas_certificate_is_refused(home, tmp_path):
-    """The identities check the router too: an impostor listening where they connect, with a
-    certificate for the right names from another CA, gets no session."""
-    credential = foreign_credential(tmp_path, "router")
+def listening_router(home: Path, credential: Path, ca: Path) -> tuple[zenoh.Session, str]:
+    """A router of the sample config on a new loopback port, serving with ``credential``."""
     endpoint = tls_endpoint()
     config = zconfig.build_config(
         mode="router", listen=[endpoint], config_file=SECURE / "router.json5"
     )
-    point_at(config, tmp_path / "router.pem", credential, side="listen")
-    impostor = zenoh.open(config)
+    point_at(config, ca, credential, side="listen")
+    return zenoh.open(config), endpoint
+
+
+@pytest.mark.parametrize(
+    "who, refused",
+    [
+        ("another CA's router", True),
+        ("controller", True),  # a stolen robot key (issue 23): a client's, of the network's CA
+        ("mocap", True),
+        ("router", False),  # the positive control: the network's router certificate
+    ],
+)
+def test_a_router_with_another_cas_or_a_clients_certificate_is_refused(
+    home, tmp_path, who, refused
+):
+    """The identities check the router too: an impostor listening where they connect, with a
+    certificate for the right names from another CA, or with a client's certificate of the
+    network's own CA, gets no session."""
+    if who == "another CA's router":
+        credential = foreign_credential(tmp_path, "router")
+        ca = credential.with_suffix(".pem")
+    else:
+        credential, ca = home / "certs" / who, home / "certs" / "ca.pem"
+    impostor, endpoint = listening_router(home, credential, ca)
     try:
-        with pytest.raises(Exception, match="cannot open"):
-            zconfig.open_session(identity_config(home, "operator", endpoint))
+        if refused:
+            with pytest.raises(Exception, match="cannot open"):
+                zconfig.open_session(identity_config(home, "operator", endpoint))
+        else:
+            zconfig.open_session(identity_config(home, "operator", endpoint)).close()
     finally:
         impostor.close()
 

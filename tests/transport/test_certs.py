@@ -1,6 +1,8 @@
 """``balancebot certs`` and its module: a CA and, for each identity, a key and a certificate
 that an independent verifier (cryptography's X.509 path validation, the same rules as rustls'
-webpki) accepts for the right names and uses, with keys only their owner can read.
+webpki) accepts for the right names and uses, with keys only their owner can read. Only the
+router's certificate may serve; the others are refused as servers, also in a real TLS handshake
+(OpenSSL, through Python's ``ssl``) on loopback.
 """
 
 from __future__ import annotations
@@ -8,7 +10,10 @@ from __future__ import annotations
 import datetime as dt
 import ipaddress
 import json
+import socket
+import ssl
 import stat
+import threading
 from pathlib import Path
 
 import pytest
@@ -61,12 +66,83 @@ def test_every_identity_gets_a_key_and_a_certificate_named_for_it(bundle):
         assert key.public_key() == cert.public_key()
 
 
-@pytest.mark.parametrize("host", ["laptop.local", "192.168.1.20", "localhost", "127.0.0.1"])
-def test_the_certificates_serve_and_connect_for_every_host(bundle, host):
+HOSTS = ["laptop.local", "192.168.1.20", "localhost", "127.0.0.1"]
+CLIENTS = [name for name in certs.IDENTITIES if name not in certs.SERVERS]
+
+
+@pytest.mark.parametrize("host", HOSTS)
+def test_the_router_serves_for_every_host_and_everyone_connects(bundle, host):
     folder, _ = bundle
+    verify_as_server(folder, "router", host)
     for name in certs.IDENTITIES:
-        verify_as_server(folder, name, host)
         verify_as_client(folder, name)
+
+
+@pytest.mark.parametrize("name", CLIENTS)
+def test_no_certificate_but_the_routers_is_a_server_certificate(bundle, name):
+    """The robot's (or any client's) key must not pose as the router (issue 23, item 7)."""
+    folder, _ = bundle
+    assert CLIENTS and certs.SERVERS == ("router",)
+    cert = load_certificate(folder / f"{name}.pem")
+    usages = cert.extensions.get_extension_for_class(x509.ExtendedKeyUsage).value
+    assert list(usages) == [x509.oid.ExtendedKeyUsageOID.CLIENT_AUTH]
+    names = cert.extensions.get_extension_for_class(x509.SubjectAlternativeName).value
+    assert list(names) == [x509.UniformResourceIdentifier(f"urn:balancebot:identity:{name}")]
+    for host in HOSTS:
+        with pytest.raises(VerificationError):
+            verify_as_server(folder, name, host)
+
+
+def tls_handshake(folder: Path, server: str, client: str, host: str = "localhost") -> str:
+    """A TLS 1.3 handshake on loopback, with mutual authentication against ``folder``'s CA:
+    ``server``'s certificate serves, ``client``'s connects and checks the server's name
+    ``host``. Returns the common name the server saw; raises ssl.SSLError from the client's
+    side when it refuses the server."""
+    serving = ssl.SSLContext(ssl.PROTOCOL_TLS_SERVER)
+    serving.minimum_version = ssl.TLSVersion.TLSv1_3
+    serving.load_cert_chain(folder / f"{server}.pem", folder / f"{server}.key")
+    serving.load_verify_locations(folder / "ca.pem")
+    serving.verify_mode = ssl.CERT_REQUIRED
+    connecting = ssl.create_default_context(ssl.Purpose.SERVER_AUTH, cafile=folder / "ca.pem")
+    connecting.load_cert_chain(folder / f"{client}.pem", folder / f"{client}.key")
+    seen: list[str] = []
+    with socket.create_server(("127.0.0.1", 0)) as listener:
+
+        def serve() -> None:
+            conn, _ = listener.accept()
+            try:
+                with serving.wrap_socket(conn, server_side=True) as tls:
+                    subject = dict(item for rdn in tls.getpeercert()["subject"] for item in rdn)
+                    seen.append(subject["commonName"])
+                    tls.sendall(b"ok")
+            except (ssl.SSLError, OSError):
+                conn.close()  # the client refused us: its side raises
+
+        thread = threading.Thread(target=serve, daemon=True)
+        thread.start()
+        port = listener.getsockname()[1]
+        try:
+            with (
+                socket.create_connection(("127.0.0.1", port), timeout=10) as raw,
+                connecting.wrap_socket(raw, server_hostname=host) as tls,
+            ):
+                assert tls.recv(2) == b"ok"
+        finally:
+            thread.join(10)
+    return seen[0]
+
+
+def test_the_router_passes_a_real_handshake(bundle):
+    folder, _ = bundle
+    assert tls_handshake(folder, "router", "teleop") == "teleop"
+    assert tls_handshake(folder, "router", "viewer", host="laptop.local") == "viewer"
+
+
+@pytest.mark.parametrize("impostor", ["controller", "teleop", "mocap"])
+def test_a_client_certificate_posing_as_the_router_is_refused_in_a_handshake(bundle, impostor):
+    folder, _ = bundle
+    with pytest.raises(ssl.SSLCertVerificationError):
+        tls_handshake(folder, impostor, "teleop")
 
 
 def test_a_host_not_given_is_refused(bundle):
@@ -99,7 +175,7 @@ def test_an_existing_ca_is_kept_and_its_certificates_stay_valid(tmp_path):
     assert stat.S_IMODE((tmp_path / "teleop.key").stat().st_mode) == 0o600
     (tmp_path / "old.pem").write_bytes(old)
     verify_as_client(tmp_path, "old")
-    verify_as_server(tmp_path, "teleop", "robot.local")
+    verify_as_server(tmp_path, "router", "robot.local")
 
 
 def test_an_identity_never_outlives_its_ca(tmp_path):
@@ -127,10 +203,13 @@ def test_the_command_writes_the_identities_asked_for(tmp_path, capsys):
         "controller.key",
         "controller.pem",
     ]
-    verify_as_server(out, "controller", "robot.local")
+    verify_as_client(out, "controller")
+    with pytest.raises(VerificationError):
+        verify_as_server(out, "controller", "robot.local")
     assert main(["certs", "--out", str(out)]) == 0  # the text summary, all of them, same CA
     assert "kept the CA" in capsys.readouterr().out
     verify_as_client(out, "viewer")
+    verify_as_server(out, "router", "localhost")
 
 
 @pytest.mark.parametrize(
