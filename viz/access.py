@@ -5,8 +5,14 @@ token (``--token``, or one generated and printed at start): the console's API ta
 ``token`` query parameter or an ``X-Balancebot-Token`` header, the Foxglove WebSocket as the
 ``token`` query parameter of its URL (``ws://HOST:8765/?token=T``), checked by
 :class:`TokenGate`, a small TCP relay in front of the Foxglove server (which has no
-authentication of its own) that reads the upgrade request's first line and passes the
-connection through unchanged when the token is right. Tokens are compared in constant time.
+authentication of its own) that reads the upgrade request and passes the connection through
+when the token is right. Tokens are compared in constant time.
+
+The gate also answers older Foxglove clients: foxglove-sdk serves the WebSocket protocol only
+under its new name :data:`SUBPROTOCOL`, while clients built on ``@foxglove/ws-protocol`` (and
+Lichtblick before December 2025) offer the same protocol under its old name,
+``foxglove.websocket.v1``. A client offering only an old name gets its request passed on with
+the new name, and the server's answer passed back with the name the client offered.
 """
 
 from __future__ import annotations
@@ -24,6 +30,11 @@ HEADER_LIMIT = 16384
 """Bytes of request header the gate reads before it gives up on a client."""
 HANDSHAKE_TIMEOUT_S = 10.0
 REFUSED = b"HTTP/1.1 401 Unauthorized\r\nContent-Length: 0\r\nConnection: close\r\n\r\n"
+SUBPROTOCOL = "foxglove.sdk.v1"
+"""The WebSocket subprotocol foxglove-sdk serves."""
+OLD_SUBPROTOCOLS = ("foxglove.websocket.v1",)
+"""Older names of the same protocol, which the gate accepts and answers with."""
+_PROTOCOL_FIELD = b"sec-websocket-protocol"
 
 
 def is_loopback(host: str) -> bool:
@@ -61,11 +72,44 @@ def request_target(header: bytes) -> str | None:
     return first[1] if len(first) == 3 else None
 
 
+def offered_subprotocols(header: bytes) -> list[str]:
+    """The subprotocols a WebSocket upgrade request offers (``Sec-WebSocket-Protocol``)."""
+    offered: list[str] = []
+    for line in header.split(b"\r\n\r\n", 1)[0].split(b"\r\n")[1:]:
+        name, _, value = line.partition(b":")
+        if name.strip().lower() == _PROTOCOL_FIELD:
+            offered += [v.strip() for v in value.decode("latin-1").split(",") if v.strip()]
+    return offered
+
+
+def with_subprotocol(header: bytes, name: str) -> bytes:
+    """``header`` (a request's or a response's) with its ``Sec-WebSocket-Protocol`` fields
+    replaced by one naming ``name`` alone."""
+    head, sep, rest = header.partition(b"\r\n\r\n")
+    lines = head.split(b"\r\n")
+    kept = [lines[0]] + [
+        line for line in lines[1:] if line.partition(b":")[0].strip().lower() != _PROTOCOL_FIELD
+    ]
+    kept.append(b"Sec-WebSocket-Protocol: " + name.encode("latin-1"))
+    return b"\r\n".join(kept) + sep + rest
+
+
+def old_name_offered(header: bytes) -> str | None:
+    """The old subprotocol name to answer with, when the request offers one and not
+    :data:`SUBPROTOCOL` itself; None otherwise (the request goes on unchanged)."""
+    offered = offered_subprotocols(header)
+    if SUBPROTOCOL in offered:
+        return None
+    return next((name for name in offered if name in OLD_SUBPROTOCOLS), None)
+
+
 class TokenGate:
     """Listens on ``(host, port)`` and relays each connection whose request carries the token
-    to the server at ``127.0.0.1:backend_port``; others get 401 and are closed."""
+    (any, when ``token`` is None) to the server at ``127.0.0.1:backend_port``; others get 401
+    and are closed. A request offering an old name of the protocol only is renamed on the way
+    (see the module's text)."""
 
-    def __init__(self, host: str, port: int, backend_port: int, token: str) -> None:
+    def __init__(self, host: str, port: int, backend_port: int, token: str | None) -> None:
         self.backend_port = backend_port
         self.token = token
         self.refused = 0
@@ -96,12 +140,32 @@ class TokenGate:
             backend = stack.enter_context(
                 socket.create_connection(("127.0.0.1", self.backend_port))
             )
-            client.settimeout(None)
+            old_name = old_name_offered(header)
+            if old_name is not None:
+                header = with_subprotocol(header, SUBPROTOCOL)
             backend.sendall(header)
+            if old_name is not None and not self._answer_as(old_name, backend, client):
+                return
+            client.settimeout(None)
             pump = threading.Thread(target=_pump, args=(backend, client), daemon=True)
             pump.start()
             _pump(client, backend)
             pump.join()
+
+    def _answer_as(self, name: str, backend: socket.socket, client: socket.socket) -> bool:
+        """Pass the server's answer to the client, its subprotocol renamed ``name`` when it
+        accepted the upgrade; False when the server closed before answering."""
+        answer = self._read_header(backend)
+        if answer is None:
+            return False
+        if answer.startswith(b"HTTP/1.1 101") and offered_subprotocols(answer) == [SUBPROTOCOL]:
+            answer = with_subprotocol(answer, name)
+        try:
+            client.sendall(answer)
+        except OSError:
+            return False
+        backend.settimeout(None)
+        return True
 
     @staticmethod
     def _read_header(client: socket.socket) -> bytes | None:

@@ -1,4 +1,5 @@
-"""The Foxglove WebSocket server (``foxglove-sdk``, protocol ``foxglove.sdk.v1``).
+"""The Foxglove WebSocket server (``foxglove-sdk``, protocol ``foxglove.sdk.v1``), on loopback
+behind :class:`.access.TokenGate`, which also answers clients offering the old name.
 
 One JSON channel per topic of :mod:`.topics`, in its own ``foxglove.Context`` (so two viewers
 in one process never share channels). Nothing is latched on the WebSocket: a message logged

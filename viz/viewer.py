@@ -40,7 +40,7 @@ class ViewerSetup:
 
 
 class Viewer:
-    """The running viewer: Zenoh edge, Foxglove server (behind a token gate off loopback) and
+    """The running viewer: Zenoh edge, Foxglove server (behind the token gate) and
     console. Use as a context manager; :meth:`close` stops everything."""
 
     def __init__(self, config, setup: ViewerSetup) -> None:
@@ -59,17 +59,13 @@ class Viewer:
 
     def _start(self, config) -> None:
         setup = self.setup
-        if self.token is None:
-            fox_host, fox_port = setup.bind, setup.foxglove_port
-        else:  # the SDK's server on loopback, reached only through the gate
-            fox_host, fox_port = "127.0.0.1", 0
-        self.foxglove = FoxgloveOut(fox_host, fox_port, self._resend)
+        # The SDK's server on loopback, reached only through the gate: it checks the token
+        # (if any) and answers clients that offer the protocol's old name (viz/access.py).
+        self.foxglove = FoxgloveOut("127.0.0.1", 0, self._resend)
         self._closers.append(self.foxglove.close)
-        self.foxglove_port = self.foxglove.port
-        if self.token is not None:
-            gate = _gate(setup.bind, setup.foxglove_port, self.foxglove.port, self.token)
-            self._closers.append(gate.close)
-            self.foxglove_port = gate.port
+        gate = _gate(setup.bind, setup.foxglove_port, self.foxglove.port, self.token)
+        self._closers.append(gate.close)
+        self.foxglove_port = gate.port
         self.session = zconfig.open_session(config, what="the viewer's Zenoh session")
         self._closers.append(self.session.close)
         self.edge = ViewerEdge(self.session, setup.namespace, self.on_telemetry, self.on_plan)
@@ -140,7 +136,7 @@ class Viewer:
         self.close()
 
 
-def _gate(bind: str, port: int, backend: int, token: str) -> TokenGate:
+def _gate(bind: str, port: int, backend: int, token: str | None) -> TokenGate:
     try:
         return TokenGate(bind, port, backend, token)
     except OSError as exc:

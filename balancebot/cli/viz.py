@@ -1,11 +1,12 @@
 """``balancebot viz``: watch a run live, in Foxglove or in a browser, and stop it from there.
 
 Subscribes to NS/robot/telemetry and NS/robot/plan and serves a Foxglove WebSocket server
-(protocol foxglove.sdk.v1; topics /arena, /plan, /tf, /robot/pose_odom, /robot/state, /log,
-the telemetry log's) and a web console: the arena, the plan and the robot from above, plots of
-pitch, speed and turn rate, an E-STOP button and keyboard driving (arrows or WASD, 10 Hz while
-held, zero on release). The estop and the driving go out through this process's Zenoh session:
-with --zenoh-config, the router's access rules for its identity decide whether they arrive.
+(protocol foxglove.sdk.v1, or its old name foxglove.websocket.v1; topics /arena, /plan, /tf,
+/robot/pose_odom, /robot/state, /log, the telemetry log's) and a web console: the arena, the
+plan and the robot from above, plots of pitch, speed and turn rate, an E-STOP button and
+keyboard driving (arrows or WASD, 10 Hz while held, zero on release). The estop and the driving
+go out through this process's Zenoh session: with --zenoh-config, the router's access rules for
+its identity decide whether they arrive.
 
 Both servers bind 127.0.0.1 unless --bind says otherwise; bound elsewhere, every client needs
 the token (--token, or one generated and printed). Port 0 picks a free port. SIGINT or SIGTERM

@@ -2,21 +2,27 @@
 
 from __future__ import annotations
 
+import asyncio
 import http.client
 import json
 import socket
 import threading
 
 import pytest
+import websockets
 
 from balancebot.viz.access import (
     TokenGate,
     is_loopback,
+    offered_subprotocols,
+    old_name_offered,
     query_token,
     resolve_token,
     token_matches,
+    with_subprotocol,
 )
 from balancebot.viz.console import Broadcast, ConsoleServer, DriveLimits, parse_set_point
+from balancebot.viz.foxglove_out import FoxgloveOut
 
 TOKEN = "s3cret-token-123"
 
@@ -191,3 +197,38 @@ def test_the_gate_relays_only_requests_with_the_token(echo_backend):
         assert gate.refused == 2
     finally:
         gate.close()
+
+
+def test_the_gate_renames_only_an_old_name_offered_alone():
+    request = b"GET / HTTP/1.1\r\nHost: x\r\nsec-websocket-protocol: foxglove.websocket.v1\r\n\r\n"
+    assert offered_subprotocols(request) == ["foxglove.websocket.v1"]
+    assert old_name_offered(request) == "foxglove.websocket.v1"
+    renamed = with_subprotocol(request, "foxglove.sdk.v1")
+    assert offered_subprotocols(renamed) == ["foxglove.sdk.v1"]
+    assert renamed.startswith(b"GET / HTTP/1.1\r\nHost: x\r\n") and renamed.endswith(b"\r\n\r\n")
+    both = (
+        b"GET / HTTP/1.1\r\nSec-WebSocket-Protocol: foxglove.websocket.v1, foxglove.sdk.v1\r\n\r\n"
+    )
+    assert old_name_offered(both) is None  # the server's own name: passed on unchanged
+    assert old_name_offered(b"GET / HTTP/1.1\r\nSec-WebSocket-Protocol: chat\r\n\r\n") is None
+
+
+def test_an_old_foxglove_client_gets_in_through_the_token_gate():
+    """The real foxglove-sdk server behind the gate with a token: a client offering
+    ``foxglove.websocket.v1`` alone is answered with that name, and still needs the token."""
+    out = FoxgloveOut("127.0.0.1", 0, lambda: None)
+    gate = TokenGate("127.0.0.1", 0, out.port, TOKEN)
+
+    async def first_op(query: str, offer: str) -> tuple[str, str]:
+        url = f"ws://127.0.0.1:{gate.port}/{query}"
+        async with websockets.connect(url, subprotocols=[offer]) as ws:
+            return ws.subprotocol, json.loads(await ws.recv())["op"]
+
+    try:
+        for offer in ("foxglove.websocket.v1", "foxglove.sdk.v1"):
+            assert asyncio.run(first_op(f"?token={TOKEN}", offer)) == (offer, "serverInfo")
+        with pytest.raises(websockets.InvalidStatus, match="401"):
+            asyncio.run(first_op("", "foxglove.websocket.v1"))
+    finally:
+        gate.close()
+        out.close()
