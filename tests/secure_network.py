@@ -32,8 +32,8 @@ NS = "balancebot"  # the namespace the sample access-control rules are written f
 WAIT_S = 60.0
 RETRY_S = 0.2
 """Seconds a positive control waits for one put before it sends the next."""
-CMD_VEL, ESTOP, TELEMETRY, PLAN, MOCAP = (
-    f"{NS}/robot/{k}" for k in ("cmd_vel", "estop", "telemetry", "plan", "mocap")
+CMD_VEL, ESTOP, TELEMETRY, PLAN, MOCAP, RESUME = (
+    f"{NS}/robot/{k}" for k in ("cmd_vel", "estop", "telemetry", "plan", "mocap", "resume")
 )
 TLS_KEYS = "transport/link/tls"
 

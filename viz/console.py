@@ -6,12 +6,21 @@
   ``status`` events, each one JSON object; the latest plan message is sent first.
 - ``POST /api/estop``: the estop, through the viewer's Zenoh session (its identity).
 - ``POST /api/cmd_vel`` with ``{"linear": m/s, "angular": rad/s}``: one driving set-point,
-  clamped to :class:`DriveLimits`; the page sends them at 10 Hz while a key is held.
+  clamped to :class:`DriveLimits`; the page sends them at 10 Hz while a key is held. Only with
+  ``allow_drive`` (``balancebot viz --allow-drive``); otherwise refused (403).
+- ``POST /api/resume``: tell a robot released after a take-over to go on with its plan (only
+  with ``allow_drive``).
 
-Every ``/api`` request must carry the token when one is set (see :mod:`.access`). Against
-other web pages driving the robot through the browser: a POST must be ``application/json``
-(which a cross-site form cannot send without a preflight the server never grants), and a
-request whose ``Origin`` is not this server is refused.
+A command's reply says whether it was delivered: 200 with ``"delivered": true`` when a
+subscriber (a controller the router lets the viewer reach) received it, else 503 with
+``"delivered": false``, never a quiet success.
+
+Every ``/api`` request must carry the token when one is set (see :mod:`.access`): the
+``X-Balancebot-Token`` header, the ``balancebot_token`` cookie the page is given when it is
+loaded with ``?token=T`` (so the page's own requests carry the token in no URL), or the
+``token`` query parameter. Against other web pages driving the robot through the browser: a
+POST must be ``application/json`` (which a cross-site form cannot send without a preflight the
+server never grants), and a request whose ``Origin`` is not this server is refused.
 """
 
 from __future__ import annotations
@@ -20,11 +29,13 @@ import contextlib
 import json
 import math
 import queue
+import re
 import threading
 import time
 from collections import deque
 from dataclasses import dataclass
 from http import HTTPStatus
+from http.cookies import CookieError, SimpleCookie
 from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 from importlib import resources
 from urllib.parse import urlsplit
@@ -43,6 +54,14 @@ LOG_REPLAY = 50
 """Log lines a browser gets when it connects (the latest ones)."""
 KEEPALIVE_S = 1.0
 MAX_BODY = 4096
+TOKEN_COOKIE = "balancebot_token"
+_COOKIE_SAFE = re.compile(r"[A-Za-z0-9._~-]+")
+"""Tokens that go in a cookie as they are (generated ones do; others stay in the URL)."""
+DRIVE_OFF = "driving from the console is off (start balancebot viz with --allow-drive)"
+NOT_DELIVERED = (
+    "not delivered: nothing subscribes (no controller, or the router does not let this "
+    "viewer's identity reach one)"
+)
 
 
 @dataclass(frozen=True)
@@ -122,13 +141,28 @@ def parse_set_point(body: bytes, limits: DriveLimits) -> tuple[float, float]:
 
 
 class ConsoleServer(ThreadingHTTPServer):
-    """The console on ``(host, port)``; ``commands`` has ``estop()`` and ``cmd_vel(l, a)``."""
+    """The console on ``(host, port)``; ``commands`` has ``estop()``, ``cmd_vel(l, a)`` and
+    ``resume()``, each returning whether a subscriber received it. ``allow_drive``: whether
+    the page may drive (``cmd_vel``, resume); ``status()`` is extended with it as ``drive``."""
 
     daemon_threads = True
 
-    def __init__(self, host, port, *, bus, commands, token, status, limits=DriveLimits()):
-        self.bus, self.commands, self.token, self.status = bus, commands, token, status
+    def __init__(
+        self,
+        host,
+        port,
+        *,
+        bus,
+        commands,
+        token,
+        status,
+        limits=DriveLimits(),
+        allow_drive: bool = False,
+    ):
+        self.bus, self.commands, self.token = bus, commands, token
+        self.status = lambda: {**status(), "drive": allow_drive}
         self.limits = limits
+        self.allow_drive = allow_drive
         self.stopping = threading.Event()
         self.estops = 0
         self.set_points = 0
@@ -180,9 +214,13 @@ class ConsoleHandler(BaseHTTPRequestHandler):
             self._json(HTTPStatus.REQUEST_ENTITY_TOO_LARGE, {"ok": False, "error": "too big"})
             return
         body = self.rfile.read(length)
-        if path == "/api/estop":
+        if path in ("/api/cmd_vel", "/api/resume") and not self.server.allow_drive:
+            self._json(HTTPStatus.FORBIDDEN, {"ok": False, "error": DRIVE_OFF})
+        elif path == "/api/estop":
             self._command(self.server.commands.estop)
             self.server.estops += 1
+        elif path == "/api/resume":
+            self._command(self.server.commands.resume)
         elif path == "/api/cmd_vel":
             try:
                 linear, angular = parse_set_point(body, self.server.limits)
@@ -195,13 +233,17 @@ class ConsoleHandler(BaseHTTPRequestHandler):
             self._json(HTTPStatus.NOT_FOUND, {"ok": False, "error": f"no endpoint {path}"})
 
     def _command(self, send, *args) -> None:
-        """Send a command; the browser hears whether it left (a closing session refuses)."""
+        """Send a command; the browser hears whether a subscriber received it (a closing
+        session refuses)."""
         try:
-            send(*args)
+            delivered = bool(send(*args))
         except Exception as exc:  # the Zenoh session is closing: say so, keep serving
             self._json(HTTPStatus.SERVICE_UNAVAILABLE, {"ok": False, "error": str(exc)})
             return
-        self._json(HTTPStatus.OK, {"ok": True, "sent": list(args)})
+        reply = {"ok": delivered, "sent": list(args), "delivered": delivered}
+        if not delivered:
+            reply["error"] = NOT_DELIVERED
+        self._json(HTTPStatus.OK if delivered else HTTPStatus.SERVICE_UNAVAILABLE, reply)
 
     def _allowed(self) -> bool:
         """The token (when one is set) and, for a browser, an Origin that is this server."""
@@ -213,15 +255,36 @@ class ConsoleHandler(BaseHTTPRequestHandler):
         if origin is not None and origin not in (f"http://{host}", f"https://{host}"):
             self._json(HTTPStatus.FORBIDDEN, {"ok": False, "error": "foreign origin"})
             return False
-        offered = self.headers.get("X-Balancebot-Token") or query_token(self.path)
+        offered = (
+            self.headers.get("X-Balancebot-Token") or self._cookie_token() or query_token(self.path)
+        )
         if not token_matches(self.server.token, offered):
             self._json(HTTPStatus.UNAUTHORIZED, {"ok": False, "error": "token required"})
             return False
         return True
 
+    def _cookie_token(self) -> str | None:
+        try:
+            cookie = SimpleCookie(self.headers.get("Cookie") or "")
+        except CookieError:
+            return None
+        morsel = cookie.get(TOKEN_COOKIE)
+        return None if morsel is None else morsel.value
+
     def _static(self, name: str, content_type: str) -> None:
         data = resources.files("balancebot.viz").joinpath("static", name).read_bytes()
         self.send_response(HTTPStatus.OK)
+        token = query_token(self.path)
+        if (
+            self.server.token is not None
+            and token_matches(self.server.token, token)
+            and _COOKIE_SAFE.fullmatch(token)
+        ):
+            # The page's own requests then carry the token in a header and this cookie, in no
+            # URL (HttpOnly: no script reads it; SameSite: no other site's page sends it).
+            self.send_header(
+                "Set-Cookie", f"{TOKEN_COOKIE}={token}; Path=/; HttpOnly; SameSite=Strict"
+            )
         self.send_header("Content-Type", content_type)
         self.send_header("Content-Length", str(len(data)))
         self.send_header("Cache-Control", "no-store")

@@ -1,10 +1,14 @@
-"""The viewer's Zenoh side: telemetry and the plan in, estop and ``cmd_vel`` out.
+"""The viewer's Zenoh side: telemetry and the plan in, estop (and, with ``--allow-drive``,
+``cmd_vel`` and the resume) out.
 
 The viewer runs as its own Zenoh identity (``--zenoh-config``), so the router's access rules
 decide what its console may do: the sample ``viewer`` identity of ``configs/zenoh-secure/`` may
-send the estop but not drive. Subscriber callbacks run on Zenoh's threads and hand decoded
-objects on; the plan is also asked for (``NS/robot/plan`` is a queryable of the controller)
-every :data:`PLAN_RETRY_S` until one arrives, so a viewer started after the controller draws it.
+send the estop but not drive. Each command says whether anything receives it (the publisher's
+matching status: a subscriber the router lets this identity reach), so the console reports a
+command nobody hears as not delivered instead of sent. Subscriber callbacks run on Zenoh's
+threads and hand decoded objects on; the plan is also asked for (``NS/robot/plan`` is a
+queryable of the controller) every :data:`PLAN_RETRY_S` until one arrives, so a viewer started
+after the controller draws it.
 """
 
 from __future__ import annotations
@@ -16,7 +20,7 @@ from collections.abc import Callable
 
 import zenoh
 
-from balancebot.controller.node.link import cmd_vel_key, estop_key, telemetry_key
+from balancebot.controller.node.link import cmd_vel_key, estop_key, resume_key, telemetry_key
 from balancebot.controller.node.plan_share import plan_key
 from balancebot.errors import BalanceBotError, ErrorCode
 from balancebot.viz.stream import decode_plan_message
@@ -34,7 +38,8 @@ def decode_object(payload: bytes) -> dict | None:
 
 
 class ViewerEdge:
-    """Subscribers of telemetry and plan, the plan query, and the command publishers."""
+    """Subscribers of telemetry and plan, the plan query, and the command publishers (the
+    driving ones, ``cmd_vel`` and resume, only when ``allow_drive``)."""
 
     def __init__(
         self,
@@ -42,6 +47,8 @@ class ViewerEdge:
         namespace: str,
         on_telemetry: Callable[[dict], None],
         on_plan: Callable[[dict], None],
+        *,
+        allow_drive: bool = False,
     ) -> None:
         self.session = session
         self.namespace = namespace
@@ -57,10 +64,18 @@ class ViewerEdge:
                 encoding=zenoh.Encoding.APPLICATION_JSON,
                 congestion_control=zenoh.CongestionControl.BLOCK,
             )
-            self._cmd_vel = session.declare_publisher(
-                cmd_vel_key(namespace), encoding=zenoh.Encoding.APPLICATION_JSON
-            )
-            self._entities += [self._estop, self._cmd_vel]
+            self._entities.append(self._estop)
+            self._cmd_vel = self._resume = None
+            if allow_drive:
+                self._cmd_vel = session.declare_publisher(
+                    cmd_vel_key(namespace), encoding=zenoh.Encoding.APPLICATION_JSON
+                )
+                self._resume = session.declare_publisher(
+                    resume_key(namespace),
+                    encoding=zenoh.Encoding.APPLICATION_JSON,
+                    congestion_control=zenoh.CongestionControl.BLOCK,
+                )
+                self._entities += [self._cmd_vel, self._resume]
             self._entities.append(
                 session.declare_subscriber(telemetry_key(namespace), self._telemetry)
             )
@@ -78,13 +93,29 @@ class ViewerEdge:
         """Whether a subscriber of the estop key (a controller) is reachable."""
         return bool(self._estop.matching_status.matching)
 
-    def estop(self) -> None:
-        self._estop.put(json.dumps({"version": 1}))
+    @property
+    def drives(self) -> bool:
+        """Whether this viewer may drive (``--allow-drive``)."""
+        return self._cmd_vel is not None
 
-    def cmd_vel(self, linear: float, angular: float) -> None:
+    def estop(self) -> bool:
+        """Put the estop; whether a subscriber (a controller) receives it."""
+        return _put(self._estop, {"version": 1})
+
+    def cmd_vel(self, linear: float, angular: float) -> bool:
+        """Put one set-point; whether a subscriber receives it. Refused without
+        ``allow_drive``."""
+        if self._cmd_vel is None:
+            raise PermissionError("driving is off (balancebot viz --allow-drive)")
         if not (math.isfinite(linear) and math.isfinite(angular)):
             raise ValueError("cmd_vel needs finite speeds")
-        self._cmd_vel.put(json.dumps({"version": 1, "linear": linear, "angular": angular}))
+        return _put(self._cmd_vel, {"version": 1, "linear": linear, "angular": angular})
+
+    def resume(self) -> bool:
+        """Tell a released robot to go on with its plan; whether a subscriber receives it."""
+        if self._resume is None:
+            raise PermissionError("driving is off (balancebot viz --allow-drive)")
+        return _put(self._resume, {"version": 1})
 
     def _telemetry(self, sample: zenoh.Sample) -> None:
         message = decode_object(sample.payload.to_bytes())
@@ -119,3 +150,11 @@ class ViewerEdge:
         for entity in reversed(self._entities):
             entity.undeclare()
         self._entities.clear()
+
+
+def _put(publisher: zenoh.Publisher, message: dict) -> bool:
+    """Put ``message``; whether anything subscribes that the router lets this session reach
+    (checked before the put: a put nobody matches is lost)."""
+    delivered = bool(publisher.matching_status.matching)
+    publisher.put(json.dumps(message))
+    return delivered

@@ -29,14 +29,16 @@ DEFAULT_BIND = "127.0.0.1"
 
 @dataclass(frozen=True)
 class ViewerSetup:
-    """How the viewer runs: the namespace, the bind address, both ports (0: a free one) and the
-    token (None: generated when the bind address is not loopback)."""
+    """How the viewer runs: the namespace, the bind address, both ports (0: a free one), the
+    token (None: generated when the bind address is not loopback) and whether the console may
+    drive (``cmd_vel`` and the resume; off by default: it may only watch and stop)."""
 
     namespace: str
     bind: str = DEFAULT_BIND
     foxglove_port: int = DEFAULT_FOXGLOVE_PORT
     http_port: int = DEFAULT_HTTP_PORT
     token: str | None = None
+    allow_drive: bool = False
 
 
 class Viewer:
@@ -68,7 +70,13 @@ class Viewer:
         self.foxglove_port = gate.port
         self.session = zconfig.open_session(config, what="the viewer's Zenoh session")
         self._closers.append(self.session.close)
-        self.edge = ViewerEdge(self.session, setup.namespace, self.on_telemetry, self.on_plan)
+        self.edge = ViewerEdge(
+            self.session,
+            setup.namespace,
+            self.on_telemetry,
+            self.on_plan,
+            allow_drive=setup.allow_drive,
+        )
         self._closers.append(self.edge.close)
         self.console = ConsoleServer(
             setup.bind,
@@ -77,6 +85,7 @@ class Viewer:
             commands=self.edge,
             token=self.token,
             status=self.status,
+            allow_drive=setup.allow_drive,
         )
         self._closers.append(self.console.close)
 

@@ -3,10 +3,11 @@
 Subscribes to NS/robot/telemetry and NS/robot/plan and serves a Foxglove WebSocket server
 (protocol foxglove.sdk.v1, or its old name foxglove.websocket.v1; topics /arena, /plan, /tf,
 /robot/pose_odom, /robot/state, /log, the telemetry log's) and a web console: the arena, the
-plan and the robot from above, plots of pitch, speed and turn rate, an E-STOP button and
-keyboard driving (arrows or WASD, 10 Hz while held, zero on release). The estop and the driving
-go out through this process's Zenoh session: with --zenoh-config, the router's access rules for
-its identity decide whether they arrive.
+plan and the robot from above, plots of pitch, speed and turn rate, an E-STOP button and, with
+--allow-drive only, keyboard driving (arrows or WASD, 10 Hz while held, zero on release) and a
+button that resumes the plan after a take-over (the robot holds until told). The estop and the
+driving go out through this process's Zenoh session: with --zenoh-config, the router's access
+rules for its identity decide whether they arrive.
 
 Both servers bind 127.0.0.1 unless --bind says otherwise; bound elsewhere, every client needs
 the token (--token, or one generated and printed). Port 0 picks a free port. SIGINT or SIGTERM
@@ -70,6 +71,12 @@ def register(sub) -> None:
         help="the token clients must give (default: none on loopback, else a random one, "
         "printed)%(default).0s",
     )
+    parser.add_argument(
+        "--allow-drive",
+        action="store_true",
+        help="let the console drive (cmd_vel from the keys, the resume button); off: it may "
+        "only watch and stop",
+    )
     add_json_flag(parser)
     parser.set_defaults(func=run)
 
@@ -105,6 +112,7 @@ def run(args) -> int:
         foxglove_port=args.foxglove_port,
         http_port=args.http_port,
         token=args.token,
+        allow_drive=args.allow_drive,
     )
 
     def announce(viewer) -> None:

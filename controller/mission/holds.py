@@ -1,5 +1,5 @@
 """The runner's two ways of standing still: the manual set-point's deadman, and balancing in
-place at the pose where the robot came to rest."""
+place at the pose where the robot came to rest (after a take-over, until told to resume)."""
 
 from __future__ import annotations
 
@@ -44,8 +44,14 @@ class PoseHold:
         self.pose: tuple[float, float, float] | None = None
         self.held = 0.0
         """Seconds of steps since the pose was latched."""
+        self.resume_asked = False
+        """Whether the hold was told to end (``NS/robot/resume``, for a hold after a take-over)."""
         self._last: tuple[float, float, float] | None = None
         self._loops = PoseLoops(options.profile)
+
+    def resumes(self) -> bool:
+        """Told to end, and the robot has come to rest (its pose is latched)."""
+        return self.resume_asked and self.pose is not None
 
     def step(self, dt: float, pose: tuple[float, float, float]) -> tuple[float, float]:
         if self.pose is None:

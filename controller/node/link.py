@@ -2,8 +2,9 @@
 the service's health, none of which ever blocks the control loop.
 
 - :class:`ControlLink` declares the publisher of ``NS/robot/telemetry`` and the subscribers of
-  ``NS/robot/cmd_vel`` and ``NS/robot/estop``. Their callbacks run on Zenoh's threads and only
-  leave the latest set-point (with its arrival time) and the estop flag for the loop to take.
+  ``NS/robot/cmd_vel``, ``NS/robot/estop`` and ``NS/robot/resume``. Their callbacks run on
+  Zenoh's threads and only leave the latest set-point (with its arrival time), the estop flag
+  and the resume flag for the loop to take.
 - :class:`PlanFetch` asks for the plan and re-asks, :data:`RETRY_S` apart, while requests end
   without a reply (no service yet, or one that died) or with a malformed one (said, then asked
   again), until its deadline; an error reply (a bad scenario, no path) ends it at once.
@@ -43,6 +44,11 @@ def estop_key(namespace: str) -> str:
     return f"{namespace}/robot/estop"
 
 
+def resume_key(namespace: str) -> str:
+    """``NS/robot/resume``: go on with the plan after a take-over (docs/interface.md)."""
+    return f"{namespace}/robot/resume"
+
+
 def parse_cmd_vel(payload: bytes) -> tuple[float, float] | None:
     """(linear m/s, angular rad/s) of a ``cmd_vel`` payload, or None if it is not one."""
     read = versioned_numbers(payload, ("linear", "angular"))
@@ -56,6 +62,7 @@ class Inbox:
         self._lock = threading.Lock()
         self._command: tuple[float, float, float] | None = None
         self.estop = threading.Event()
+        self._resume = threading.Event()
         self.rejected = 0
         """cmd_vel messages that were not valid set-points (ignored)."""
         self.last_command_at: float | None = None
@@ -73,6 +80,16 @@ class Inbox:
     def on_estop(self, _sample: zenoh.Sample) -> None:
         # Any message on the estop key disarms: a malformed stop request is still one.
         self.estop.set()
+
+    def on_resume(self, _sample: zenoh.Sample) -> None:
+        # Any message on the resume key asks: it carries nothing but the asking.
+        self._resume.set()
+
+    def take_resume(self) -> bool:
+        """Whether a resume arrived since the last call."""
+        asked = self._resume.is_set()
+        self._resume.clear()
+        return asked
 
     def take_command(self) -> tuple[float, float, float] | None:
         """The set-point that arrived since the last call: (linear, angular, monotonic time)."""
@@ -98,6 +115,7 @@ class ControlLink:
             for key, handler in (
                 (cmd_vel_key(namespace), self.inbox.on_cmd_vel),
                 (estop_key(namespace), self.inbox.on_estop),
+                (resume_key(namespace), self.inbox.on_resume),
             ):
                 self._entities.append(session.declare_subscriber(key, handler))
         except zenoh.ZError as exc:

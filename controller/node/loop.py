@@ -204,6 +204,8 @@ class ControlLoop:
         command = link.inbox.take_command()
         if command is not None:
             runner.command(*command)
+        if link.inbox.take_resume():
+            runner.resume()
         if fetch is not None and not runner.waypoints:  # also while an operator has taken over
             plan = fetch.poll(now)
             if plan is not None:

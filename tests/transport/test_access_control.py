@@ -28,6 +28,7 @@ from secure_network import (
     MOCAP,
     NS,
     PLAN,
+    RESUME,
     SECURE,
     TELEMETRY,
     WAIT_S,
@@ -101,6 +102,7 @@ class Net:
         ("controller", CMD_VEL): ["teleop"],
         ("controller", ESTOP): ["teleop", "operator"],
         ("controller", MOCAP): ["mocap"],
+        ("controller", RESUME): ["teleop"],
         ("operator", TELEMETRY): ["controller"],
         ("teleop", TELEMETRY): ["controller"],
         ("viewer", TELEMETRY): ["controller"],
@@ -308,6 +310,10 @@ def test_a_router_with_another_cas_or_a_clients_certificate_is_refused(
         ("mocap", CMD_VEL, False),
         ("mocap", ESTOP, False),
         ("teleop", MOCAP, False),
+        ("teleop", RESUME, True),  # after a take-over, the driver resumes the plan (issue 23)
+        ("operator", RESUME, False),
+        ("viewer", RESUME, False),
+        ("mocap", RESUME, False),
     ],
 )
 def test_only_the_authorised_identities_move_the_robot(net, who, key, allowed):

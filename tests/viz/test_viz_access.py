@@ -28,23 +28,34 @@ TOKEN = "s3cret-token-123"
 
 
 class Commands:
+    """The viewer's commands, standing in: each says whether a subscriber got it."""
+
     def __init__(self) -> None:
         self.estops = 0
+        self.resumes = 0
         self.set_points: list[tuple[float, float]] = []
+        self.delivered = True
 
-    def estop(self) -> None:
+    def estop(self) -> bool:
         self.estops += 1
+        return self.delivered
 
-    def cmd_vel(self, linear: float, angular: float) -> None:
+    def cmd_vel(self, linear: float, angular: float) -> bool:
         self.set_points.append((linear, angular))
+        return self.delivered
+
+    def resume(self) -> bool:
+        self.resumes += 1
+        return self.delivered
 
 
 @pytest.fixture
 def console(request):
-    token = getattr(request, "param", None)
+    """A console server; ``request.param``: its keywords (``token``, ``allow_drive``)."""
+    options = {"token": None, "allow_drive": True, **getattr(request, "param", {})}
     commands, bus = Commands(), Broadcast()
     server = ConsoleServer(
-        "127.0.0.1", 0, bus=bus, commands=commands, token=token, status=lambda: {"ok": 1}
+        "127.0.0.1", 0, bus=bus, commands=commands, status=lambda: {"ok": 1}, **options
     )
     yield server, commands, bus
     server.close()
@@ -74,7 +85,32 @@ def test_estop_and_set_points_reach_the_commands(console):
     assert call(server, "POST", "/api/estop", {})[0] == 200
     status, data = call(server, "POST", "/api/cmd_vel", {"linear": 9.0, "angular": -0.5})
     assert status == 200 and json.loads(data)["sent"] == [DriveLimits().linear, -0.5]
+    assert json.loads(data)["delivered"] is True
+    assert call(server, "POST", "/api/resume", {})[0] == 200
     assert commands.estops == 1 and commands.set_points == [(DriveLimits().linear, -0.5)]
+    assert commands.resumes == 1
+
+
+@pytest.mark.parametrize("console", [{"allow_drive": False}], indirect=True)
+def test_without_allow_drive_the_console_may_stop_but_not_drive(console):
+    """Driving from the console is opt-in (issue 23): ``balancebot viz --allow-drive``."""
+    server, commands, _ = console
+    status, data = call(server, "POST", "/api/cmd_vel", {"linear": 0.3, "angular": 0.0})
+    assert status == 403 and "--allow-drive" in json.loads(data)["error"]
+    assert call(server, "POST", "/api/resume", {})[0] == 403
+    assert call(server, "POST", "/api/estop", {})[0] == 200
+    assert json.loads(call(server, "GET", "/api/status")[1])["drive"] is False
+    assert commands.set_points == [] and commands.resumes == 0 and commands.estops == 1
+
+
+def test_a_command_nobody_receives_is_reported_not_delivered(console):
+    server, commands, _ = console
+    commands.delivered = False  # no controller subscribes (or the router hides it)
+    for path, body in (("/api/cmd_vel", {"linear": 0.3, "angular": 0}), ("/api/estop", {})):
+        status, data = call(server, "POST", path, body)
+        reply = json.loads(data)
+        assert status == 503 and reply["ok"] is False and reply["delivered"] is False
+        assert reply["error"].startswith("not delivered")
 
 
 @pytest.mark.parametrize(
@@ -107,7 +143,7 @@ def test_other_web_pages_cannot_command_through_the_browser(console):
     assert commands.estops == 1 and commands.set_points == []
 
 
-@pytest.mark.parametrize("console", [TOKEN], indirect=True)
+@pytest.mark.parametrize("console", [{"token": TOKEN}], indirect=True)
 def test_with_a_token_the_api_needs_it(console):
     server, commands, _ = console
     assert call(server, "POST", "/api/estop", {})[0] == 401
@@ -116,6 +152,27 @@ def test_with_a_token_the_api_needs_it(console):
     assert call(server, "POST", "/api/estop", {}, {"X-Balancebot-Token": TOKEN})[0] == 200
     assert call(server, "GET", f"/api/status?token={TOKEN}")[0] == 200
     assert call(server, "GET", "/")[0] == 200  # the page itself holds no data
+    assert commands.estops == 1
+
+
+@pytest.mark.parametrize("console", [{"token": TOKEN}], indirect=True)
+def test_the_page_loaded_with_the_token_gets_it_as_a_cookie(console):
+    server, commands, _ = console
+    conn = http.client.HTTPConnection("127.0.0.1", server.port, timeout=10)
+    conn.request("GET", "/")
+    reply = conn.getresponse()
+    reply.read()
+    assert reply.getheader("Set-Cookie") is None  # no token offered, none given
+    conn.request("GET", f"/?token={TOKEN}")
+    reply = conn.getresponse()
+    reply.read()
+    cookie = reply.getheader("Set-Cookie")
+    conn.close()
+    assert cookie.startswith(f"balancebot_token={TOKEN};") and "HttpOnly" in cookie
+    assert "SameSite=Strict" in cookie
+    sent = {"Cookie": f"balancebot_token={TOKEN}"}
+    assert call(server, "POST", "/api/estop", {}, sent)[0] == 200
+    assert call(server, "POST", "/api/estop", {}, {"Cookie": "balancebot_token=nope"})[0] == 401
     assert commands.estops == 1
 
 

@@ -2,8 +2,11 @@
 
 A real service, controller (kinematic plant) and viewer run on loopback. The page must load
 without a console error, show the robot's marker moving and the plots updating while the
-mission runs, and stop the controller with its E-STOP button (exit status 3); held keys must
-drive a manual controller at 10 Hz and send a zero on release. Screenshots go to the test's
+mission runs, and stop the controller with its E-STOP button (exit status 3). Driving is
+opt-in: without ``--allow-drive`` the page shows no drive controls and keys send nothing; with
+it, held keys drive a manual controller at 10 Hz and send a zero on release, a set-point no
+controller receives is shown as not delivered, and after a take-over the robot holds until the
+page's RESUME PLAN button is clicked. Screenshots go to the test's
 temporary folder. Nothing is downloaded: the browser is the system's (``.ci/run`` installs it).
 """
 
@@ -55,13 +58,26 @@ def page(browser):
     page.close()
 
 
-def viewer_and_controller(procs, service, *control_args):
-    """A viewer listening, and a controller that connects to it and to the service."""
+def viewer_and_controller(procs, service, *control_args, drive: bool = False):
+    """A viewer listening (``--allow-drive`` if ``drive``), and a controller that connects to
+    it and to the service."""
+    viewer, urls, start = viewer_alone(procs, service, drive=drive)
+    return viewer, urls, start(*control_args)
+
+
+def viewer_alone(procs, service, *, drive: bool):
+    """A viewer listening; and a function that starts a controller connected to it."""
     namespace, service_ep = service
     viz_ep = free_endpoint()
-    viewer, urls = start_viewer(procs, namespace, "--listen", viz_ep, "--connect", service_ep)
-    control, _ = start_control(procs, namespace, [service_ep, viz_ep], *control_args)
-    return viewer, urls, control
+    extra = ["--allow-drive"] if drive else []
+    viewer, urls = start_viewer(
+        procs, namespace, "--listen", viz_ep, "--connect", service_ep, *extra
+    )
+
+    def start(*control_args):
+        return start_control(procs, namespace, [service_ep, viz_ep], *control_args)[0]
+
+    return viewer, urls, start
 
 
 def plot_image(page, name: str) -> str:
@@ -76,6 +92,11 @@ def test_the_console_follows_a_mission_and_its_estop_stops_it(procs, service, pa
         timeout=WAIT_MS * 2,
     )
     first = page.evaluate("bbConsole.robotPx")
+    # Driving is opt-in (issue 23): this viewer was started without --allow-drive.
+    assert page.is_visible("#drive-off") and not page.is_visible("#drive")
+    page.focus("body")
+    page.keyboard.press("w")
+    assert page.evaluate("bbConsole.cmdSent") == 0 and page.evaluate("bbConsole.drive") is False
     plots = {name: plot_image(page, name) for name in ("pitch", "v", "omega")}
     page.screenshot(path=tmp_path / "console-1.png")
     page.wait_for_function(
@@ -102,7 +123,9 @@ def test_the_console_follows_a_mission_and_its_estop_stops_it(procs, service, pa
 
 
 def test_held_keys_drive_at_10_hz_and_release_sends_zero(procs, service, page):
-    viewer, urls, control = viewer_and_controller(procs, service, "--manual", "--rate", "1")
+    viewer, urls, control = viewer_and_controller(
+        procs, service, "--manual", "--rate", "1", drive=True
+    )
     page.goto(urls["console"])
     page.wait_for_function("bbConsole.state === 'manual'", timeout=WAIT_MS * 2)
     page.focus("body")
@@ -122,3 +145,37 @@ def test_held_keys_drive_at_10_hz_and_release_sends_zero(procs, service, page):
     assert procs.stop(control) == 0
     assert procs.stop(viewer) == 0
     wait_until(lambda: control.poll() is not None, 10.0, "the controller")
+
+
+def test_undelivered_set_points_are_shown_and_a_take_over_holds_until_resumed(procs, service, page):
+    viewer, urls, start = viewer_alone(procs, service, drive=True)
+    page.goto(urls["console"])
+    page.wait_for_function("bbConsole.drive === true", timeout=WAIT_MS)
+    assert page.is_visible("#drive") and not page.is_visible("#drive-off")
+    page.focus("body")
+    page.keyboard.down("w")  # no controller yet: nobody receives it
+    page.wait_for_function("bbConsole.cmdUndelivered > 0", timeout=WAIT_MS)
+    page.keyboard.up("w")
+    assert "not delivered" in page.inner_text("#drive-state")
+    assert page.evaluate("bbConsole.cmdDelivered") == 0
+
+    control = start("--rate", "1", "--laps", "2")
+    page.wait_for_function("bbConsole.state === 'driving'", timeout=WAIT_MS * 2)
+    page.keyboard.down("a")  # take over: turn on the spot
+    page.wait_for_function("bbConsole.state === 'manual'", timeout=WAIT_MS)
+    page.wait_for_timeout(500)
+    page.keyboard.up("a")
+    assert page.evaluate("bbConsole.cmdDelivered") > 0
+    page.wait_for_function("bbConsole.state === 'released'", timeout=WAIT_MS)
+    # It held for 1.5 s and drove the plan on by itself before issue 23; now it waits.
+    seen = page.evaluate("bbConsole.telemetry")
+    page.wait_for_function(f"bbConsole.telemetry > {seen} + 75", timeout=WAIT_MS)  # >= 3 s
+    assert page.evaluate("bbConsole.state") == "released"
+    assert abs(page.evaluate("bbConsole.v")) < 0.05
+    page.click("#resume")
+    page.wait_for_function("bbConsole.resumeSent === true", timeout=WAIT_MS)
+    page.wait_for_function("bbConsole.state === 'driving'", timeout=WAIT_MS)
+    # The browser logs each undelivered set-point's 503 reply; nothing else may be logged.
+    assert [e for e in page.errors if "status of 503" not in e] == []
+    assert procs.stop(control) == 0
+    assert procs.stop(viewer) == 0

@@ -79,22 +79,30 @@ def test_the_viewer_identity_gets_the_plan_and_may_estop_but_not_drive(secure_ro
     with zenoh.open(identity(secure_router, "controller")) as controller:
         subscribers = [
             controller.declare_subscriber(f"{NS}/robot/{key}", heard.on)
-            for key in ("estop", "cmd_vel")
+            for key in ("estop", "cmd_vel", "resume")
         ]
         share = PlanShare(controller, NS, load_scenario("seed-gates-x10"))
         share.publish({"planner": "astar", "waypoints": [], "length_m": 1.0}, 0.0)
         with zenoh.open(identity(secure_router, "viewer")) as session:
-            edge = ViewerEdge(session, NS, lambda _m: None, on_plan)
+            # --allow-drive: the viewer tries; the router drops it, and the viewer can tell.
+            edge = ViewerEdge(session, NS, lambda _m: None, on_plan, allow_drive=True)
             try:
                 assert got_plan.wait(WAIT_S), plans  # its query of NS/robot/plan was answered
                 assert plans[-1]["scenario"]["name"] == "seed-gates-x10"
+                delivered = {"cmd_vel": [], "resume": [], "estop": []}
                 for _ in range(int(WAIT_S / 0.2)):
-                    edge.cmd_vel(0.3, 0.0)
-                    edge.estop()
-                    if heard.wait_for(f"{NS}/robot/estop", 0.2):
+                    delivered["cmd_vel"].append(edge.cmd_vel(0.3, 0.0))
+                    delivered["resume"].append(edge.resume())
+                    delivered["estop"].append(edge.estop())
+                    if heard.wait_for(f"{NS}/robot/estop", 0.2) and delivered["estop"][-1]:
                         break
                 assert f"{NS}/robot/estop" in heard.keys
                 assert f"{NS}/robot/cmd_vel" not in heard.keys
+                assert f"{NS}/robot/resume" not in heard.keys
+                # The console is told: its set-points and resumes are "not delivered" (the
+                # router hides the controller's subscribers from this identity), its estop is.
+                assert not any(delivered["cmd_vel"]) and not any(delivered["resume"])
+                assert delivered["estop"][-1] is True
             finally:
                 edge.close()
         share.close()

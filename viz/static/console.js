@@ -1,8 +1,13 @@
 // The BalanceBot web console: live data from the viewer's /api/events (Server-Sent Events),
-// commands to /api/estop and /api/cmd_vel. Plain JavaScript, no library, works offline.
+// commands to /api/estop and, when the viewer allows driving (--allow-drive), /api/cmd_vel and
+// /api/resume. Plain JavaScript, no library, works offline.
 "use strict";
 
 const TOKEN = new URLSearchParams(location.search).get("token");
+// The server gave this page the token as an HttpOnly cookie (a token it can carry): the
+// address bar drops it, and the feed's URL carries none.
+const TOKEN_IN_COOKIE = TOKEN !== null && /^[A-Za-z0-9._~-]+$/.test(TOKEN);
+if (TOKEN_IN_COOKIE) history.replaceState(null, "", location.pathname);
 const WINDOW_S = 10;            // the plots' time span, robot time
 const DRIVE_PERIOD_MS = 100;    // 10 Hz while a key is held
 const DRIVE = { linear: 0.3, angular: 1.2 };  // m/s, rad/s per held key
@@ -15,6 +20,7 @@ const SPEED_STOPS = [[0, [51, 77, 255]], [0.5, [51, 230, 77]], [1, [255, 51, 38]
 // What the page knows, also read by the browser test.
 const bb = window.bbConsole = {
   telemetry: 0, plans: 0, rateHz: 0, robotPx: null, plotPoints: {}, cmdSent: 0,
+  cmdDelivered: 0, cmdUndelivered: 0, drive: null, resumeSent: null,
   lastCmd: null, estopSent: false, state: null, v: null, lapTimes: [],
 };
 let share = null;          // the latest NS/robot/plan message: {plan, scenario}
@@ -25,17 +31,21 @@ const arrivals = [];
 let lapStart = null, lapsSeen = null, prevState = null;
 
 function apiUrl(path) {
-  return TOKEN ? `${path}?token=${encodeURIComponent(TOKEN)}` : path;
+  return TOKEN && !TOKEN_IN_COOKIE ? `${path}?token=${encodeURIComponent(TOKEN)}` : path;
 }
 
+// A command's outcome: {ok, delivered, error}; ok only when a subscriber received it.
 async function post(path, body) {
   const headers = { "Content-Type": "application/json" };
   if (TOKEN) headers["X-Balancebot-Token"] = TOKEN;
   try {
     const reply = await fetch(path, { method: "POST", headers, body: JSON.stringify(body) });
-    return reply.ok;
+    const answer = await reply.json().catch(() => ({}));
+    return { ok: reply.ok && answer.ok === true, delivered: answer.delivered === true,
+             error: answer.error || `HTTP ${reply.status}` };
   } catch (error) {
-    return false;  // the viewer is gone: the controller's deadman stops the robot
+    // the viewer is gone: the controller's deadman stops the robot
+    return { ok: false, delivered: false, error: "the viewer does not answer" };
   }
 }
 
@@ -58,6 +68,11 @@ function onPlan(message) {
 }
 
 function onStatus(status) {
+  if (bb.drive === null) {  // fixed for the viewer's life: --allow-drive
+    bb.drive = status.drive === true;
+    document.getElementById("drive").hidden = !bb.drive;
+    document.getElementById("drive-off").hidden = bb.drive;
+  }
   const link = document.getElementById("link");
   link.textContent = status.controller ? "live · controller reachable" : "live · no controller";
   link.className = status.controller ? "badge ok" : "badge";
@@ -313,9 +328,18 @@ function frame() {
 // ---------- commands ----------
 document.getElementById("estop").addEventListener("click", async () => {
   const button = document.getElementById("estop");
-  bb.estopSent = await post("/api/estop", {});
+  const result = await post("/api/estop", {});
+  bb.estopSent = result.ok;
   button.classList.toggle("sent", bb.estopSent);
-  button.textContent = bb.estopSent ? "E-STOP SENT" : "E-STOP FAILED";
+  button.textContent = bb.estopSent ? "E-STOP SENT" : "E-STOP NOT DELIVERED";
+  button.title = bb.estopSent ? "a controller received it" : result.error;
+});
+
+document.getElementById("resume").addEventListener("click", async () => {
+  const result = await post("/api/resume", {});
+  bb.resumeSent = result.ok;
+  document.getElementById("drive-state").textContent =
+    result.ok ? "resume sent: the robot drives the plan on" : `resume ${result.error}`;
 });
 
 const held = new Set();
@@ -334,9 +358,12 @@ async function sendSetPoint() {
   const command = setPoint();
   bb.lastCmd = command;
   bb.cmdSent += 1;
-  document.getElementById("drive-state").textContent =
-    `cmd_vel ${command.linear.toFixed(2)} m/s, ${command.angular.toFixed(2)} rad/s`;
-  await post("/api/cmd_vel", command);
+  const text = `cmd_vel ${command.linear.toFixed(2)} m/s, ${command.angular.toFixed(2)} rad/s`;
+  const result = await post("/api/cmd_vel", command);
+  if (result.ok) bb.cmdDelivered += 1; else bb.cmdUndelivered += 1;
+  const line = document.getElementById("drive-state");
+  line.textContent = result.ok ? `${text}: delivered` : `${text}: ${result.error}`;
+  line.className = result.ok ? "" : "bad";
 }
 
 function keyName(e) {
@@ -345,7 +372,7 @@ function keyName(e) {
 
 window.addEventListener("keydown", (e) => {
   const key = keyName(e);
-  if (!(key in KEYS)) return;
+  if (!bb.drive || !(key in KEYS)) return;  // driving is off: no key sends anything
   e.preventDefault();
   if (held.has(key)) return;
   held.add(key);

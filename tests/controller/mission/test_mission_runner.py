@@ -143,21 +143,28 @@ def _operator_turns(runner: MissionRunner, seconds: float) -> None:
             runner.step(runner.rig.t)
 
 
-def test_cmd_vel_takes_over_and_the_plan_resumes_when_the_operator_lets_go():
+def test_cmd_vel_takes_over_and_the_plan_resumes_only_when_told():
     runner = MissionRunner(make_rig(), TaskOptions(plant="kinematic"))
     runner.set_plan(two_laps())
     run_until(runner, lambda: runner.state == MissionState.DRIVING, 1.0)
     assert runner.progress()["control"] == "plan"
+    runner.resume()  # not released: ignored, and not remembered for later
     _operator_turns(runner, 2.0)
     assert runner.state == MissionState.MANUAL and runner.progress()["control"] == "operator"
     assert runner.rig.truth.omega == pytest.approx(1.0, abs=0.05)
     reached = runner.reached
-    # No zero command: the deadman ends the take-over, the robot stops, then drives the plan.
+    # No zero command: the deadman ends the take-over and the robot stops - and stays stopped
+    # (issue 23: it drove the plan on 1.5 s later by itself) until it is told to resume.
     run_until(runner, lambda: runner.state == MissionState.RELEASED, 1.0)
-    assert runner.progress()["control"] == "hold"
-    released = runner.rig.t
+    assert runner.progress()["control"] == "hold" and "until resumed" in runner.message
+    released, held_at = runner.rig.t, runner.rig.pose[:2]
+    for _ in range(round(10.0 / runner.rig.dt)):
+        runner.step(runner.rig.t)
+        assert runner.state == MissionState.RELEASED
+    assert math.dist(runner.rig.pose[:2], held_at) < 0.05
+    runner.resume()
     run_until(runner, lambda: runner.state == MissionState.DRIVING, 5.0)
-    assert runner.rig.t - released >= runner.params.release_hold_s
+    assert runner.rig.t - released >= 10.0 and "resumed" in runner.message
     assert runner.reached == reached  # nothing was skipped while the operator drove
     run_until(runner, lambda: runner.state == MissionState.DONE, 120.0)
     assert runner.laps == 2 and runner.reached == len(two_laps())
@@ -168,6 +175,8 @@ def test_a_plan_that_arrives_during_a_take_over_is_driven_after_it():
     _operator_turns(runner, 0.5)
     runner.set_plan(two_laps())
     assert runner.state == MissionState.MANUAL
+    run_until(runner, lambda: runner.state == MissionState.RELEASED, 5.0)
+    runner.resume()
     run_until(runner, lambda: runner.state == MissionState.DRIVING, 5.0)
     assert runner.started_at is not None
 
