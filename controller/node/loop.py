@@ -108,6 +108,7 @@ class ControlLoop:
         self._said = ""
         self._references = (0.0, 0.0)
         self._published_state = None
+        self._mocap_link: MocapLink | None = None
 
     def run(
         self, *, config, listen, namespace: str, request, plan_timeout_s: float, log_path
@@ -126,6 +127,7 @@ class ControlLoop:
                 resources.callback(self._share.close)
             mocap = MocapLink(session, namespace, simulated=self.simulated, standin=self.mocap)
             resources.callback(mocap.close)
+            self._mocap_link = mocap
             info(
                 f"balancebot control: telemetry on {telemetry_key(namespace)} "
                 f"(listen: {', '.join(listen) or 'Zenoh default'}; "
@@ -245,6 +247,8 @@ class ControlLoop:
         message = telemetry_message(self.rig, self.runner, self.metrics)
         message.update(link_fields(link, self._references, now))
         message["loop"] = self.timing.telemetry()
+        if self._mocap_link is not None:
+            message.update(self._mocap_link.telemetry())
         link.publish(encode_message(message))
         if log is not None:
             log.write(message, max(0.0, t))

@@ -255,6 +255,9 @@ def test_the_simulated_capture_system_is_fused_over_zenoh(procs, listeners):
     assert summary["final_pose_error_m"] < 0.01
     driving = [m for m in listener.messages if m["state"] == "driving"]
     assert {"pose", "pose_odom", "pose_source"} <= set(driving[-1])
+    # Simulated stamps are the rig's own clock: no offset to estimate (docs/interface.md).
+    assert driving[-1]["mocap_clock_offset_s"] is None and mocap["clock_offset_s"] is None
+    assert mocap["fallbacks"] == 0
 
 
 def test_deadman_then_estop_over_zenoh(procs, listeners, tmp_path):

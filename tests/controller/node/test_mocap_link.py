@@ -1,8 +1,11 @@
-"""The controller's NS/robot/mocap link on loopback: clocks, the stand-in's publisher, bad input."""
+"""The controller's NS/robot/mocap link on loopback: clocks, the stand-in's publisher, bad input;
+and, in virtual time, a capture host whose clock is seconds off the controller's."""
 
 from __future__ import annotations
 
 import json
+import logging
+import random
 import threading
 import time
 from types import SimpleNamespace
@@ -12,6 +15,8 @@ import zenoh
 from zenoh_fixtures import loopback_endpoint, new_namespace
 
 from balancebot.controller.control.pose_fusion import MocapSample
+from balancebot.controller.mission.fused_pose import FusedPose
+from balancebot.controller.node import mocap_link
 from balancebot.controller.node.mocap_link import MocapLink
 from balancebot.controller.sim.mocap import MocapFaults, MocapStandIn
 from balancebot.mocap.wire import encode_mocap, mocap_key
@@ -99,3 +104,95 @@ def test_the_stand_in_publishes_the_truth_and_the_link_hears_it_in_simulated_tim
     finally:
         subscriber.undeclare()
         link.close()
+
+
+# --- two hosts, two clocks (issue 23) -----------------------------------------------------------
+
+PERIOD_S = 0.01
+EPOCH = 1_765_958_400.0
+"""The controller host's wall clock when the rig's clock reads 0."""
+
+
+class TwoHosts:
+    """A robot driving straight at 0.5 m/s under a capture system on another host, in virtual
+    time: the controller's wall clock (what ``time.time()`` says in the link) and the capture
+    host's, ``skew`` seconds behind it. Odometry is exact; the fused estimate is real."""
+
+    def __init__(self, session, monkeypatch, skew_s: float, seed: int = 3) -> None:
+        self.wall = EPOCH
+        self.skew_s = skew_s
+        self.rng = random.Random(seed)
+        monkeypatch.setattr(mocap_link, "time", SimpleNamespace(time=lambda: self.wall))
+        self.link = MocapLink(session, new_namespace(), simulated=False)
+        self.rig = SimpleNamespace(t=0.0, estimator=FusedPose())
+        self.rig.estimator.reset((0.0, 0.0, 0.0), 0.0)
+
+    def run(self, seconds: float) -> list[str]:
+        """Periods of ``seconds``: a capture 20 to 40 ms old arrives each; the pose sources."""
+        sources = []
+        for _ in range(round(seconds / PERIOD_S)):
+            self.rig.t += PERIOD_S
+            self.wall += PERIOD_S
+            self.rig.estimator.fusion.advance(self.rig.t, (0.5 * self.rig.t, 0.0, 0.0))
+            age = self.rng.uniform(0.02, 0.04)
+            captured = self.wall - age - self.skew_s  # on the capture host's clock
+            pose = MocapSample(captured, 0.5 * (self.rig.t - age), 0.0, 0.0)
+            payload = encode_mocap(pose)
+            self.link._on_sample(
+                SimpleNamespace(payload=SimpleNamespace(to_bytes=lambda p=payload: p))
+            )
+            self.link.deliver(self.rig)
+            sources.append(self.rig.estimator.source)
+        return sources
+
+    @property
+    def stats(self) -> dict:
+        return self.rig.estimator.stats()
+
+
+@pytest.fixture
+def lone_session():
+    session = zenoh.open(zconfig.peer_config([], []))
+    yield session
+    session.close()
+
+
+@pytest.mark.parametrize("skew_s", [5.0, -5.0])
+def test_a_capture_host_5_s_off_is_fused_on_the_estimated_offset(lone_session, monkeypatch, skew_s):
+    hosts = TwoHosts(lone_session, monkeypatch, skew_s)
+    sources = hosts.run(3.0)
+    stats = hosts.stats
+    # Before issue 23, 5 s behind: every pose late, none fused; 5 s ahead: fused at the newest
+    # state, the latency unaccounted for. Now: the offset is estimated and taken off.
+    assert stats["late"] == 0 and stats["accepted"] >= 0.95 * len(sources), stats
+    assert sources[-1] == "fused" and sources.count("fused") >= 0.95 * len(sources)
+    offset = hosts.link.telemetry()["mocap_clock_offset_s"]
+    assert skew_s + 0.02 <= offset <= skew_s + 0.021  # the skew plus the least latency seen
+    assert hosts.link.stats()["clock_offset_s"] == offset and not hosts.link.fallen_back
+
+
+def test_clocks_that_agree_are_left_alone(lone_session, monkeypatch):
+    hosts = TwoHosts(lone_session, monkeypatch, 0.0)
+    hosts.run(1.0)
+    assert hosts.link.clock.correction_s() == 0.0  # 20 ms: latency, not skew
+    assert hosts.stats["accepted"] >= 95
+
+
+def test_a_clock_step_falls_back_to_odometry_visibly_and_recovers(
+    lone_session, monkeypatch, caplog
+):
+    """The capture host's clock steps back 5 s (an NTP step): the running minimum still holds
+    the old offset, so every pose maps 5 s too early and is late. The link warns and steers by
+    odometry (``pose_source`` says so) until the old minima leave the window, then fuses."""
+    hosts = TwoHosts(lone_session, monkeypatch, 0.0)
+    assert hosts.run(1.0)[-1] == "fused"
+    hosts.skew_s = 5.0
+    with caplog.at_level(logging.WARNING, logger=mocap_link.__name__):
+        stepped = hosts.run(2.0)
+    assert hosts.link.fallen_back and hosts.link.fallbacks == 1
+    assert "steering by odometry" in caplog.text
+    assert stepped[-1] == "odometry" and stepped.count("odometry") > len(stepped) / 2
+    hosts.run(mocap_link.CLOCK_WINDOW_S)  # the old offset ages out of the minimum
+    assert not hosts.link.fallen_back and "arrive in time again" in caplog.text
+    assert hosts.run(1.0)[-1] == "fused"
+    assert 5.02 <= hosts.link.telemetry()["mocap_clock_offset_s"] <= 5.021
