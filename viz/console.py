@@ -6,8 +6,9 @@
   ``status`` events, each one JSON object; the latest plan message is sent first.
 - ``POST /api/estop``: the estop, through the viewer's Zenoh session (its identity).
 - ``POST /api/cmd_vel`` with ``{"linear": m/s, "angular": rad/s}``: one driving set-point,
-  clamped to :class:`DriveLimits`; the page sends them at 10 Hz while a key is held. Only with
-  ``allow_drive`` (``balancebot viz --allow-drive``); otherwise refused (403).
+  clamped to the manual caps (:data:`~balancebot.model.limits.MANUAL`); the page sends them at
+  10 Hz while a key is held. Only with ``allow_drive`` (``balancebot viz --allow-drive``);
+  otherwise refused (403).
 - ``POST /api/resume``: tell a robot released after a take-over to go on with its plan (only
   with ``allow_drive``).
 
@@ -33,7 +34,6 @@ import re
 import threading
 import time
 from collections import deque
-from dataclasses import dataclass
 from http import HTTPStatus
 from http.cookies import CookieError, SimpleCookie
 from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
@@ -41,6 +41,7 @@ from importlib import resources
 from urllib.parse import urlsplit
 
 from balancebot.errors import BalanceBotError, ErrorCode
+from balancebot.model.limits import MANUAL, ManualCaps
 from balancebot.viz.access import is_loopback, query_token, token_matches
 
 STATIC = {
@@ -62,14 +63,6 @@ NOT_DELIVERED = (
     "not delivered: nothing subscribes (no controller, or the router does not let this "
     "viewer's identity reach one)"
 )
-
-
-@dataclass(frozen=True)
-class DriveLimits:
-    """Caps on the console's set-points: linear m/s, angular rad/s."""
-
-    linear: float = 0.5
-    angular: float = 2.0
 
 
 class Broadcast:
@@ -120,7 +113,7 @@ class Broadcast:
             return len(self._queues)
 
 
-def parse_set_point(body: bytes, limits: DriveLimits) -> tuple[float, float]:
+def parse_set_point(body: bytes, limits: ManualCaps) -> tuple[float, float]:
     """(linear, angular) from a ``cmd_vel`` request body, clamped to ``limits``; ValueError
     naming the field if it is not one."""
     try:
@@ -156,7 +149,7 @@ class ConsoleServer(ThreadingHTTPServer):
         commands,
         token,
         status,
-        limits=DriveLimits(),
+        limits: ManualCaps = MANUAL,
         allow_drive: bool = False,
     ):
         self.bus, self.commands, self.token = bus, commands, token

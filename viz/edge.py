@@ -20,9 +20,15 @@ from collections.abc import Callable
 
 import zenoh
 
-from balancebot.controller.node.link import cmd_vel_key, estop_key, resume_key, telemetry_key
-from balancebot.controller.node.plan_share import plan_key
 from balancebot.errors import BalanceBotError, ErrorCode
+from balancebot.interface.commands import cmd_vel_message
+from balancebot.interface.keys import (
+    cmd_vel_key,
+    estop_key,
+    resume_key,
+    robot_plan_key,
+    telemetry_key,
+)
 from balancebot.viz.stream import decode_plan_message
 
 PLAN_RETRY_S = 1.0
@@ -79,7 +85,7 @@ class ViewerEdge:
             self._entities.append(
                 session.declare_subscriber(telemetry_key(namespace), self._telemetry)
             )
-            self._entities.append(session.declare_subscriber(plan_key(namespace), self._plan))
+            self._entities.append(session.declare_subscriber(robot_plan_key(namespace), self._plan))
         except zenoh.ZError as exc:
             self.close()
             raise BalanceBotError.of(
@@ -93,11 +99,6 @@ class ViewerEdge:
         """Whether a subscriber of the estop key (a controller) is reachable."""
         return bool(self._estop.matching_status.matching)
 
-    @property
-    def drives(self) -> bool:
-        """Whether this viewer may drive (``--allow-drive``)."""
-        return self._cmd_vel is not None
-
     def estop(self) -> bool:
         """Put the estop; whether a subscriber (a controller) receives it."""
         return _put(self._estop, {"version": 1})
@@ -109,7 +110,7 @@ class ViewerEdge:
             raise PermissionError("driving is off (balancebot viz --allow-drive)")
         if not (math.isfinite(linear) and math.isfinite(angular)):
             raise ValueError("cmd_vel needs finite speeds")
-        return _put(self._cmd_vel, {"version": 1, "linear": linear, "angular": angular})
+        return _put(self._cmd_vel, cmd_vel_message(linear, angular))
 
     def resume(self) -> bool:
         """Tell a released robot to go on with its plan; whether a subscriber receives it."""
@@ -134,7 +135,7 @@ class ViewerEdge:
         self._on_plan(message)
 
     def _ask_for_plan(self) -> None:
-        key = plan_key(self.namespace)
+        key = robot_plan_key(self.namespace)
         while not self._stop.is_set() and not self.have_plan.is_set():
             try:
                 replies = self.session.get(key, timeout=PLAN_QUERY_TIMEOUT_S)

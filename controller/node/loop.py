@@ -15,21 +15,24 @@ stand-in's captures.
 from __future__ import annotations
 
 import contextlib
+import logging
 import time
 from pathlib import Path
 
 import zenoh
 
-from balancebot.cli.common import info
 from balancebot.controller.mission.pose_score import PoseScore
 from balancebot.controller.mission.report import telemetry_message
-from balancebot.controller.mission.runner import MissionState, plan_trajectory, plan_waypoints
-from balancebot.controller.node.link import ControlLink, HealthMonitor, PlanFetch, telemetry_key
+from balancebot.controller.mission.runner import MissionState
+from balancebot.controller.node.link import ControlLink, HealthMonitor, PlanFetch
 from balancebot.controller.node.mocap_link import MocapLink
 from balancebot.controller.node.plan_share import PlanShare
-from balancebot.controller.node.telemetry_log import TelemetryLog, encode_message
+from balancebot.controller.node.telemetry_log import TelemetryLog
 from balancebot.controller.node.timing import LoopTiming
 from balancebot.errors import BalanceBotError, ErrorCode
+from balancebot.interface.keys import telemetry_key
+from balancebot.interface.plan_check import decode_plan
+from balancebot.interface.telemetry import encode_message
 from balancebot.transport import zconfig
 
 TELEMETRY_PERIOD_S = 0.04
@@ -38,6 +41,8 @@ IDLE_WAIT_S = 0.01
 """Seconds between passes while a simulated robot waits for its plan."""
 MAX_LAG_S = 0.25
 """A loop this far behind its pace starts afresh from now instead of sprinting to catch up."""
+
+logger = logging.getLogger(__name__)
 
 
 class Pace:
@@ -128,7 +133,7 @@ class ControlLoop:
             mocap = MocapLink(session, namespace, simulated=self.simulated, standin=self.mocap)
             resources.callback(mocap.close)
             self._mocap_link = mocap
-            info(
+            logger.info(
                 f"balancebot control: telemetry on {telemetry_key(namespace)} "
                 f"(listen: {', '.join(listen) or 'Zenoh default'}; "
                 f"connect: {', '.join(zconfig.endpoints(config, 'connect')) or 'none'})"
@@ -179,17 +184,19 @@ class ControlLoop:
                 return
             if self._out_of_time():
                 self.timed_out = True
-                info(f"balancebot control: no end after {self.max_time_s:g} s of driving; stopping")
+                logger.info(
+                    f"balancebot control: no end after {self.max_time_s:g} s of driving; stopping"
+                )
                 return
             self.pace.wait(rig.t)
         self.interrupted = True
-        info("balancebot control: stopping")
+        logger.info("balancebot control: stopping")
 
     def _timed(self) -> None:
         self.timing.end(self.rig.plant)
         warning = self.timing.warning()
         if warning is not None:
-            info(f"balancebot control: {warning}")
+            logger.info(f"balancebot control: {warning}")
 
     def _out_of_time(self) -> bool:
         started = self.runner.started_at
@@ -219,10 +226,12 @@ class ControlLoop:
 
     def _got_plan(self, link: ControlLink, plan: dict, attempts: int) -> None:
         self.plan = plan
-        self.runner.set_plan(plan_waypoints(plan), plan_trajectory(plan))
+        decoded, trajectory = decode_plan(plan)
+        rows = None if trajectory is None else trajectory.rows()
+        self.runner.set_plan(list(decoded.waypoints), rows)
         if self._share is not None:
             self._share.publish(plan, self.rig.t)
-        info(
+        logger.info(
             f"balancebot control: plan by {plan.get('planner')}: {plan.get('length_m', 0):.2f} m, "
             f"{len(plan['waypoints'])} waypoints (request {attempts})"
         )
@@ -232,7 +241,7 @@ class ControlLoop:
         message = self.runner.message
         if message != self._said:
             self._said = message
-            info(f"balancebot control: {message}")
+            logger.info(f"balancebot control: {message}")
 
     def _publish(self, link: ControlLink, log, force: bool = False) -> None:
         """The telemetry, when it is due or the mission's state has changed (an estop or a
@@ -274,7 +283,7 @@ def _close(session) -> None:
     except zenoh.ZError as exc:
         # A link that stopped draining (a stalled Wi-Fi link) makes the close time out; the run
         # itself is over and the motors are already free, so this is no failure of the run.
-        info(f"balancebot control: the Zenoh session did not close cleanly ({exc})")
+        logger.info(f"balancebot control: the Zenoh session did not close cleanly ({exc})")
 
 
 def _open_log(path, namespace: str) -> TelemetryLog | None:
@@ -283,7 +292,9 @@ def _open_log(path, namespace: str) -> TelemetryLog | None:
 
     def failed(exc: OSError) -> None:  # said once; the robot balances on without its log
         reason = exc.strerror or str(exc)
-        info(f"balancebot control: the log {path} failed ({reason}): logging stopped, driving on")
+        logger.info(
+            f"balancebot control: the log {path} failed ({reason}): logging stopped, driving on"
+        )
 
     try:
         return TelemetryLog(Path(path), namespace=namespace, on_error=failed)

@@ -30,9 +30,10 @@ from collections import deque
 
 import zenoh
 
-from balancebot.controller.control.pose_fusion import FusionParams, MocapSample
+from balancebot.controller.control.pose_fusion import FusionParams
 from balancebot.controller.sim.mocap import MocapStandIn
-from balancebot.mocap.wire import encode_mocap, mocap_key, parse_mocap
+from balancebot.interface.keys import mocap_key
+from balancebot.interface.mocap import MocapSample, encode_mocap, parse_mocap
 
 QUEUE = 256
 """Samples kept between two periods (a second of a fast capture system); older ones drop."""
@@ -45,7 +46,7 @@ JUDGED = 50
 """Samples over which the share rejected is judged; more than half rejected: fall back."""
 HISTORY_S = FusionParams().history_s
 """How old a sample may be and still be fused (the estimator's history), s."""
-log = logging.getLogger(__name__)
+logger = logging.getLogger(__name__)
 
 
 class ClockOffset:
@@ -162,13 +163,13 @@ class MocapLink:
         said = "unknown" if offset is None or self.simulated else f"{offset:+.3f} s"
         if most_rejected:
             self.fallbacks += 1
-            log.warning(
+            logger.warning(
                 "most motion-capture poses are rejected (late, outliers or from the future; "
                 "clock offset estimate %s): steering by odometry until they fit again",
                 said,
             )
         else:
-            log.warning("motion-capture poses arrive in time again: fusing them")
+            logger.warning("motion-capture poses arrive in time again: fusing them")
 
     def telemetry(self) -> dict:
         """The telemetry's ``mocap_clock_offset_s``: this host's clock minus the capture

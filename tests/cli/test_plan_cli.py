@@ -1,4 +1,4 @@
-"""``balancebot plan``: JSON per the contract for every planner, plots, one-line errors."""
+"""``balancebot plan``: JSON per docs/interface.md for every planner, plots, one-line errors."""
 
 from __future__ import annotations
 
@@ -10,7 +10,7 @@ import pytest
 from plan_checks import plan_problems
 
 from balancebot.cli.main import main
-from balancebot.planner_service.api import PLANNER_IDS
+from balancebot.interface.plan import PLANNER_IDS
 from balancebot.scenario.loader import load_scenario
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"

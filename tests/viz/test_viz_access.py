@@ -11,6 +11,7 @@ import threading
 import pytest
 import websockets
 
+from balancebot.model.limits import MANUAL
 from balancebot.viz.access import (
     TokenGate,
     is_loopback,
@@ -21,7 +22,7 @@ from balancebot.viz.access import (
     token_matches,
     with_subprotocol,
 )
-from balancebot.viz.console import Broadcast, ConsoleServer, DriveLimits, parse_set_point
+from balancebot.viz.console import Broadcast, ConsoleServer, parse_set_point
 from balancebot.viz.foxglove_out import FoxgloveOut
 
 TOKEN = "s3cret-token-123"
@@ -84,10 +85,10 @@ def test_estop_and_set_points_reach_the_commands(console):
     server, commands, _ = console
     assert call(server, "POST", "/api/estop", {})[0] == 200
     status, data = call(server, "POST", "/api/cmd_vel", {"linear": 9.0, "angular": -0.5})
-    assert status == 200 and json.loads(data)["sent"] == [DriveLimits().linear, -0.5]
+    assert status == 200 and json.loads(data)["sent"] == [MANUAL.linear, -0.5]
     assert json.loads(data)["delivered"] is True
     assert call(server, "POST", "/api/resume", {})[0] == 200
-    assert commands.estops == 1 and commands.set_points == [(DriveLimits().linear, -0.5)]
+    assert commands.estops == 1 and commands.set_points == [(MANUAL.linear, -0.5)]
     assert commands.resumes == 1
 
 
@@ -128,7 +129,7 @@ def test_a_bad_set_point_is_refused_naming_its_field(console, body, field):
     assert status == 400 and json.loads(data)["error"].startswith(field)
     assert commands.set_points == []
     with pytest.raises(ValueError, match="finite"):
-        parse_set_point(b'{"linear": NaN, "angular": 0}', DriveLimits())
+        parse_set_point(b'{"linear": NaN, "angular": 0}', MANUAL)
 
 
 def test_other_web_pages_cannot_command_through_the_browser(console):

@@ -25,7 +25,7 @@ import websockets
 from live_view import start_control, start_viewer, wait_until
 from mcap.reader import make_reader
 
-from balancebot.viz.topics import SCHEMAS
+from balancebot.interface.topics import SCHEMAS
 
 OPCODE_MESSAGE = 1
 NEW_NAME, OLD_NAME = "foxglove.sdk.v1", "foxglove.websocket.v1"

@@ -20,19 +20,17 @@ from mcap.exceptions import InvalidMagic, McapError
 from mcap.reader import make_reader
 
 from balancebot.controller.node import telemetry_log
-from balancebot.controller.node.telemetry_log import (
+from balancebot.controller.node.telemetry_log import DamagedLog, TelemetryLog, read_telemetry
+from balancebot.interface.telemetry import (
     SCHEMA_NAME,
     TELEMETRY_SCHEMA,
     TELEMETRY_TOPIC,
-    DamagedLog,
-    TelemetryLog,
     encode_message,
-    read_telemetry,
 )
 
 
 def telemetry(i: int) -> dict:
-    """A CONTRACT section 4 telemetry message that differs with ``i``."""
+    """A docs/interface.md, "Zenoh" telemetry message that differs with ``i``."""
     return {
         "version": 1,
         "t": i * 0.01,
