@@ -49,9 +49,9 @@ class PoseHold:
         self._last: tuple[float, float, float] | None = None
         self._loops = PoseLoops(options.profile)
 
-    def resumes(self) -> bool:
-        """Told to end, and the robot has come to rest (its pose is latched)."""
-        return self.resume_asked and self.pose is not None
+    def resumes(self, hold_s: float) -> bool:
+        """Told to end, and held at least ``hold_s`` seconds since the robot came to rest."""
+        return self.resume_asked and self.pose is not None and self.held >= hold_s
 
     def step(self, dt: float, pose: tuple[float, float, float]) -> tuple[float, float]:
         if self.pose is None:

@@ -13,10 +13,12 @@ States (:class:`MissionState`):
 - ``driving``: the tracker (RTR or pursuit) follows the plan on the odometry pose.
 - ``holding``: the planning service is lost; the robot balances in place at the pose it had
   then, and goes on driving (the tracker rebuilt from where it stands) when the service is back.
-- ``manual``: ``cmd_vel`` set-points drive (:class:`Deadman`): the whole run with ``manual``,
-  else a take-over from any non-final state, ``released`` when they stop for ``deadman_s``.
+- ``manual``: ``cmd_vel`` set-points drive (:class:`Deadman`). With ``manual=True`` the whole
+  run is; otherwise it is a take-over from any non-final state, released when the set-points
+  stop for ``deadman_s``.
 - ``released``: the robot stops and holds, never driving on by itself, until :meth:`resume`;
-  then it goes back to the state the take-over interrupted (``control``: :attr:`control`).
+  then, once it has held ``release_hold_s``, it goes back to the state the take-over
+  interrupted (``control`` in the telemetry says who drives: :attr:`control`).
 - ``estopped``: the estop arrived; the cascade and the plant are disarmed at once. Final.
 - ``fallen``: the robot fell. Final.
 - ``done``: the tracker reached the last waypoint; the robot balances there.
@@ -77,6 +79,7 @@ class MissionParams:
     max_turn_accel: slew limit of the turning reference, rad/s^2.
     settle_s: simulated seconds the robot balances at the goal before the mission counts as
         finished (a fall then still counts).
+    release_hold_s: seconds a released robot holds still at least before a resume takes it on.
     """
 
     deadman_s: float = 0.5
@@ -85,6 +88,7 @@ class MissionParams:
     max_accel: float = 1.0
     max_turn_accel: float = 10.0
     settle_s: float = 1.0
+    release_hold_s: float = 1.0
 
 
 class MissionRunner:
@@ -175,7 +179,7 @@ class MissionRunner:
             self.message = "operator took over: cmd_vel drives until it stops"
 
     def resume(self) -> None:
-        """``NS/robot/resume``: a released robot goes back once it has come to rest."""
+        """``NS/robot/resume``: a released robot goes back once it has held ``release_hold_s``."""
         self._hold.resume_asked |= self.state == MissionState.RELEASED
 
     def estop(self, reason: str = "estop") -> None:
@@ -248,10 +252,11 @@ class MissionRunner:
         return self._v.step(dt, v), self._omega.step(dt, omega)
 
     def _hand_over(self, now: float) -> None:
-        """The take-over's ends: released when the set-points stop, back once told and stopped."""
+        """The take-over's ends: released when the set-points stop, back once told and held."""
         if self.state == MissionState.MANUAL and not self.manual and self.deadman.expired(now):
-            self._enter_hold("operator released: holding at ({:.2f}, {:.2f}) until resumed", True)
-        elif self.state == MissionState.RELEASED and self._hold.resumes():
+            self._enter_hold("operator released: holding at ({:.2f}, {:.2f}) until resumed")
+            self.state = MissionState.RELEASED
+        elif self.state == MissionState.RELEASED and self._hold.resumes(self.params.release_hold_s):
             self.state, self._tracker = self._resume, None  # driving rebuilds the tracker
             self.message = f"resumed after the take-over: back to {self.state}"
 
@@ -275,10 +280,10 @@ class MissionRunner:
         if not self._service_alive:
             self._enter_hold("planning service lost: holding position at ({:.2f}, {:.2f})")
 
-    def _enter_hold(self, template: str, released: bool = False) -> None:
+    def _enter_hold(self, template: str) -> None:
         pose = self.rig.pose
         self._hold = PoseHold(self.options)
-        self.state = MissionState.RELEASED if released else MissionState.HOLDING
+        self.state = MissionState.HOLDING
         self.message = template.format(pose[0], pose[1])
 
     @property

@@ -167,6 +167,7 @@ def test_cmd_vel_takes_over_and_the_plan_resumes_only_when_told():
     runner.resume()
     run_until(runner, lambda: runner.state == MissionState.DRIVING, 5.0)
     assert runner.rig.t - released >= 10.0 and "resumed" in runner.message
+    assert runner._hold.held >= runner.params.release_hold_s
     assert runner.reached == reached  # nothing was skipped while the operator drove
     run_until(runner, lambda: runner.state == MissionState.DONE, 120.0)
     assert runner.laps == 2 and runner.reached == len(two_laps())
