@@ -179,3 +179,22 @@ def test_undelivered_set_points_are_shown_and_a_take_over_holds_until_resumed(pr
     assert [e for e in page.errors if "status of 503" not in e] == []
     assert procs.stop(control) == 0
     assert procs.stop(viewer) == 0
+
+
+def test_with_a_token_the_page_keeps_it_in_a_cookie_not_in_its_urls(procs, service, page):
+    """Opened as ``/?token=T``, the page drops the token from its address and its feed's URL:
+    the HttpOnly cookie the server set carries it (the token still crosses a plain network)."""
+    namespace, service_ep = service
+    token = "browser-token-0123456789"
+    viewer, urls = start_viewer(procs, namespace, "--connect", service_ep, "--token", token)
+    assert urls["console"].endswith(f"/?token={token}")
+    asked = []
+    page.on("request", lambda r: asked.append(r.url))
+    page.goto(urls["console"])
+    page.wait_for_function("bbConsole.drive === false", timeout=WAIT_MS)  # a status event came
+    assert page.evaluate("location.search") == ""
+    feeds = [url for url in asked if "/api/events" in url]
+    assert feeds and not any("token" in url for url in feeds)
+    assert page.evaluate("document.cookie") == ""  # HttpOnly: no script reads it
+    assert page.errors == []
+    assert procs.stop(viewer) == 0
