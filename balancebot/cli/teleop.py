@@ -4,9 +4,11 @@ Publishes ``{"version": 1, "linear": m/s, "angular": rad/s}`` on ``NS/robot/cmd_
 and at once whenever a key changes the command; the controller's deadman stops the robot half a
 second after the messages stop. Under the command it shows what the robot's telemetry says: its
 state, the gate to pass next, gates and laps so far, and what the collision monitor is doing.
-Esc, Ctrl-C, Ctrl-D, SIGINT, SIGTERM or SIGHUP quit; every exit sends a zero command and
-restores the terminal. The key help and the current speeds are
-drawn on stderr (the terminal), so stdout carries only the ``--json`` summary.
+r stops the robot and hands it back to its plan (NS/robot/resume; after a take-over the robot
+holds until told so); the next key drives again. Esc, Ctrl-C, Ctrl-D, SIGINT, SIGTERM or
+SIGHUP quit; every exit sends a zero command (unless r handed the robot back) and restores the
+terminal. The key help and the current speeds are drawn on stderr (the terminal), so stdout
+carries only the ``--json`` summary.
 
 Zenoh: a peer session with multicast scouting off that connects to ``--connect`` endpoints
 (default ``tcp/127.0.0.1:7447``, the controller's or a router's endpoint on this machine).
@@ -29,6 +31,7 @@ from balancebot.controller.node.teleop_keys import (
     initial_state,
 )
 from balancebot.errors import BalanceBotError, ErrorCode
+from balancebot.interface.keys import resume_key
 from balancebot.transport import zconfig
 
 DEFAULT_CONNECT = "tcp/127.0.0.1:7447"
@@ -130,6 +133,7 @@ def run(args) -> int:
         sys.stderr,
         via=connect,
         telemetry_key=f"{args.namespace}/robot/telemetry",
+        resume_key=resume_key(args.namespace),
     )
     if args.json:
         emit_json(

@@ -3,7 +3,8 @@
 The key map and the command logic are :mod:`.teleop_keys` (pure); this module holds the I/O: the
 session, its publisher and the subscriber of the robot's telemetry (so the screen shows the gate
 to pass next, the count and what the collision monitor does), the raw terminal, the signals that
-quit. Every exit sends a zero command and restores the terminal.
+quit. Every exit sends a zero command (unless ``r`` already handed the robot back to its plan
+after one) and restores the terminal.
 """
 
 from __future__ import annotations
@@ -23,6 +24,8 @@ import zenoh
 
 from balancebot.controller.node.teleop_keys import (
     HELP_TEXT,
+    RESUME_KEY,
+    RESUME_S,
     TeleopLimits,
     TeleopState,
     handle_key,
@@ -51,17 +54,20 @@ def drive_from_terminal(
     *,
     via: Sequence[str],
     telemetry_key: str | None = None,
+    resume_key: str | None = None,
 ) -> KeyboardTeleop:
     """Publish the terminal's driving commands on ``key_expr`` until a quit key or signal,
-    showing what the robot says on ``telemetry_key`` (if given)."""
+    showing what the robot says on ``telemetry_key`` (if given); ``r`` puts on ``resume_key``
+    (if given)."""
     session = _open_session(config, via)
     try:
         publisher = _declare_publisher(session, key_expr)
+        resume = None if resume_key is None else _declare_publisher(session, resume_key)
         robot = RobotStatus()
         if telemetry_key is not None:
             session.declare_subscriber(telemetry_key, robot.on_telemetry)
         screen.write(f"{HELP_TEXT}\npublishing on {key_expr} via {', '.join(via)}\n")
-        teleop = KeyboardTeleop(publisher, state, screen, robot)
+        teleop = KeyboardTeleop(publisher, state, screen, robot, resume=resume)
         try:
             with _raw_terminal(fd), _quit_on_signals():
                 teleop.run(fd)
@@ -117,9 +123,21 @@ class KeyboardTeleop:
     """Keys from a terminal in, ``cmd_vel`` messages out, the status lines on ``screen``."""
 
     def __init__(
-        self, publisher, state: TeleopState, screen: TextIO, robot: RobotStatus | None = None
+        self,
+        publisher,
+        state: TeleopState,
+        screen: TextIO,
+        robot: RobotStatus | None = None,
+        *,
+        resume=None,
     ) -> None:
         self.publisher = publisher
+        self.resume = resume
+        """The ``NS/robot/resume`` publisher (None: ``r`` only stops)."""
+        self.resuming = False
+        """``r`` handed the robot back to its plan: no ``cmd_vel`` until the next key."""
+        self.resumes = 0
+        self._resume_until = 0.0
         self.state = state
         self.screen = screen
         self.robot = robot if robot is not None else RobotStatus()
@@ -144,11 +162,20 @@ class KeyboardTeleop:
                 if key is None:
                     return
                 new = handle_key(self.state, key, self.limits)
-                changed = changed or new != self.state
+                changed = changed or new != self.state or self.resuming
                 self.state = new
+                if key == RESUME_KEY and self.resume is not None:
+                    self.publish()  # a zero first: the robot stops, then the take-over ends
+                    self.resuming, self._resume_until = True, time.monotonic() + RESUME_S
+                elif self.resuming:
+                    self.resuming = False  # any other key drives again
             now = time.monotonic()
             if changed or now >= next_publish:
-                self.publish()
+                if not self.resuming:
+                    self.publish()
+                elif now < self._resume_until:
+                    self.resume.put(json.dumps({"version": 1}))
+                    self.resumes += 1
                 next_publish = now + period
             heard = self.publisher.matching_status
             robot = self.robot.line()
@@ -157,18 +184,22 @@ class KeyboardTeleop:
                 self._draw()
 
     def stop(self) -> None:
-        """Latch a stop and send it: the last message is always a zero command."""
+        """Latch a stop and send it: the last message is always a zero command (after ``r``
+        it was one already, and a new one would take the robot over from its plan again)."""
         self.state = TeleopState(self.state.speed, self.state.turn)
-        self.publish()
+        if not self.resuming:
+            self.publish()
         self._draw()
-        self.screen.write("\n\nstopped: sent a zero command\n")
+        said = "the plan has the robot" if self.resuming else "sent a zero command"
+        self.screen.write(f"\n\nstopped: {said}\n")
         self.screen.flush()
 
     def _draw(self) -> None:
         """The command line, and the robot's line under it; the cursor stays on the first."""
         self._robot_line = self.robot.line()
         self.screen.write(
-            f"\r\x1b[2K{status_line(self.state, self.heard)}\n\x1b[2K{self._robot_line}\x1b[1A\r"
+            f"\r\x1b[2K{status_line(self.state, self.heard, self.resuming)}\n"
+            f"\x1b[2K{self._robot_line}\x1b[1A\r"
         )
         self.screen.flush()
 

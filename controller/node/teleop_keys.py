@@ -11,7 +11,10 @@ Keys (research section 6)::
 the way it would turn going forward (``m`` = (-1, -1), ``.`` = (-1, +1)). ``q``/``z`` scale
 both speeds by 1.1/0.9, ``w``/``x`` the linear speed only, ``e``/``c`` the angular speed only.
 ``k``, space and every other unbound key stop. Commands are latched: the last one stays until
-another key (the robot's own deadman still stops it when the messages stop coming).
+another key (the robot's own deadman still stops it when the messages stop coming). ``r``
+hands the robot back to its plan: a zero command, then silence on ``cmd_vel`` (the take-over
+ends) and ``NS/robot/resume`` for :data:`RESUME_S` (docs/interface.md); the next key drives
+again.
 
 The speeds are clamped to ``(0, max]``: 1.0 m/s and 3.0 rad/s by default, a little over the
 report robot's safe envelope (research section 3: Team 5 peaked at ~1.6 m/s in a drag race;
@@ -46,6 +49,12 @@ SPEED_BINDINGS: dict[str, tuple[float, float]] = {
 }
 """Key -> (linear speed factor, angular speed factor)."""
 
+RESUME_KEY = "r"
+"""Stop driving and tell the robot to resume its plan."""
+RESUME_S = 3.0
+"""Seconds the resume is repeated for (the robot takes it once released: 0.5 s of deadman and
+its 1 s hold)."""
+
 DEFAULT_SPEED = 0.5
 """Initial linear speed, m/s (teleop_twist_keyboard's default)."""
 DEFAULT_TURN = 1.0
@@ -60,6 +69,7 @@ Moving around:
    m    ,    .
 
 k, space or any other key : stop
+r : stop and resume the plan (the next key drives again)
 q/z : increase/decrease both speeds by 10%
 w/x : increase/decrease linear speed only by 10%
 e/c : increase/decrease angular speed only by 10%
@@ -139,13 +149,16 @@ def twist_message(state: TeleopState) -> dict:
     return {"version": 1, "linear": state.linear, "angular": state.angular}
 
 
-def status_line(state: TeleopState, heard: bool | None = None) -> str:
-    """One line for the screen: the speed scales, the command being sent and, when ``heard``
-    is known, whether anything subscribes to the commands."""
-    line = (
-        f"speed {state.speed:.2f} m/s  turn {state.turn:.2f} rad/s  |  "
-        f"sending linear {state.linear:+.2f} m/s  angular {state.angular:+.2f} rad/s"
+def status_line(state: TeleopState, heard: bool | None = None, resuming: bool = False) -> str:
+    """One line for the screen: the speed scales, the command being sent (or, ``resuming``,
+    that the plan has the robot back) and, when ``heard`` is known, whether anything subscribes
+    to the commands."""
+    sending = (
+        "plan resumed: sending nothing (any key drives)"
+        if resuming
+        else f"sending linear {state.linear:+.2f} m/s  angular {state.angular:+.2f} rad/s"
     )
+    line = f"speed {state.speed:.2f} m/s  turn {state.turn:.2f} rad/s  |  {sending}"
     if heard is None:
         return line
     return line + ("  |  robot listening" if heard else "  |  no robot listening")

@@ -328,3 +328,29 @@ def test_cli_bad_endpoint_is_a_user_error() -> None:
     assert "--connect: bad Zenoh endpoint in not-an-endpoint" in screen
     assert "Traceback" not in screen
     assert terminal.restored
+
+
+def test_cli_r_stops_then_hands_the_robot_back_to_its_plan(listener) -> None:
+    """``r``: one zero command, then silence on cmd_vel (the take-over ends) and the resume on
+    NS/robot/resume (issue 23: a released robot holds until told); the next key drives."""
+    endpoint, received = listener
+    resumes: queue.Queue = queue.Queue()
+    with zenoh.open(zconfig.peer_config([endpoint], [])) as session:
+        session.declare_subscriber("testns/robot/resume", lambda s: resumes.put(s.payload))
+        terminal = Terminal("--connect", endpoint, "--namespace", "testns")
+        try:
+            next_command(received)
+            terminal.type(b"i")
+            wait_for(received, 0.5, 0.0)
+            terminal.type(b"r")
+            wait_for(received, 0.0, 0.0)
+            for _ in range(3):  # 0.3 s of resumes at 10 Hz: no cmd_vel repeat in between
+                assert json.loads(resumes.get(timeout=TIMEOUT_S).to_bytes()) == {"version": 1}
+            terminal.type(b"i")
+            assert next_command(received) == {"version": 1, "linear": 0.5, "angular": 0.0}
+            terminal.type(b"\x03")
+            quit_and_check_last_is_zero(received, terminal)
+        finally:
+            terminal.kill()
+    screen = bytes(terminal.output).decode(errors="replace")
+    assert "plan resumed: sending nothing" in screen and "r : stop and resume" in screen
