@@ -113,6 +113,7 @@ class ControlLoop:
         self._said = ""
         self._references = (0.0, 0.0)
         self._published_state = None
+        self._mocap_link: MocapLink | None = None
 
     def run(
         self, *, config, listen, namespace: str, request, plan_timeout_s: float, log_path
@@ -131,6 +132,7 @@ class ControlLoop:
                 resources.callback(self._share.close)
             mocap = MocapLink(session, namespace, simulated=self.simulated, standin=self.mocap)
             resources.callback(mocap.close)
+            self._mocap_link = mocap
             logger.info(
                 f"balancebot control: telemetry on {telemetry_key(namespace)} "
                 f"(listen: {', '.join(listen) or 'Zenoh default'}; "
@@ -211,6 +213,8 @@ class ControlLoop:
         command = link.inbox.take_command()
         if command is not None:
             runner.command(*command)
+        if link.inbox.take_resume():
+            runner.resume()
         if fetch is not None and not runner.waypoints:  # also while an operator has taken over
             plan = fetch.poll(now)
             if plan is not None:
@@ -252,6 +256,8 @@ class ControlLoop:
         message = telemetry_message(self.rig, self.runner, self.metrics)
         message.update(link_fields(link, self._references, now))
         message["loop"] = self.timing.telemetry()
+        if self._mocap_link is not None:
+            message.update(self._mocap_link.telemetry())
         link.publish(encode_message(message))
         if log is not None:
             log.write(message, max(0.0, t))
