@@ -29,18 +29,20 @@ DEFAULT_BIND = "127.0.0.1"
 
 @dataclass(frozen=True)
 class ViewerSetup:
-    """How the viewer runs: the namespace, the bind address, both ports (0: a free one) and the
-    token (None: generated when the bind address is not loopback)."""
+    """How the viewer runs: the namespace, the bind address, both ports (0: a free one), the
+    token (None: generated when the bind address is not loopback) and whether the console may
+    drive (``cmd_vel`` and the resume; off by default: it may only watch and stop)."""
 
     namespace: str
     bind: str = DEFAULT_BIND
     foxglove_port: int = DEFAULT_FOXGLOVE_PORT
     http_port: int = DEFAULT_HTTP_PORT
     token: str | None = None
+    allow_drive: bool = False
 
 
 class Viewer:
-    """The running viewer: Zenoh edge, Foxglove server (behind a token gate off loopback) and
+    """The running viewer: Zenoh edge, Foxglove server (behind the token gate) and
     console. Use as a context manager; :meth:`close` stops everything."""
 
     def __init__(self, config, setup: ViewerSetup) -> None:
@@ -59,20 +61,22 @@ class Viewer:
 
     def _start(self, config) -> None:
         setup = self.setup
-        if self.token is None:
-            fox_host, fox_port = setup.bind, setup.foxglove_port
-        else:  # the SDK's server on loopback, reached only through the gate
-            fox_host, fox_port = "127.0.0.1", 0
-        self.foxglove = FoxgloveOut(fox_host, fox_port, self._resend)
+        # The SDK's server on loopback, reached only through the gate: it checks the token
+        # (if any) and answers clients that offer the protocol's old name (viz/access.py).
+        self.foxglove = FoxgloveOut("127.0.0.1", 0, self._resend)
         self._closers.append(self.foxglove.close)
-        self.foxglove_port = self.foxglove.port
-        if self.token is not None:
-            gate = _gate(setup.bind, setup.foxglove_port, self.foxglove.port, self.token)
-            self._closers.append(gate.close)
-            self.foxglove_port = gate.port
+        gate = _gate(setup.bind, setup.foxglove_port, self.foxglove.port, self.token)
+        self._closers.append(gate.close)
+        self.foxglove_port = gate.port
         self.session = zconfig.open_session(config, what="the viewer's Zenoh session")
         self._closers.append(self.session.close)
-        self.edge = ViewerEdge(self.session, setup.namespace, self.on_telemetry, self.on_plan)
+        self.edge = ViewerEdge(
+            self.session,
+            setup.namespace,
+            self.on_telemetry,
+            self.on_plan,
+            allow_drive=setup.allow_drive,
+        )
         self._closers.append(self.edge.close)
         self.console = ConsoleServer(
             setup.bind,
@@ -81,6 +85,7 @@ class Viewer:
             commands=self.edge,
             token=self.token,
             status=self.status,
+            allow_drive=setup.allow_drive,
         )
         self._closers.append(self.console.close)
 
@@ -140,7 +145,7 @@ class Viewer:
         self.close()
 
 
-def _gate(bind: str, port: int, backend: int, token: str) -> TokenGate:
+def _gate(bind: str, port: int, backend: int, token: str | None) -> TokenGate:
     try:
         return TokenGate(bind, port, backend, token)
     except OSError as exc:
