@@ -33,6 +33,7 @@ def resolve(request: PlanRequest) -> tuple[Scenario, PlanOptions]:
         resolution_m=request.resolution_m,
         clearance_m=request.clearance_m,
         objective=request.objective,
+        battery_v=request.battery_v,
     )
     if options.planner == "astar":
         check_grid(scenario, options.resolution_m)
