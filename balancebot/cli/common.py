@@ -169,4 +169,4 @@ def configure_logging(verbose: int = 0, quiet: int = 0) -> None:
     root = logging.getLogger("balancebot")
     root.handlers[:] = [handler]
     root.setLevel(level)
-    root.propagate = False
+    root.propagate = True  # pytest's caplog (and any root handler) sees the records too
