@@ -16,8 +16,9 @@ States (:class:`MissionState`):
 - ``manual``: ``cmd_vel`` set-points drive (:class:`Deadman`). With ``manual=True`` the whole
   run is; otherwise it is a take-over from any non-final state, released when the set-points
   stop for ``deadman_s``.
-- ``released``: the robot stops, holds ``release_hold_s``, and goes back to the state the
-  take-over interrupted (``control`` in the telemetry says who drives: :attr:`control`).
+- ``released``: the robot stops and holds, never driving on by itself, until :meth:`resume`;
+  then, once it has held ``release_hold_s``, it goes back to the state the take-over
+  interrupted (``control`` in the telemetry says who drives: :attr:`control`).
 - ``estopped``: the estop arrived; the cascade and the plant are disarmed at once. Final.
 - ``fallen``: the robot fell. Final.
 - ``done``: the tracker reached the last waypoint; the robot balances there.
@@ -41,6 +42,7 @@ from enum import StrEnum
 
 import numpy as np
 
+from balancebot.controller.control.battery_watch import BatteryWatch, battery_fields
 from balancebot.controller.control.pid import SlewLimiter
 from balancebot.controller.mission.guard import guarded_step
 from balancebot.controller.mission.holds import Deadman, PoseHold
@@ -78,7 +80,7 @@ class MissionParams:
     max_turn_accel: slew limit of the turning reference, rad/s^2.
     settle_s: simulated seconds the robot balances at the goal before the mission counts as
         finished (a fall then still counts).
-    release_hold_s: seconds a released robot holds still before it goes back to the plan.
+    release_hold_s: seconds a released robot holds still at least before a resume takes it on.
     """
 
     deadman_s: float = 0.5
@@ -110,7 +112,7 @@ class MissionRunner:
         self.deadman = Deadman(self.params.deadman_s)
         self.manual = manual
         self.state = MissionState.MANUAL if manual else MissionState.WAITING_FOR_PLAN
-        self._resume = self.state  # the state a take-over interrupted, returned to on release
+        self._resume = self.state  # the state a take-over interrupted, returned to on resume
         self.message = "manual driving" if manual else "waiting for the plan"
         self.waypoints: list[Waypoint] = []
         self.reached = 0
@@ -132,16 +134,20 @@ class MissionRunner:
         self._v = SlewLimiter(self.params.max_accel)
         self._omega = SlewLimiter(self.params.max_turn_accel)
         self._service_alive = True
+        self.battery_watch: BatteryWatch | None = None  # time-scales to the battery's limits
+        self.world = None  # a simulator's WorldEvents (controller/sim/world.py) while driving
 
     # ----- inputs ------------------------------------------------------------------------------
 
-    def set_plan(self, waypoints: Sequence[Waypoint], trajectory: np.ndarray | None = None) -> None:
-        """The plan to drive (its first waypoint is the start), with its timed trajectory when
-        it has one (the trajectory tracker needs it). Ignored once one is set."""
+    def set_plan(self, waypoints: Sequence[Waypoint], trajectory=None, limits=None) -> None:
+        """The plan to drive (its first waypoint is the start), with its timed trajectory's rows
+        when it has one (the trajectory tracker needs them) and the ``DriveLimits`` it was timed
+        for (for the battery watch). Ignored once one is set."""
         if self.waypoints or len(waypoints) < 2:
             return
         self.waypoints = list(waypoints)
         self.trajectory = trajectory
+        self.battery_watch = None if limits is None else BatteryWatch(limits)
         self.reached = 1
         if self.state == MissionState.WAITING_FOR_PLAN:
             self.message = "plan received: waiting for the robot to balance"
@@ -177,6 +183,10 @@ class MissionRunner:
             self.state = MissionState.MANUAL
             self.message = "operator took over: cmd_vel drives until it stops"
 
+    def resume(self) -> None:
+        """``NS/robot/resume``: a released robot goes back once it has held ``release_hold_s``."""
+        self._hold.resume_asked |= self.state == MissionState.RELEASED
+
     def estop(self, reason: str = "estop") -> None:
         """Disarm now: the cascade's duties are zero and the plant is disarmed at once."""
         if self.state in FINAL_STATES:
@@ -209,6 +219,8 @@ class MissionRunner:
         if self.state == MissionState.ESTOPPED:
             self.rig.step(0.0, 0.0)
             return 0.0, 0.0
+        if self.world is not None and self.started_at is not None:
+            self.world.update(self.rig, self.rig.t - self.started_at)
         v, omega = self._references(now)
         manual = self.state == MissionState.MANUAL
         ahead = self._tracker.ahead(self.rig.pose) if self._lean_applies() else None
@@ -247,13 +259,13 @@ class MissionRunner:
         return self._v.step(dt, v), self._omega.step(dt, omega)
 
     def _hand_over(self, now: float) -> None:
-        """The take-over's ends: released when the set-points stop, back once stopped."""
+        """The take-over's ends: released when the set-points stop, back once told and held."""
         if self.state == MissionState.MANUAL and not self.manual and self.deadman.expired(now):
-            self._enter_hold("operator released: stopping at ({:.2f}, {:.2f})")
+            self._enter_hold("operator released: holding at ({:.2f}, {:.2f}) until resumed")
             self.state = MissionState.RELEASED
-        elif self.state == MissionState.RELEASED and self._hold.held >= self.params.release_hold_s:
+        elif self.state == MissionState.RELEASED and self._hold.resumes(self.params.release_hold_s):
             self.state, self._tracker = self._resume, None  # driving rebuilds the tracker
-            self.message = f"operator released: back to {self.state}"
+            self.message = f"resumed after the take-over: back to {self.state}"
 
     @property
     def control(self) -> str:
@@ -340,6 +352,9 @@ class MissionRunner:
             self._advance_to(len(self.waypoints))
             self._finish_plan()
             return self._hold.step(dt, self.rig.pose)
+        if self._timed and self.battery_watch is not None:
+            t = self.rig.t - (self.started_at or 0.0)
+            tracker.rate_cap = self.battery_watch.update(t, self.rig.battery_v)
         v, omega = tracker.step(dt, self.rig.pose)
         if self._timed:
             self._tau = max(self._tau, tracker.tau, 1e-9)
@@ -379,6 +394,7 @@ class MissionRunner:
             "plan_laps": self.laps,
             "control": self.control,
             "message": self.message,
+            **battery_fields(self.battery_watch, getattr(self.rig, "battery_v", math.nan)),
         }
         if self.guard is not None:
             progress.update(self.guard.progress(self.started_at))
