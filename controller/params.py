@@ -157,6 +157,12 @@ class SimParams:
     Dimensionless; 0.02 makes encoder yaw over-read turns by 2 %."""
     slip_noise_std: float = 0.0
     """Random extra wheel rotation per metre of wheel travel, rad/√m (assumed; 0 = off)."""
+    tyre_friction: float = 0.8
+    """Coulomb friction coefficient of the tyres on the floor, dimensionless (assumed: rubber on
+    a lab floor); bounds the sideways impulse the floor takes during a push (``apply_push``)."""
+    push_duration_s: float = 0.02
+    """How long a push (``DynamicPlant.apply_push``) lasts, s (assumed: a short shove by hand);
+    the floor's friction can take at most mu (M + 2 m) g times this of it sideways."""
 
     def __post_init__(self) -> None:
         if not self.physics_rate_hz >= 1000.0:
@@ -165,6 +171,10 @@ class SimParams:
             raise ValueError(f"tip_angle must be in (0, π/2) rad, got {self.tip_angle}")
         if not self.battery_voltage > 0.0:
             raise ValueError(f"battery_voltage must be positive, got {self.battery_voltage}")
+        if not self.tyre_friction >= 0.0:
+            raise ValueError(f"tyre_friction must be >= 0, got {self.tyre_friction}")
+        if not self.push_duration_s >= 0.0:
+            raise ValueError(f"push_duration_s must be >= 0 s, got {self.push_duration_s}")
         if not -0.5 < self.diameter_mismatch < 0.5:
             raise ValueError(
                 f"diameter_mismatch must be in (-0.5, 0.5), got {self.diameter_mismatch}"

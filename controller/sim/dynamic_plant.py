@@ -18,7 +18,7 @@ from typing import Protocol
 
 import numpy as np
 
-from balancebot.controller.params import RobotParams, default_robot
+from balancebot.controller.params import GRAVITY, RobotParams, default_robot
 from balancebot.controller.sensors import Sensors
 from balancebot.controller.sim.dynamics import (
     FLOOR_ANGLE,
@@ -165,6 +165,7 @@ class DynamicPlant:
         self._fallen = False
         self._resting = False
         self._inputs[:] = 0.0
+        self._slide = np.zeros(2)
         self._encoders.reset(self._state)
         self._imu.reset()
         return self._read()
@@ -200,6 +201,75 @@ class DynamicPlant:
         if not self._resting:
             self._state[[V, PITCH_RATE, YAW_RATE]] += dv, dpitch_rate, dyaw_rate
 
+    def apply_push(self, impulse_ns: float, height_m: float, direction_rad: float) -> None:
+        """A horizontal shove of ``impulse_ns`` N·s at ``height_m`` m above the wheel axle.
+
+        ``direction_rad`` is relative to the robot's heading: 0 pushes it forward, π/2 to its
+        left. The point pushed lies on the body's axis, ``height_m`` from the axle (its height
+        when upright; 0 pushes at the axle, ``com_height`` at the centre of mass). The public
+        signature is stable: the worlds' ``events`` call it (docs/interface.md).
+
+        - The forward component J cos(direction) is an impulse on the rolling robot: with the
+          mass matrix M(ψ) of ``dynamics.py`` over (v, ψ̇) and the pushed point's forward speed
+          v + h cosψ ψ̇, the velocities jump by M⁻¹ (J, J h cosψ). The floor is assumed to
+          take whatever friction rolling needs (the wheels do not skid forwards).
+        - The sideways component J sin(direction): the model has no lateral or roll degree of
+          freedom (the wheels never slip sideways on their own), so the push is taken as
+          lasting ``SimParams.push_duration_s``, during which the floor's friction holds at most
+          μ (M + 2m) g T of it. The excess sets the whole robot sliding sideways (world frame,
+          along the push) at excess / (M + 2m), slowed by friction at μ g until it stops; the
+          slide moves x and y only: the wheels do not turn (the encoders count nothing), the
+          heading, pitch and gyros are unchanged, and the roll moment of a high push is
+          ignored (the model cannot tip sideways).
+        - A robot already lying on the floor is not moved.
+        """
+        values = {"impulse_ns": impulse_ns, "height_m": height_m, "direction_rad": direction_rad}
+        for name, value in values.items():
+            if not math.isfinite(value):
+                raise ValueError(f"{name} must be finite, got {value}")
+        if impulse_ns < 0.0:
+            raise ValueError(f"impulse_ns must be >= 0, got {impulse_ns}")
+        if self._resting:
+            return
+        b, sim = self.params.body, self.params.sim
+        s = self._state
+        forward = impulse_ns * math.cos(direction_rad)
+        side = impulse_ns * math.sin(direction_rad)
+        cp = math.cos(s[PITCH])
+        rad, jg = b.wheel_radius, b.gear_inertia
+        m_vv = b.body_mass + 2.0 * b.wheel_mass + 2.0 * (b.wheel_spin_inertia + jg) / rad**2
+        m_vp = b.body_mass * b.com_height * cp - 2.0 * jg / rad
+        m_pp = b.body_mass * b.com_height**2 + b.pitch_inertia + 2.0 * jg
+        q_v, q_p = forward, forward * height_m * cp
+        det = m_vv * m_pp - m_vp**2
+        s[V] += (m_pp * q_v - m_vp * q_p) / det
+        s[PITCH_RATE] += (m_vv * q_p - m_vp * q_v) / det
+        mass = b.body_mass + 2.0 * b.wheel_mass
+        held = sim.tyre_friction * mass * GRAVITY * sim.push_duration_s
+        excess = math.copysign(max(0.0, abs(side) - held), side)
+        if excess != 0.0:
+            left = s[YAW] + 0.5 * math.pi
+            self._slide[0] += excess / mass * math.cos(left)
+            self._slide[1] += excess / mass * math.sin(left)
+
+    @property
+    def slide_speed(self) -> float:
+        """Speed of the sideways skid a push started (:meth:`apply_push`), m/s; 0 when none."""
+        return float(math.hypot(*self._slide))
+
+    def _advance_slide(self, dt: float) -> None:
+        speed = self.slide_speed
+        if speed == 0.0:
+            return
+        decel = self.params.sim.tyre_friction * GRAVITY
+        if decel * dt >= speed:
+            distance, remaining = speed**2 / (2.0 * decel), 0.0
+        else:
+            distance, remaining = speed * dt - 0.5 * decel * dt**2, speed - decel * dt
+        self._state[X] += distance * self._slide[0] / speed
+        self._state[Y] += distance * self._slide[1] / speed
+        self._slide *= remaining / speed
+
     def drive_torques(self) -> tuple[float, float]:
         """Electrical (K·i) torque of each motor now, N·m; exactly zero when disarmed.
 
@@ -234,6 +304,9 @@ class DynamicPlant:
                 self._fallen = True
                 self._armed = False
             self._resting = status == STEP_RESTING
+            if self._resting:
+                self._slide[:] = 0.0
+            self._advance_slide(dt)
         self._t += dt
         return self._read()
 
