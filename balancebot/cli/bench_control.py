@@ -13,7 +13,13 @@ not slow down. Fails (exit 1) if anything outside the robot's install was import
 
 from __future__ import annotations
 
-from balancebot.cli.common import add_json_flag, bounded_float, emit_json, formatter
+from balancebot.cli.common import (
+    add_controller_argument,
+    add_json_flag,
+    bounded_float,
+    emit_json,
+    formatter,
+)
 from balancebot.controller.node.budget import LINKS, TRACKERS, BudgetOptions, run_budget
 from balancebot.errors import BalanceBotError, ErrorCode
 
@@ -40,6 +46,7 @@ def register(sub) -> None:
         help="pace the loop at 100 Hz as the robot's DMP does (default: as fast as it goes)",
     )
     parser.add_argument("--no-log", action="store_true", help="do not write the MCAP log")
+    add_controller_argument(parser)
     add_json_flag(parser)
     parser.set_defaults(func=run)
 
@@ -55,6 +62,7 @@ def run(args) -> int:
         tracker=args.tracker,
         realtime=args.realtime,
         log=not args.no_log,
+        controller=args.controller,
     )
     result = run_budget(options)
     if args.json:
@@ -75,7 +83,8 @@ def _row(name: str, stats: dict | None) -> str:
 def text_report(result: dict) -> str:
     lines = [
         f"balancebot bench control: {result['periods']} periods, link {result['link']}, "
-        f"tracker {result['tracker']}, {result['machine']}, Python {result['python']}",
+        f"tracker {result['tracker']}, controller {result['controller']}, {result['machine']}, "
+        f"Python {result['python']}",
         _row("CPU per period, ms", result["period_cpu_ms"]),
         _row("wall per period, ms", result["period_wall_ms"]),
     ]

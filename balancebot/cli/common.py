@@ -109,6 +109,16 @@ def formatter(prog: str) -> argparse.HelpFormatter:
     return RangeHelpFormatter(prog, max_help_position=32)
 
 
+def add_controller_argument(parser: argparse.ArgumentParser) -> None:
+    """``--controller cascade|lqr``: the balance controller (docs/interface.md)."""
+    parser.add_argument(
+        "--controller",
+        choices=("cascade", "lqr"),
+        default="cascade",
+        help="balance controller: the report's cascade, or the LQR (shipped gain profile)",
+    )
+
+
 def add_json_flag(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--json", action="store_true", help="print exactly one JSON object on stdout"

@@ -31,6 +31,7 @@ from balancebot.cli.common import (
     SEED,
     SPEED,
     WAIT,
+    add_controller_argument,
     add_json_flag,
     bounded_float,
     emit_json,
@@ -127,6 +128,7 @@ def register(sub) -> None:
         help="odometry heading source (the gyro keeps the heading over laps; the encoders "
         "over-read turns by 1 %% in the simulator, as on the report's robot)",
     )
+    add_controller_argument(parser)
     parser.add_argument("--seed", type=SEED, default=0, metavar="N", help="simulator seed")
     parser.add_argument(
         "--rate",
@@ -220,6 +222,7 @@ def run(args) -> int:
         seed=args.seed,
         speed=args.speed,
         robot=robot,
+        controller=args.controller,
     )
     setup = NodeSetup(
         plant=args.plant,

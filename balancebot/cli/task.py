@@ -13,6 +13,7 @@ from balancebot.cli.common import (
     LAPS,
     SEED,
     SPEED,
+    add_controller_argument,
     add_json_flag,
     bounded_float,
     bounded_int,
@@ -87,6 +88,7 @@ def register(sub) -> None:
         metavar="NAME|FILE",
         help="gain profile name or a JSON file from 'balancebot tune --save'",
     )
+    add_controller_argument(parser)
     parser.add_argument("--seed", type=SEED, default=0, metavar="N", help="simulator seed")
     parser.add_argument(
         "--laps",
@@ -163,6 +165,7 @@ def _options(args: argparse.Namespace) -> TaskOptions:
         speed=args.speed or defaults["speed"],
         profile=load_profile(args.gains),
         mocap=mocap_faults(args),
+        controller=args.controller,
     )
 
 

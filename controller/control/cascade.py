@@ -276,6 +276,25 @@ class BalanceController:
         if abs(self.pitch) > self.config.tip_angle:
             return self._stop(ControllerState.FALLEN, f"|pitch| {abs(self.pitch):.2f} rad")
         self._speeds(sensors, pitch_rate)
+        u_pitch, u_turn = self._law(sensors, pitch_rate, v_ref, omega_ref, pitch_offset)
+        u_pitch = 1.0 if u_pitch > 1.0 else -1.0 if u_pitch < -1.0 else u_pitch
+        headroom = 1.0 - abs(u_pitch)
+        u_turn = headroom if u_turn > headroom else -headroom if u_turn < -headroom else u_turn
+        # |u_pitch| + |u_turn| <= 1 already; the clamp guards rounding.
+        left = max(-1.0, min(1.0, u_pitch - u_turn))
+        right = max(-1.0, min(1.0, u_pitch + u_turn))
+        self.duty = Duty(left, right)
+        return self.duty
+
+    def _law(
+        self, sensors, pitch_rate: float, v_ref: float, omega_ref: float, pitch_offset: float
+    ) -> tuple[float, float]:
+        """The common and differential duties before saturation (Fig. 1's loops).
+
+        Called once armed, with the pitch, speed and turn rate of this period measured
+        (``self.pitch``, ``self.v``, ``self.omega``); :meth:`step` then clamps the common duty
+        to +-1 and the differential one to what is left. Other laws (``lqr.py``) override it.
+        """
         dt = self.config.dt
         self.pitch_setpoint = self._velocity_pid.step(dt, v_ref, self.v) + pitch_offset
         rate = pitch_rate if self.config.pitch_rate_source == "gyro" else None
@@ -284,14 +303,7 @@ class BalanceController:
         u_pitch += self.profile.velocity_feedforward * v_ref
         u_pitch = 1.0 if u_pitch > 1.0 else -1.0 if u_pitch < -1.0 else u_pitch
         u_turn = self._turn_pid.step(dt, omega_ref, self.omega)
-        u_turn += self.profile.turn_feedforward * omega_ref
-        headroom = 1.0 - abs(u_pitch)
-        u_turn = headroom if u_turn > headroom else -headroom if u_turn < -headroom else u_turn
-        # |u_pitch| + |u_turn| <= 1 already; the clamp guards rounding.
-        left = max(-1.0, min(1.0, u_pitch - u_turn))
-        right = max(-1.0, min(1.0, u_pitch + u_turn))
-        self.duty = Duty(left, right)
-        return self.duty
+        return u_pitch, u_turn + self.profile.turn_feedforward * omega_ref
 
 
 class PoseLoops:

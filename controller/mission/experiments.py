@@ -29,8 +29,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from balancebot.controller.control.cascade import BalanceController, CascadeConfig, ImuCalibration
+from balancebot.controller.control.cascade import CascadeConfig, ImuCalibration
 from balancebot.controller.control.gains import DEFAULT, GainProfile
+from balancebot.controller.control.lqr import make_controller
 from balancebot.controller.control.odometry import Odometry, OdometryParams
 from balancebot.controller.mission.options import nominal_odometry
 from balancebot.controller.params import RobotParams, default_robot
@@ -63,7 +64,8 @@ class Trace:
 class Rig:
     """A plant with its controller and odometry, stepped one control period at a time.
 
-    On the dynamic plant ``step(v_ref, omega_ref)`` goes through the cascade; on the kinematic
+    On the dynamic plant ``step(v_ref, omega_ref)`` goes through the balance controller
+    (``controller``: ``cascade`` or ``lqr``, see ``control/lqr.py``); on the kinematic
     plant the references are the plant's velocity commands. ``realtime_factor`` is simulated
     time over the wall time spent in :meth:`step` (plant, cascade and odometry together).
 
@@ -83,6 +85,7 @@ class Rig:
         start_pose: tuple[float, float, float] = (0.0, 0.0, 0.0),
         record: bool = True,
         estimator=None,
+        controller: str = "cascade",
     ):
         if plant not in PLANTS:
             raise BalanceBotError.of(
@@ -99,7 +102,7 @@ class Rig:
             self.plant = DynamicPlant(self.robot, seed=seed, start_pose=start_pose)
         else:
             self.plant = KinematicPlant(self.robot, seed=seed, start_pose=start_pose)
-        self.controller = BalanceController(profile, odo_params, self.config)
+        self.controller = make_controller(controller, profile, odo_params, self.config)
         self.trace = Trace() if record else None
         self.estimator = estimator
         self._wall = 0.0
@@ -306,10 +309,11 @@ def run_impulse(
     seed: int = 0,
     spec: ImpulseSpec | None = None,
     cascade: CascadeConfig | None = None,
+    controller: str = "cascade",
 ) -> ImpulseResult:
     """Run one impulse experiment and measure it (see the module docstring)."""
     spec = spec if spec is not None else default_spec(loop, plant)
-    rig = Rig(plant, profile, seed=seed, cascade=cascade)
+    rig = Rig(plant, profile, seed=seed, cascade=cascade, controller=controller)
     rig.start()
     for _ in range(round(spec.lead_s / rig.dt)):
         rig.step(0.0, 0.0)

@@ -40,7 +40,8 @@ class TaskOptions:
     plant: "dynamic" or "kinematic". tracker: "rtr" or "pursuit". heading: odometry heading
     source. seed: simulator seed. speed: cruise speed, m/s. timeout_s: give up after this
     (simulated seconds); None = a budget from the path length. mocap: the simulator's motion
-    capture (fused with odometry), or None for odometry alone.
+    capture (fused with odometry), or None for odometry alone. controller: the balance
+    controller, ``cascade`` (the report's) or ``lqr`` (``control/lqr.py``).
     """
 
     plant: str = "dynamic"
@@ -52,6 +53,7 @@ class TaskOptions:
     profile: GainProfile = DEFAULT
     robot: RobotParams = field(default_factory=task_robot)
     mocap: MocapFaults | None = None
+    controller: str = "cascade"
 
 
 def make_tracker(

@@ -88,6 +88,7 @@ def task_rig(options: TaskOptions, start=(0.0, 0.0, 0.0), odometry=None) -> Rig:
         odometry=odometry,
         start_pose=start,
         estimator=None if mocap is None else FusedPose.simulated(mocap, options.seed),
+        controller=options.controller,
     )
 
 

@@ -68,6 +68,7 @@ class BudgetOptions:
     link: ``ok``, ``stalled`` or ``none``.
     tracker: the mission's tracker. realtime: pace the stand-in at the DMP's 100 Hz (else as
     fast as the loop goes). log: write the MCAP telemetry log (to a temporary file).
+    controller: the balance controller, ``cascade`` or ``lqr``.
     """
 
     seconds: float = 30.0
@@ -75,6 +76,7 @@ class BudgetOptions:
     tracker: str = "rtr"
     realtime: bool = False
     log: bool = True
+    controller: str = "cascade"
 
 
 def percentiles(values: list[float]) -> dict:
@@ -129,8 +131,10 @@ def _build_loop(options: BudgetOptions) -> ControlLoop:
     params = RobotPlantParams(arming=ArmingRule(tip_first=False))
     cape = StandInCape(robot, params, realtime=options.realtime)
     plant = RobotPlant(params, rcpy=cape.modules())
-    rig = RobotRig(plant, nominal_odometry(robot, "gyro"))
-    task = TaskOptions(tracker=options.tracker, heading="gyro", robot=robot)
+    rig = RobotRig(plant, nominal_odometry(robot, "gyro"), controller=options.controller)
+    task = TaskOptions(
+        tracker=options.tracker, heading="gyro", robot=robot, controller=options.controller
+    )
     runner = MissionRunner(rig, task)
     runner.set_plan(square_plan(laps=math.ceil(options.seconds / LAP_S) + 1))
     return ControlLoop(
@@ -158,6 +162,7 @@ def _report(options: BudgetOptions, loop: ControlLoop, received: int, stalled_at
         "periods": len(samples),
         "link": options.link,
         "tracker": options.tracker,
+        "controller": options.controller,
         "realtime": options.realtime,
         "log": options.log,
         "telemetry": {"published": loop.published, "received": received},

@@ -125,7 +125,13 @@ def make_rig(plant_name: str, scenario: Scenario, options: TaskOptions):
         except RcpyUnavailable as exc:
             raise BalanceBotError.of(ErrorCode.INVALID_REQUEST, str(exc), "--plant") from None
         odometry = nominal_odometry(options.robot, options.heading)
-        return RobotRig(plant, odometry, start_pose=start, estimator=FusedPose())
+        return RobotRig(
+            plant,
+            odometry,
+            start_pose=start,
+            estimator=FusedPose(),
+            controller=options.controller,
+        )
     from balancebot.controller.mission.experiments import Rig
 
     return Rig(
@@ -137,6 +143,7 @@ def make_rig(plant_name: str, scenario: Scenario, options: TaskOptions):
         start_pose=start,
         record=False,
         estimator=FusedPose(),  # odometry alone until NS/robot/mocap brings poses
+        controller=options.controller,
     )
 
 

@@ -20,18 +20,15 @@ from __future__ import annotations
 import math
 import time
 
-from balancebot.controller.control.cascade import (
-    ZERO_DUTY,
-    BalanceController,
-    CascadeConfig,
-    ControllerState,
-)
+from balancebot.controller.control.cascade import ZERO_DUTY, CascadeConfig, ControllerState
 from balancebot.controller.control.gains import DEFAULT, GainProfile
+from balancebot.controller.control.lqr import make_controller
 from balancebot.controller.control.odometry import Odometry, OdometryParams
 
 
 class RobotRig:
-    """The cascade and odometry on a :class:`RobotPlant` (or anything with its interface)."""
+    """The balance controller (``cascade`` or ``lqr``) and odometry on a :class:`RobotPlant`
+    (or anything with its interface)."""
 
     kind = "robot"
     truth = None
@@ -44,13 +41,14 @@ class RobotRig:
         cascade: CascadeConfig | None = None,
         start_pose: tuple[float, float, float] = (0.0, 0.0, 0.0),
         estimator=None,
+        controller: str = "cascade",
     ):
         self.plant = plant
         self.estimator = estimator
         self.config = cascade if cascade is not None else CascadeConfig()
         self.dt = self.config.dt
         self.start_pose = start_pose
-        self.controller = BalanceController(profile, odometry, self.config)
+        self.controller = make_controller(controller, profile, odometry, self.config)
         self.odometry = Odometry(odometry, start_pose)
         self._sensors = None
         self._was_armed = False

@@ -59,6 +59,9 @@ ROBOT_MODULES = (
 )
 LAPTOP_MODULES = {
     "balancebot.controller.control.tuning": "SciPy's optimiser on the simulator (balancebot tune)",
+    "balancebot.controller.control.lqr_design": "python-control: the LQR's gains are designed "
+    "on the laptop",
+    "balancebot.controller.mission.pushes": "pushes and the hold test on the dynamic simulator",
     "balancebot.controller.mission.experiments": "the simulators' rig (numba)",
     "balancebot.controller.mission.tasks": "the simulated tasks, scored with shapely",
     "balancebot.controller.mission.path_metrics": "the simulators' clearance, with shapely",
@@ -283,3 +286,20 @@ def test_foreign_modules_names_what_the_robot_lacks():
     loaded["cython_runtime"] = module("cython_runtime", None)
     loaded["sitecustomize"] = module("sitecustomize")
     assert foreign_modules(loaded) == ["shapely"]
+
+
+def test_the_lqr_balances_in_the_robot_install_without_python_control():
+    """The robot loads the shipped LQR gains with json alone: no python-control, no SciPy."""
+    probe = run_light(
+        "import json, sys\n"
+        "from balancebot.controller.control.lqr import LqrController\n"
+        "from balancebot.controller.sensors import Sensors\n"
+        "c = LqrController()\n"
+        "for k in range(150):\n"
+        "    d = c.step(Sensors(k * 0.01, 0, 0, 3.1, 0.0, 0.0, 0.0, 0.0, 9.81))\n"
+        "print(json.dumps({'state': str(c.state), 'duty': [d.left, d.right],\n"
+        "                  'control': 'control' in sys.modules, 'scipy': 'scipy' in sys.modules}))"
+    )
+    assert probe.returncode == 0, probe.stderr
+    found = json.loads(probe.stdout)
+    assert found["state"] == "armed" and not found["control"] and not found["scipy"], found

@@ -1,0 +1,256 @@
+"""A full-state discrete LQR beside the cascade (``--controller lqr``); the robot multiplies.
+
+The gains come from a gain profile file (``lqr_gains.json`` beside this module, made on the
+laptop by ``lqr_design.py`` with python-control); this module reads it with ``json`` alone, so
+the robot's install never needs python-control or SciPy.
+
+State (``STATE``), each an error from its reference:
+
+- ``position``: distance rolled (encoders plus R x pitch, the body-relative wheel angle made
+  absolute) minus the reference position, the integral of ``v_ref`` since arming, m;
+- ``pitch``: pitch minus the reference lean (``pitch_offset``, the trajectory tracker's lean
+  feed-forward, plus the small steady lean a speed needs), rad;
+- ``speed``: the cascade's filtered speed minus ``v_ref``, m/s;
+- ``pitch_rate``: pitch gyro (bias removed), rad/s;
+- ``heading``: the integral of the yaw gyro minus that of ``omega_ref`` since arming, rad;
+- ``turn_rate``: the cascade's turn rate minus ``omega_ref``, rad/s;
+- ``position_integral``: the integral of ``position``, m s (the hold's integral action).
+
+Law: ``(u_common, u_diff) = -K s + F (v_ref, omega_ref)``; the duties are then
+``u_common -+ u_diff`` with the cascade's saturation (common duty clamped to +-1 first, the
+differential one to what is left). Anti-windup: the integral only runs while the common duty
+is not saturated (or when running it unwinds the saturation), and is clamped to
+``integral_limit``; the position and heading errors are leashed to ``position_leash_m`` and
+``heading_leash_rad`` (beyond them the reference is dragged along, so a shove far from the mark
+asks for no more than a leash's worth of effort). Calibration, tip-over (``tip_angle``),
+non-finite inputs and :meth:`estop` are the cascade's (:class:`BalanceController`).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+from balancebot.controller.control.cascade import BalanceController, CascadeConfig, _LowPass
+from balancebot.controller.control.gains import DEFAULT, GainProfile
+from balancebot.controller.control.odometry import OdometryParams
+from balancebot.errors import BalanceBotError, ErrorCode
+
+STATE: tuple[str, ...] = (
+    "position",
+    "pitch",
+    "speed",
+    "pitch_rate",
+    "heading",
+    "turn_rate",
+    "position_integral",
+)
+INPUTS: tuple[str, ...] = ("common", "differential")
+CONTROLLERS: tuple[str, ...] = ("cascade", "lqr")
+LQR_GAINS_FILE = Path(__file__).with_name("lqr_gains.json")
+"""The shipped gain profile (regenerate: ``python -m balancebot.controller.control.lqr_design``)."""
+
+
+@dataclass(frozen=True)
+class LqrProfile:
+    """The numbers the robot needs (units in the module docstring).
+
+    gain: K, 2 rows (common, differential duty) by the 7 states of ``STATE``.
+    feedforward: F, 2 rows (common, differential duty) per (m/s of v_ref, rad/s of omega_ref).
+    lean_per_speed: the steady lean a speed needs, rad per m/s (friction), added to the pitch
+        reference.
+    rate_hz: the control rate the gains were designed for, Hz.
+    integral_limit: bound on ``position_integral``, m s. position_leash_m: bound on the
+        position error, m. heading_leash_rad: bound on the heading error, rad.
+    speed_filter_hz: the speed low-pass's cut-off, Hz (replaces the cascade's).
+    """
+
+    name: str
+    gain: tuple[tuple[float, ...], tuple[float, ...]]
+    feedforward: tuple[tuple[float, float], tuple[float, float]]
+    lean_per_speed: float
+    rate_hz: float
+    integral_limit: float
+    position_leash_m: float
+    heading_leash_rad: float
+    speed_filter_hz: float
+    weights: dict
+    description: str = ""
+
+    def to_json(self) -> dict:
+        return {
+            "controller": "lqr",
+            "name": self.name,
+            "description": self.description,
+            "state": list(STATE),
+            "inputs": list(INPUTS),
+            "gain": [list(row) for row in self.gain],
+            "feedforward": [list(row) for row in self.feedforward],
+            "lean_per_speed": self.lean_per_speed,
+            "rate_hz": self.rate_hz,
+            "integral_limit": self.integral_limit,
+            "position_leash_m": self.position_leash_m,
+            "heading_leash_rad": self.heading_leash_rad,
+            "speed_filter_hz": self.speed_filter_hz,
+            "weights": self.weights,
+        }
+
+
+def _bad(message: str, field: str) -> BalanceBotError:
+    return BalanceBotError.of(ErrorCode.INVALID_REQUEST, message, field)
+
+
+def _matrix(obj: dict, key: str, rows: int, cols: int) -> tuple[tuple[float, ...], ...]:
+    value = obj.get(key)
+    if not (isinstance(value, list) and len(value) == rows):
+        raise _bad(f"{key} must be {rows} rows of {cols} numbers", key)
+    out = []
+    for row in value:
+        if not (isinstance(row, list) and len(row) == cols):
+            raise _bad(f"{key} must be {rows} rows of {cols} numbers", key)
+        if not all(isinstance(x, int | float) and math.isfinite(x) for x in row):
+            raise _bad(f"{key} holds a non-finite or non-numeric entry", key)
+        out.append(tuple(float(x) for x in row))
+    return tuple(out)
+
+
+def _number(obj: dict, key: str, positive: bool = True) -> float:
+    value = obj.get(key)
+    if not (isinstance(value, int | float) and math.isfinite(value)):
+        raise _bad(f"{key} must be a finite number", key)
+    if positive and value <= 0.0:
+        raise _bad(f"{key} must be positive", key)
+    return float(value)
+
+
+def lqr_profile_from_json(obj: dict) -> LqrProfile:
+    """An :class:`LqrProfile` from :meth:`LqrProfile.to_json` output, checked field by field."""
+    if not isinstance(obj, dict) or obj.get("controller") != "lqr":
+        raise _bad('not an LQR gain profile (needs "controller": "lqr")', "controller")
+    if obj.get("state") != list(STATE):
+        raise _bad(f"state must be {list(STATE)}", "state")
+    return LqrProfile(
+        name=str(obj.get("name", "custom")),
+        description=str(obj.get("description", "")),
+        gain=_matrix(obj, "gain", 2, len(STATE)),  # type: ignore[arg-type]
+        feedforward=_matrix(obj, "feedforward", 2, 2),  # type: ignore[arg-type]
+        lean_per_speed=_number(obj, "lean_per_speed", positive=False),
+        rate_hz=_number(obj, "rate_hz"),
+        integral_limit=_number(obj, "integral_limit"),
+        position_leash_m=_number(obj, "position_leash_m"),
+        heading_leash_rad=_number(obj, "heading_leash_rad"),
+        speed_filter_hz=_number(obj, "speed_filter_hz"),
+        weights=dict(obj.get("weights", {})),
+    )
+
+
+def load_lqr_profile(path: str | Path = LQR_GAINS_FILE) -> LqrProfile:
+    """The LQR gain profile in ``path`` (default: the shipped one)."""
+    try:
+        obj = json.loads(Path(path).read_text())
+    except (OSError, json.JSONDecodeError) as exc:
+        raise _bad(f"cannot read {path}: {exc}", "lqr_gains") from None
+    return lqr_profile_from_json(obj)
+
+
+def _clamp(x: float, bound: float) -> float:
+    return bound if x > bound else -bound if x < -bound else x
+
+
+class LqrController(BalanceController):
+    """The LQR law on the cascade's measurements and safety: ``step(sensors, v_ref, omega_ref)``."""
+
+    def __init__(
+        self,
+        lqr: LqrProfile | None = None,
+        geometry: OdometryParams | None = None,
+        config: CascadeConfig | None = None,
+        profile: GainProfile = DEFAULT,
+    ):
+        self.lqr = lqr if lqr is not None else load_lqr_profile()
+        super().__init__(profile, geometry, config)
+        if abs(self.lqr.rate_hz - self.config.rate_hz) > 1e-9:
+            raise _bad(
+                f"the LQR gains are for {self.lqr.rate_hz:g} Hz, the loop runs at "
+                f"{self.config.rate_hz:g} Hz",
+                "rate_hz",
+            )
+
+    def reset(self) -> None:
+        super().reset()
+        self._v_filter = _LowPass(self.lqr.speed_filter_hz, self.config.dt)
+        self._start_counts: tuple[float, float] | None = None
+        self._position_error = 0.0
+        self._heading_error = 0.0
+        self._integral = 0.0
+        self.state_vector: tuple[float, ...] = (0.0,) * len(STATE)
+
+    def _rolled(self, sensors) -> float:
+        """Distance rolled since arming, m (mean of both wheels, made absolute by the pitch)."""
+        counts = (float(sensors.enc_left), float(sensors.enc_right))
+        if self._start_counts is None:
+            self._start_counts = counts
+        g = self.geometry
+        left = g.wheel_distance(counts[0] - self._start_counts[0], g.wheel_diameter_left)
+        right = g.wheel_distance(counts[1] - self._start_counts[1], g.wheel_diameter_right)
+        return 0.5 * (left + right) + 0.5 * g.wheel_diameter * self.pitch
+
+    def _law(
+        self, sensors, pitch_rate: float, v_ref: float, omega_ref: float, pitch_offset: float
+    ) -> tuple[float, float]:
+        lqr, dt = self.lqr, self.config.dt
+        if self._start_counts is None:
+            # The reference starts where the robot is when it arms: x_ref = rolled.
+            self._position_offset = self._rolled(sensors)
+            self._reference = 0.0
+        rolled = self._rolled(sensors) - self._position_offset
+        self._reference += v_ref * dt
+        error = rolled - self._reference
+        if abs(error) > lqr.position_leash_m:
+            self._reference = rolled - math.copysign(lqr.position_leash_m, error)
+            error = rolled - self._reference
+        turn = float(sensors.gyro_yaw) - self.calibration.gyro_yaw_bias
+        self._heading_error = _clamp(
+            self._heading_error + (turn - omega_ref) * dt, lqr.heading_leash_rad
+        )
+        lean = pitch_offset + lqr.lean_per_speed * v_ref
+        self.pitch_setpoint = lean
+        s = (
+            error,
+            self.pitch - lean,
+            self.v - v_ref,
+            pitch_rate,
+            self._heading_error,
+            self.omega - omega_ref,
+            self._integral,
+        )
+        self.state_vector = s
+        (k_c, k_d), (f_c, f_d) = lqr.gain, lqr.feedforward
+        u_common = f_c[0] * v_ref + f_c[1] * omega_ref
+        u_diff = f_d[0] * v_ref + f_d[1] * omega_ref
+        for kc, kd, x in zip(k_c, k_d, s, strict=True):
+            u_common -= kc * x
+            u_diff -= kd * x
+        # Conditional integration: run the integral only where it does not push the common
+        # duty further into saturation (its gain's sign says which way it pushes).
+        push = -k_c[-1] * error
+        if abs(u_common) < 1.0 or push * u_common < 0.0:
+            self._integral = _clamp(self._integral + error * dt, lqr.integral_limit)
+        return u_common, u_diff
+
+
+def make_controller(
+    kind: str,
+    profile: GainProfile = DEFAULT,
+    geometry: OdometryParams | None = None,
+    config: CascadeConfig | None = None,
+) -> BalanceController:
+    """``cascade`` (the report's, with ``profile``) or ``lqr`` (the shipped gain profile; the
+    pose loops of the trackers still take ``profile``)."""
+    if kind == "cascade":
+        return BalanceController(profile, geometry, config)
+    if kind == "lqr":
+        return LqrController(None, geometry, config, profile)
+    raise _bad(f"unknown controller {kind!r}: use one of {CONTROLLERS}", "controller")

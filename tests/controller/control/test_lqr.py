@@ -1,0 +1,170 @@
+"""The LQR beside the cascade: its shipped gains, its safety rules and what it does on the
+dynamic simulator (deterministic, so the figures are qualities, not timings)."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from balancebot.controller.control.cascade import ControllerState
+from balancebot.controller.control.lqr import (
+    LQR_GAINS_FILE,
+    LqrController,
+    load_lqr_profile,
+    lqr_profile_from_json,
+    make_controller,
+)
+from balancebot.controller.control.lqr_design import design, reduced_model
+from balancebot.controller.mission.experiments import Rig
+from balancebot.controller.mission.pushes import PushSpec, push_response
+from balancebot.controller.params import default_robot
+from balancebot.controller.sensors import Sensors
+from balancebot.errors import BalanceBotError
+
+
+def test_the_shipped_gain_profile_is_a_fresh_design():
+    """Change the model or the weights and this fails until the file is regenerated."""
+    shipped = json.loads(LQR_GAINS_FILE.read_text())
+    fresh = design().to_json()
+    assert shipped.keys() == fresh.keys()
+    for key in ("gain", "feedforward"):
+        np.testing.assert_allclose(shipped[key], fresh[key], rtol=1e-9, atol=1e-12)
+    assert {k: v for k, v in shipped.items() if k not in ("gain", "feedforward")} == {
+        k: v for k, v in fresh.items() if k not in ("gain", "feedforward")
+    }
+
+
+def test_the_design_stabilises_the_discrete_model():
+    import control
+
+    a, b = reduced_model(default_robot())
+    profile = design()
+    n, dt = a.shape[0], 1.0 / profile.rate_hz
+    discrete = control.c2d(control.ss(a, b, np.eye(n), np.zeros((n, 2))), dt, "zoh")
+    aug_a = np.zeros((n + 1, n + 1))
+    aug_a[:n, :n] = discrete.A
+    aug_a[n, 0], aug_a[n, n] = dt, 1.0
+    aug_b = np.vstack([discrete.B, np.zeros((1, 2))])
+    closed = aug_a - aug_b @ np.asarray(profile.gain)
+    assert max(abs(np.linalg.eigvals(closed))) < 1.0
+    assert max(abs(np.linalg.eigvals(aug_a))) > 1.0  # upright is unstable without it
+
+
+def test_the_feedforward_holds_a_steady_speed_on_the_linear_model():
+    a, b = reduced_model(default_robot())
+    profile = design()
+    u = np.asarray(profile.feedforward) @ np.array([0.5, 0.0])
+    s = np.zeros(6)
+    s[1], s[2] = profile.lean_per_speed * 0.5, 0.5
+    np.testing.assert_allclose((a @ s + b @ u)[[2, 3, 5]], 0.0, atol=1e-9)
+
+
+@pytest.mark.parametrize(
+    ("change", "field"),
+    [
+        ({"controller": "cascade"}, "controller"),
+        ({"gain": [[1.0] * 7]}, "gain"),
+        ({"gain": [[1.0] * 7, [math.nan] * 7]}, "gain"),
+        ({"rate_hz": 0}, "rate_hz"),
+        ({"state": ["pitch"]}, "state"),
+    ],
+)
+def test_a_bad_gain_profile_names_its_field(change, field):
+    obj = {**json.loads(LQR_GAINS_FILE.read_text()), **change}
+    with pytest.raises(BalanceBotError) as err:
+        lqr_profile_from_json(obj)
+    assert err.value.field == field
+
+
+def test_gains_for_another_rate_are_refused():
+    from dataclasses import replace
+
+    from balancebot.controller.control.cascade import CascadeConfig
+
+    with pytest.raises(BalanceBotError, match="Hz"):
+        LqrController(load_lqr_profile(), config=replace(CascadeConfig(), rate_hz=200.0))
+
+
+def test_an_unknown_controller_is_refused():
+    with pytest.raises(BalanceBotError) as err:
+        make_controller("pid")
+    assert err.value.field == "controller"
+
+
+def _upright(k: int, pitch: float = 0.0, counts: int = 0) -> Sensors:
+    return Sensors(k * 0.01, counts, counts, math.pi + pitch, 0.0, 0.0, 0.0, 0.0, 9.81)
+
+
+def test_tip_over_estop_and_bad_data_latch_as_in_the_cascade():
+    controller = LqrController()
+    for k in range(10):
+        controller.step(_upright(k))
+    assert controller.state is ControllerState.ARMED
+    controller.step(_upright(10, pitch=1.0))
+    assert controller.state is ControllerState.FALLEN
+    assert controller.step(_upright(11)).left == 0.0
+    controller.reset()
+    for k in range(5):
+        controller.step(_upright(k))
+    controller.estop()
+    assert (
+        controller.step(_upright(6)).right == 0.0 and controller.state is ControllerState.DISARMED
+    )
+    controller.reset()
+    controller.step(_upright(0))
+    controller.step(_upright(1), v_ref=math.nan)
+    assert controller.state is ControllerState.DISARMED
+
+
+def test_saturation_and_anti_windup_bound_the_duty_and_the_integral():
+    """Held 1 m off its reference (encoders say so), the duties stay within +-1 and the
+    integral within its limit; the position error is leashed."""
+    controller = LqrController()
+    for k in range(5):
+        controller.step(_upright(k))
+    far = int(1.0 / (math.pi * 0.08006) * 979.2)
+    for k in range(5, 400):
+        duty = controller.step(_upright(k, counts=far))
+        assert abs(duty.left) <= 1.0 and abs(duty.right) <= 1.0
+        assert abs(duty.left) + abs(duty.right) <= 2.0
+    s = controller.state_vector
+    assert abs(s[0]) <= controller.lqr.position_leash_m + 1e-12
+    assert abs(s[-1]) <= controller.lqr.integral_limit + 1e-12
+
+
+def test_the_lqr_balances_quietly_at_rest():
+    """No chattering: at rest the duties barely move (a first design banged +-1 at 100 Hz)."""
+    rig = Rig("dynamic", controller="lqr")
+    rig.start()
+    for _ in range(300):
+        rig.step(0.0, 0.0)
+    duty = np.asarray(rig.trace.duty[-200:])
+    assert not rig.fallen
+    assert duty.std(axis=0).max() < 0.05
+
+
+def test_the_lqr_comes_back_to_its_mark_after_a_push():
+    """Integral action on position: pushed 0.3 N s at the CoM, it returns within 1 cm."""
+    response = push_response(PushSpec(0.3, 0.0844, 0.0), controller="lqr", record_s=4.0)
+    assert response.survived
+    assert response.max_distance_m > 0.03
+    assert response.position_recovery_s < 4.0
+
+
+def test_the_lqr_survives_a_push_that_fells_the_cascade():
+    push = PushSpec(1.2, 0.0844, 0.0)
+    assert not push_response(push, controller="cascade", record=False).survived
+    assert push_response(push, controller="lqr", record=False).survived
+
+
+def test_the_lqr_follows_a_speed_and_a_turn():
+    rig = Rig("dynamic", controller="lqr", record=True)
+    rig.start()
+    for _ in range(300):
+        rig.step(0.4, 1.0)
+    truth = np.asarray(rig.trace.truth[-50:])
+    assert truth[:, 4].mean() == pytest.approx(0.4, abs=0.02)
+    assert truth[:, 5].mean() == pytest.approx(1.0, abs=0.05)
