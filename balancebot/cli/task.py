@@ -34,6 +34,7 @@ from balancebot.controller.mission.gates_task import (
 )
 from balancebot.controller.mission.options import TRACKERS, TaskOptions
 from balancebot.controller.mission.plots import plot_trajectory
+from balancebot.controller.mission.pushes import HOLDS
 from balancebot.controller.mission.tasks import (
     LINE_OPTIONS,
     post_disks,
@@ -44,7 +45,7 @@ from balancebot.controller.mission.tasks import (
 from balancebot.errors import BalanceBotError, ErrorCode
 from balancebot.planner_service.api import OBJECTIVES
 
-TASKS = ("square", "line", "gates", "umbmark")
+TASKS = ("square", "line", "gates", "umbmark", "hold")
 MISSION_FAILED = 3
 """Exit status of a task that did not succeed (a fall, a contact, laps left undone)."""
 
@@ -60,7 +61,9 @@ def register(sub) -> None:
         "and base from CW and CCW squares (Borenstein & Feng), PASSES times. With --mocap, "
         "the trackers steer by odometry fused with the simulator's motion capture, and square "
         "and gates report mean_diff (truth - that pose), mean_diff_odometry (odometry alone) "
-        "and final_pose_error_m.",
+        "and final_pose_error_m. hold: ROB550's hold test on the dynamic simulator: SECONDS at "
+        "the mark while random pushes (RATE per second on average, seeded) shove it; the "
+        "largest distance from the mark, within 10 cm or not, time off balance.",
         formatter_class=formatter,
     )
     parser.add_argument("task", choices=TASKS, metavar="TASK", help=" | ".join(TASKS))
@@ -137,6 +140,48 @@ def register(sub) -> None:
         "--plot-dir",
         metavar="DIR",
         help="write TASK.png (truth vs odometry, like the report's Fig. 8)",
+    )
+    parser.add_argument(
+        "--seconds",
+        type=bounded_float(0.1, 600.0),
+        default=20.0,
+        metavar="S",
+        help="hold: seconds at the mark",
+    )
+    parser.add_argument(
+        "--pushes",
+        type=bounded_float(0.0, 10.0),
+        default=0.5,
+        metavar="RATE",
+        help="hold: pushes per second on average (0.5: one every 2 s)",
+    )
+    parser.add_argument(
+        "--push-min",
+        type=bounded_float(0.0, 10.0),
+        default=0.2,
+        metavar="NS",
+        help="hold: smallest push, N s",
+    )
+    parser.add_argument(
+        "--push-max",
+        type=bounded_float(0.0, 10.0),
+        default=0.4,
+        metavar="NS",
+        help="hold: largest push, N s",
+    )
+    parser.add_argument(
+        "--push-height",
+        type=bounded_float(0.0, 1.0),
+        default=0.0844,
+        metavar="M",
+        help="hold: height of the pushes above the axle, m (default: the centre of mass)",
+    )
+    parser.add_argument(
+        "--hold",
+        choices=HOLDS,
+        default="auto",
+        help="hold: how the mark is held: pose (the runner's position loop), zero "
+        "(references zero), auto (zero for lqr, pose for cascade)",
     )
     add_mocap_arguments(parser)
     add_json_flag(parser)
@@ -296,9 +341,45 @@ def _umbmark(args, options: TaskOptions) -> dict:
     }
 
 
+def _hold(args, options: TaskOptions) -> dict:
+    from balancebot.controller.mission.pushes import HoldOptions, run_hold
+
+    if args.push_min > args.push_max:
+        raise BalanceBotError.of(
+            ErrorCode.INVALID_REQUEST, "--push-min must not exceed --push-max", "push_min"
+        )
+    if options.plant != "dynamic":
+        raise BalanceBotError.of(
+            ErrorCode.INVALID_REQUEST, "the hold test needs --plant dynamic (pushes)", "plant"
+        )
+    hold = HoldOptions(
+        seconds=args.seconds,
+        rate=args.pushes,
+        impulse_range=(args.push_min, args.push_max),
+        height_m=args.push_height,
+        seed=args.seed,
+        hold=args.hold,
+    )
+    result = run_hold(hold, options.controller, options.profile)
+    if not args.json:
+        print(
+            f"hold ({options.controller}): {len(result.pushes)} pushes in {args.seconds:g} s, "
+            f"at most {100 * result.max_distance_m:.1f} cm from the mark (limit "
+            f"{100 * hold.limit_m:g} cm), fell={result.fell}, off balance "
+            f"{result.off_balance_s:.2f} s: {'PASS' if result.within_limit else 'FAIL'}"
+        )
+    return result.to_json()
+
+
 def run(args: argparse.Namespace) -> int:
     options = _options(args)
-    tasks = {"square": _square, "line": _line, "gates": _gates, "umbmark": _umbmark}
+    tasks = {
+        "square": _square,
+        "line": _line,
+        "gates": _gates,
+        "umbmark": _umbmark,
+        "hold": _hold,
+    }
     obj = tasks[args.task](args, options)
     if args.json:
         emit_json(obj)

@@ -73,3 +73,28 @@ def plot_trajectory(
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)
+
+
+def plot_push(response, largest_ns: float, path: str) -> None:
+    """Pitch and distance from the mark after one push (``pushes.push_response``), to a PNG."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, (ax_p, ax_d) = plt.subplots(2, 1, figsize=(7, 5), sharex=True)
+    ax_p.plot(response.t, response.pitch)
+    ax_p.set_ylabel("pitch (rad)")
+    ax_d.plot(response.t, [100.0 * d for d in response.distance])
+    ax_d.set_ylabel("distance from the mark (cm)")
+    ax_d.set_xlabel("time since the push (s)")
+    push = response.push
+    ax_p.set_title(
+        f"{response.controller}: push {push.impulse_ns:g} N s at {push.height_m:g} m; "
+        f"largest survived {largest_ns:.2f} N s"
+    )
+    for ax in (ax_p, ax_d):
+        ax.grid(True, alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
