@@ -1,5 +1,5 @@
-"""``balancebot bench grid|planners|service|control``: each benchmark lives in its own module,
-imported only when it is the one being run."""
+"""``balancebot bench grid|planners|service|control|balance``: each benchmark lives in its own
+module, imported only when it is the one being run."""
 
 from __future__ import annotations
 
@@ -12,6 +12,7 @@ BENCHES: dict[str, str] = {
     "planners": "compare planners: success, time, length against the exact optimum",
     "service": "latency and throughput of the planning service",
     "control": "CPU time per control period of what the robot runs",
+    "balance": "the balance controllers side by side on the dynamic simulator",
 }
 
 

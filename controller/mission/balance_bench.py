@@ -1,0 +1,136 @@
+"""``balancebot bench balance``: the two balance controllers side by side on the dynamic simulator.
+
+Per controller (``cascade``, ``lqr``): the pitch impulse's settling time
+(``experiments.run_impulse``), the velocity step's settling time and overshoot
+(``pushes.velocity_step``, 0 to 0.5 m/s), the largest push survived at the centre of mass
+(``pushes.largest_push``), the hold test over ``seeds`` seeds (``pushes.run_hold``: 20 s,
+0.2-0.4 N s every 2 s on average), task 4 (``task gates`` on task4-gates-3laps with the
+trajectory tracker: time driven, mean and largest distance of the true path from the planned
+trajectory's path) and the CPU time per control period of the robot's loop
+(``bench control``'s :func:`~balancebot.controller.node.budget.run_budget`, link ``none``).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from balancebot.controller.mission.experiments import run_impulse
+from balancebot.controller.mission.pushes import HoldOptions, largest_push, run_hold, velocity_step
+
+CONTROLLERS = ("cascade", "lqr")
+
+
+def _tracking(result, plan) -> dict:
+    from balancebot.controller.mission.gates_task import trajectory_rows
+
+    rows = trajectory_rows(plan)
+    truth = np.asarray(result.drive.rig.trace.truth)[:, :2]
+    path = rows[:, 1:3]
+    dist = np.empty(len(truth))
+    for start in range(0, len(truth), 500):
+        chunk = truth[start : start + 500]
+        d2 = ((chunk[:, None, :] - path[None, :, :]) ** 2).sum(axis=2)
+        dist[start : start + 500] = np.sqrt(d2.min(axis=1))
+    return {"mean_m": float(dist.mean()), "max_m": float(dist.max())}
+
+
+def task4(controller: str) -> dict:
+    """Task 4 on task4-gates-3laps with the trajectory tracker."""
+    from balancebot.controller.mission.gates_task import plan_gates, run_gates
+    from balancebot.controller.mission.options import TaskOptions
+    from balancebot.scenario.loader import load_scenario
+
+    scenario = load_scenario("task4-gates-3laps")
+    plan, margin = plan_gates(scenario, "astar", objective="time")
+    options = TaskOptions(tracker="trajectory", controller=controller)
+    result = run_gates(options, scenario, plan, margin)
+    obj = result.to_json()
+    return {
+        "ok": obj["ok"],
+        "laps_completed": obj["laps_completed"],
+        "duration_s": obj["duration_s"],
+        "contact": obj["contact"],
+        "fell": obj["fell"],
+        "tracking_error": _tracking(result, plan),
+    }
+
+
+def control_cpu(controller: str, seconds: float) -> dict:
+    from balancebot.controller.node.budget import BudgetOptions, run_budget
+
+    result = run_budget(BudgetOptions(seconds=seconds, link="none", controller=controller))
+    return {"ok": result["ok"], **result["period_cpu_ms"]}
+
+
+def bench_balance(seeds: int = 10, control_seconds: float = 10.0) -> dict:
+    """The ``--json`` object of ``bench balance``."""
+    rows = {}
+    for controller in CONTROLLERS:
+        pitch = run_impulse("pitch", controller=controller)
+        step = velocity_step(controller=controller)
+        push = largest_push(0.0844, controller=controller)
+        holds = [run_hold(HoldOptions(seed=k), controller) for k in range(seeds)]
+        rows[controller] = {
+            "pitch_settling_s": pitch.settling_time_s,
+            "velocity_step": step.to_json(),
+            "largest_push_ns": push.largest_ns,
+            "hold": {
+                "passed": sum(h.within_limit for h in holds),
+                "seeds": seeds,
+                "falls": sum(h.fell for h in holds),
+                "max_distance_m": max(h.max_distance_m for h in holds),
+                "off_balance_s": max(h.off_balance_s for h in holds),
+            },
+            "task4": task4(controller),
+            "control_cpu_ms": control_cpu(controller, control_seconds),
+        }
+    cascade, lqr = rows["cascade"]["largest_push_ns"], rows["lqr"]["largest_push_ns"]
+    ok = all(r["control_cpu_ms"]["ok"] for r in rows.values())
+    return {
+        "ok": ok,
+        "controllers": rows,
+        "push_ratio": lqr / cascade if cascade > 0.0 else math.inf,
+    }
+
+
+def text_table(result: dict) -> str:
+    rows = result["controllers"]
+    names = list(rows)
+
+    def line(label: str, fmt) -> str:
+        return f"  {label:<34}" + "".join(f"{fmt(rows[n]):>14}" for n in names)
+
+    return "\n".join(
+        [
+            "balancebot bench balance (dynamic simulator)",
+            f"  {'':<34}" + "".join(f"{n:>14}" for n in names),
+            line("pitch impulse settling, s", lambda r: f"{r['pitch_settling_s']:.2f}"),
+            line(
+                "velocity step settling, s",
+                lambda r: f"{r['velocity_step']['settling_time_s']:.2f}",
+            ),
+            line("velocity step overshoot", lambda r: f"{r['velocity_step']['overshoot']:.1%}"),
+            line("largest push at the CoM, N s", lambda r: f"{r['largest_push_ns']:.2f}"),
+            line(
+                "hold test passed (10 cm, no fall)",
+                lambda r: f"{r['hold']['passed']}/{r['hold']['seeds']}",
+            ),
+            line(
+                "hold: largest distance, cm", lambda r: f"{100 * r['hold']['max_distance_m']:.1f}"
+            ),
+            line("hold: time off balance, s", lambda r: f"{r['hold']['off_balance_s']:.2f}"),
+            line("task4 time, s", lambda r: f"{r['task4']['duration_s']:.2f}"),
+            line("task4 laps", lambda r: f"{r['task4']['laps_completed']}"),
+            line(
+                "task4 tracking error mean/max, cm",
+                lambda r: (
+                    f"{100 * r['task4']['tracking_error']['mean_m']:.1f}/"
+                    f"{100 * r['task4']['tracking_error']['max_m']:.1f}"
+                ),
+            ),
+            line("CPU per period p99, ms", lambda r: f"{r['control_cpu_ms']['p99']:.3f}"),
+            f"  largest push, lqr / cascade: {result['push_ratio']:.2f}",
+        ]
+    )
