@@ -62,6 +62,7 @@ LAPTOP_MODULES = {
     "balancebot.controller.control.lqr_design": "python-control: the LQR's gains are designed "
     "on the laptop",
     "balancebot.controller.mission.pushes": "pushes and the hold test on the dynamic simulator",
+    "balancebot.controller.mission.balance_bench": "bench balance: the simulators' figures",
     "balancebot.controller.mission.experiments": "the simulators' rig (numba)",
     "balancebot.controller.mission.tasks": "the simulated tasks, scored with shapely",
     "balancebot.controller.mission.path_metrics": "the simulators' clearance, with shapely",
