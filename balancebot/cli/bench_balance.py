@@ -31,8 +31,14 @@ def register(sub) -> None:
 
 def run(args) -> int:
     from balancebot.controller.mission.balance_bench import bench_balance, text_table
+    from balancebot.controller.node.budget import BudgetOptions, run_budget
 
-    result = bench_balance(args.seeds, args.control_seconds)
+    def control_cpu(controller: str) -> dict:
+        options = BudgetOptions(seconds=args.control_seconds, link="none", controller=controller)
+        result = run_budget(options)
+        return {"ok": result["ok"], **result["period_cpu_ms"]}
+
+    result = bench_balance(args.seeds, control_cpu)
     if args.json:
         emit_json(result)
     else:

@@ -7,7 +7,7 @@ Per controller (``cascade``, ``lqr``): the pitch impulse's settling time
 0.2-0.4 N s every 2 s on average), task 4 (``task gates`` on task4-gates-3laps with the
 trajectory tracker: time driven, mean and largest distance of the true path from the planned
 trajectory's path) and the CPU time per control period of the robot's loop
-(``bench control``'s :func:`~balancebot.controller.node.budget.run_budget`, link ``none``).
+(``bench control``'s ``run_budget``, link ``none``, passed in by the CLI).
 """
 
 from __future__ import annotations
@@ -57,15 +57,9 @@ def task4(controller: str) -> dict:
     }
 
 
-def control_cpu(controller: str, seconds: float) -> dict:
-    from balancebot.controller.node.budget import BudgetOptions, run_budget
-
-    result = run_budget(BudgetOptions(seconds=seconds, link="none", controller=controller))
-    return {"ok": result["ok"], **result["period_cpu_ms"]}
-
-
-def bench_balance(seeds: int = 10, control_seconds: float = 10.0) -> dict:
-    """The ``--json`` object of ``bench balance``."""
+def bench_balance(seeds: int, control_cpu) -> dict:
+    """The ``--json`` object of ``bench balance``; ``control_cpu(controller)`` measures the
+    robot's loop (the CLI passes ``bench control``'s, an edge this core may not import)."""
     rows = {}
     for controller in CONTROLLERS:
         pitch = run_impulse("pitch", controller=controller)
@@ -84,7 +78,7 @@ def bench_balance(seeds: int = 10, control_seconds: float = 10.0) -> dict:
                 "off_balance_s": max(h.off_balance_s for h in holds),
             },
             "task4": task4(controller),
-            "control_cpu_ms": control_cpu(controller, control_seconds),
+            "control_cpu_ms": control_cpu(controller),
         }
     cascade, lqr = rows["cascade"]["largest_push_ns"], rows["lqr"]["largest_push_ns"]
     ok = all(r["control_cpu_ms"]["ok"] for r in rows.values())
