@@ -152,6 +152,10 @@ class Rig:
             calibration = ImuCalibration(cfg.calibration_samples, cfg.gyro_calibration_samples)
         while not calibration.gyro_done:
             s = self._sensors
+            if self.kind == "dynamic" and not self.controller.active:
+                # It fell (or was stopped) while calibrating: the calibration never completes.
+                self.plant.disarm()
+                break
             if self.kind == "dynamic":
                 duty = self.controller.step(s)
                 self._sensors = self.plant.step(duty.left, duty.right, self.dt)

@@ -113,3 +113,19 @@ def test_tune_cli_quick_saves_a_loadable_profile(capsys, tmp_path):
     assert obj["after"]["cost"] <= obj["before"]["cost"]
     assert main(["experiment", "impulse", "turn", "--gains", str(saved), "--json"]) == 0
     assert json.loads(capsys.readouterr().out)["ok"] is True
+
+
+def test_a_robot_that_falls_while_calibrating_ends_the_start_instead_of_hanging():
+    """Rig.start() waited for a gyro calibration that a fallen controller never finishes."""
+    import threading
+
+    from balancebot.controller.control.pid import PidGains
+    from balancebot.controller.mission.experiments import Rig
+
+    unstable = DEFAULT.with_loop("pitch", PidGains(kp=-2.76, kd=-0.34, output_limit=1.0))
+    rig = Rig("dynamic", unstable)
+    started = threading.Thread(target=rig.start, daemon=True)
+    started.start()
+    started.join(timeout=30.0)
+    assert not started.is_alive()
+    assert rig.fallen and not rig.plant.armed
