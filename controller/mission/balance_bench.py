@@ -6,18 +6,21 @@ Per controller (``cascade``, ``lqr``): the pitch impulse's settling time
 (``pushes.largest_push``), the hold test over ``seeds`` seeds (``pushes.run_hold``: 20 s,
 0.2-0.4 N s every 2 s on average), task 4 (``task gates`` on task4-gates-3laps with the
 trajectory tracker: time driven, mean and largest distance of the true path from the planned
-trajectory's path) and the CPU time per control period of the robot's loop
-(``bench control``'s ``run_budget``, link ``none``, passed in by the CLI).
+trajectory's path), the hold test (seed 0) on perturbed robots (:func:`perturbed_robots`:
+did it fall?) and the CPU time per control period of the robot's loop (``bench control``'s
+``run_budget``, link ``none``, passed in by the CLI).
 """
 
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 
 from balancebot.controller.mission.experiments import run_impulse
 from balancebot.controller.mission.pushes import HoldOptions, largest_push, run_hold, velocity_step
+from balancebot.controller.params import RobotParams, default_robot
 
 CONTROLLERS = ("cascade", "lqr")
 
@@ -57,6 +60,36 @@ def task4(controller: str) -> dict:
     }
 
 
+def perturbed_robots() -> dict[str, RobotParams]:
+    """The robots of research's robustness figures: each change alone, and the worst pair."""
+    nominal = default_robot()
+    b, sim = nominal.body, nominal.sim
+
+    def motors(r_scale: float = 1.0, k_scale: float = 1.0) -> dict:
+        return {
+            side: replace(
+                m, resistance=m.resistance * r_scale, torque_constant=m.torque_constant * k_scale
+            )
+            for side, m in (("left", nominal.left), ("right", nominal.right))
+        }
+
+    return {
+        "mass +20%": replace(nominal, body=replace(b, body_mass=1.2 * b.body_mass)),
+        "CoM +25%": replace(nominal, body=replace(b, com_height=1.25 * b.com_height)),
+        "motor R +20%": replace(nominal, **motors(r_scale=1.2)),
+        "motor K -15%": replace(nominal, **motors(k_scale=0.85)),
+        "battery 12.6 V": replace(nominal, sim=replace(sim, battery_voltage=12.6)),
+        "battery 10.2 V": replace(nominal, sim=replace(sim, battery_voltage=10.2)),
+        "battery 9.9 V": replace(nominal, sim=replace(sim, battery_voltage=9.9)),
+        "10.0 V, mass +30%, R +25%": replace(
+            nominal,
+            body=replace(b, body_mass=1.3 * b.body_mass),
+            sim=replace(sim, battery_voltage=10.0),
+            **motors(r_scale=1.25),
+        ),
+    }
+
+
 def bench_balance(seeds: int, control_cpu) -> dict:
     """The ``--json`` object of ``bench balance``; ``control_cpu(controller)`` measures the
     robot's loop (the CLI passes ``bench control``'s, an edge this core may not import)."""
@@ -66,6 +99,10 @@ def bench_balance(seeds: int, control_cpu) -> dict:
         step = velocity_step(controller=controller)
         push = largest_push(0.0844, controller=controller)
         holds = [run_hold(HoldOptions(seed=k), controller) for k in range(seeds)]
+        perturbed = {
+            name: run_hold(HoldOptions(seed=0), controller, robot=robot).fell
+            for name, robot in perturbed_robots().items()
+        }
         rows[controller] = {
             "pitch_settling_s": pitch.settling_time_s,
             "velocity_step": step.to_json(),
@@ -77,6 +114,8 @@ def bench_balance(seeds: int, control_cpu) -> dict:
                 "max_distance_m": max(h.max_distance_m for h in holds),
                 "off_balance_s": max(h.off_balance_s for h in holds),
             },
+            "perturbed_falls": [name for name, fell in perturbed.items() if fell],
+            "perturbed_robots": len(perturbed),
             "task4": task4(controller),
             "control_cpu_ms": control_cpu(controller),
         }
@@ -115,6 +154,12 @@ def text_table(result: dict) -> str:
                 "hold: largest distance, cm", lambda r: f"{100 * r['hold']['max_distance_m']:.1f}"
             ),
             line("hold: time off balance, s", lambda r: f"{r['hold']['off_balance_s']:.2f}"),
+            line(
+                "perturbed robots held, no fall",
+                lambda r: (
+                    f"{r['perturbed_robots'] - len(r['perturbed_falls'])}/{r['perturbed_robots']}"
+                ),
+            ),
             line("task4 time, s", lambda r: f"{r['task4']['duration_s']:.2f}"),
             line("task4 laps", lambda r: f"{r['task4']['laps_completed']}"),
             line(

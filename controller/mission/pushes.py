@@ -37,6 +37,7 @@ from balancebot.controller.control.gains import DEFAULT, GainProfile
 from balancebot.controller.mission.experiments import Rig
 from balancebot.controller.mission.holds import PoseHold
 from balancebot.controller.mission.options import TaskOptions
+from balancebot.controller.params import RobotParams
 from balancebot.errors import BalanceBotError, ErrorCode
 
 LEAD_S = 1.0
@@ -75,8 +76,8 @@ def resolve_hold(hold: str, controller: str) -> str:
     return hold
 
 
-def _hold_rig(controller: str, profile: GainProfile, seed: int, hold: str):
-    rig = Rig("dynamic", profile, seed=seed, controller=controller, record=False)
+def _hold_rig(controller: str, profile: GainProfile, seed: int, hold: str, robot=None):
+    rig = Rig("dynamic", profile, seed=seed, controller=controller, record=False, robot=robot)
     rig.start()
     if resolve_hold(hold, controller) == "pose":
         return rig, PoseHold(TaskOptions(profile=profile))
@@ -285,10 +286,13 @@ def push_schedule(options: HoldOptions) -> list[tuple[float, PushSpec]]:
 
 
 def run_hold(
-    options: HoldOptions, controller: str = "cascade", profile: GainProfile = DEFAULT
+    options: HoldOptions,
+    controller: str = "cascade",
+    profile: GainProfile = DEFAULT,
+    robot: RobotParams | None = None,
 ) -> HoldResult:
-    """The ROB550 hold test (see the module docstring)."""
-    rig, holder = _hold_rig(controller, profile, options.seed, options.hold)
+    """The ROB550 hold test (see the module docstring) on ``robot`` (default: the nominal)."""
+    rig, holder = _hold_rig(controller, profile, options.seed, options.hold, robot)
     schedule = push_schedule(options)
     pending = list(schedule)
     began = rig.t
