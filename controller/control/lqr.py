@@ -7,7 +7,7 @@ the robot's install never needs python-control or SciPy.
 State (``STATE``), each an error from its reference:
 
 - ``position``: distance rolled (encoders plus R x pitch, the body-relative wheel angle made
-  absolute) minus the reference position, the integral of ``v_ref`` since arming, m;
+  absolute) minus the mark, the position where the robot was when ``v_ref`` last became 0, m;
 - ``pitch``: pitch minus the reference lean (``pitch_offset``, the trajectory tracker's lean
   feed-forward, plus the small steady lean a speed needs), rad;
 - ``speed``: the cascade's filtered speed minus ``v_ref``, m/s;
@@ -15,6 +15,13 @@ State (``STATE``), each an error from its reference:
 - ``heading``: the integral of the yaw gyro minus that of ``omega_ref`` since arming, rad;
 - ``turn_rate``: the cascade's turn rate minus ``omega_ref``, rad/s;
 - ``position_integral``: the integral of ``position``, m s (the hold's integral action).
+
+Two modes, two gains from the same design: ``hold`` while ``v_ref`` is 0 (``gain``, all seven
+states: the mark is held with integral action, ROB550's hold test) and ``drive`` otherwise
+(``drive_gain``: no position or integral feedback, the mark follows the robot and the integral
+is cleared). Tracking a moving position reference instead would overshoot every speed change:
+the robot lags the reference while it leans, then has to catch up (a 0.5 m/s step overshot by
+29 % that way, and settled in 2.1 s).
 
 Law: ``(u_common, u_diff) = -K s + F (v_ref, omega_ref)``; the duties are then
 ``u_common -+ u_diff`` with the cascade's saturation (common duty clamped to +-1 first, the
@@ -65,6 +72,8 @@ class LqrProfile:
     integral_limit: bound on ``position_integral``, m s. position_leash_m: bound on the
         position error, m. heading_leash_rad: bound on the heading error, rad.
     speed_filter_hz: the speed low-pass's cut-off, Hz (replaces the cascade's).
+    drive_gain: K while driving (``v_ref`` not 0), the same shape as ``gain`` with zero
+        position and integral columns; None: ``gain`` always.
     """
 
     name: str
@@ -78,6 +87,7 @@ class LqrProfile:
     speed_filter_hz: float
     weights: dict
     description: str = ""
+    drive_gain: tuple[tuple[float, ...], tuple[float, ...]] | None = None
 
     def to_json(self) -> dict:
         return {
@@ -94,6 +104,7 @@ class LqrProfile:
             "position_leash_m": self.position_leash_m,
             "heading_leash_rad": self.heading_leash_rad,
             "speed_filter_hz": self.speed_filter_hz,
+            "drive_gain": None if self.drive_gain is None else [list(r) for r in self.drive_gain],
             "weights": self.weights,
         }
 
@@ -143,6 +154,9 @@ def lqr_profile_from_json(obj: dict) -> LqrProfile:
         heading_leash_rad=_number(obj, "heading_leash_rad"),
         speed_filter_hz=_number(obj, "speed_filter_hz"),
         weights=dict(obj.get("weights", {})),
+        drive_gain=None
+        if obj.get("drive_gain") is None
+        else _matrix(obj, "drive_gain", 2, len(STATE)),  # type: ignore[arg-type]
     )
 
 
@@ -185,6 +199,7 @@ class LqrController(BalanceController):
         self._position_error = 0.0
         self._heading_error = 0.0
         self._integral = 0.0
+        self.mode = "hold"
         self.state_vector: tuple[float, ...] = (0.0,) * len(STATE)
 
     def _rolled(self, sensors) -> float:
@@ -206,7 +221,12 @@ class LqrController(BalanceController):
             self._position_offset = self._rolled(sensors)
             self._reference = 0.0
         rolled = self._rolled(sensors) - self._position_offset
-        self._reference += v_ref * dt
+        driving = v_ref != 0.0 and lqr.drive_gain is not None
+        if driving:
+            # Driving: speed control; the mark is wherever the robot is when v_ref is 0 again.
+            self._reference = rolled
+            self._integral = 0.0
+        self.mode = "drive" if driving else "hold"
         error = rolled - self._reference
         if abs(error) > lqr.position_leash_m:
             self._reference = rolled - math.copysign(lqr.position_leash_m, error)
@@ -227,7 +247,8 @@ class LqrController(BalanceController):
             self._integral,
         )
         self.state_vector = s
-        (k_c, k_d), (f_c, f_d) = lqr.gain, lqr.feedforward
+        gain = lqr.drive_gain if driving and lqr.drive_gain is not None else lqr.gain
+        (k_c, k_d), (f_c, f_d) = gain, lqr.feedforward
         u_common = f_c[0] * v_ref + f_c[1] * omega_ref
         u_diff = f_d[0] * v_ref + f_d[1] * omega_ref
         for kc, kd, x in zip(k_c, k_d, s, strict=True):
@@ -236,7 +257,7 @@ class LqrController(BalanceController):
         # Conditional integration: run the integral only where it does not push the common
         # duty further into saturation (its gain's sign says which way it pushes).
         push = -k_c[-1] * error
-        if abs(u_common) < 1.0 or push * u_common < 0.0:
+        if not driving and (abs(u_common) < 1.0 or push * u_common < 0.0):
             self._integral = _clamp(self._integral + error * dt, lqr.integral_limit)
         return u_common, u_diff
 

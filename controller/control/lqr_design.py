@@ -14,6 +14,9 @@ fractions). They were chosen on the dynamic simulator against the issue's target
 impulse settling, velocity step settling and overshoot, the largest push survived and the hold
 test (``balancebot bench balance``).
 
+Drive gains: the same, without the position and its integral (``drive_state_max``); the
+controller uses them while ``v_ref`` is not 0 (see ``lqr.py``).
+
 Feed-forward: the steady duties and lean that hold a constant speed or turn rate, solved from
 the continuous model's fast rows with zero accelerations.
 
@@ -49,6 +52,13 @@ WEIGHTS: dict[str, dict[str, float]] = {
         "position_integral": 0.5,
     },
     "input_max": {"common": 0.1, "differential": 0.1},
+    "drive_state_max": {
+        "pitch": 0.2,
+        "speed": 0.05,
+        "pitch_rate": 1.0,
+        "heading": 0.1,
+        "turn_rate": 1.0,
+    },
 }
 """Bryson's rule: Q = diag(1 / state_max^2), R = diag(1 / input_max^2)."""
 
@@ -102,6 +112,11 @@ def design(robot: RobotParams | None = None, weights: dict | None = None) -> Lqr
     q = np.diag([1.0 / weights["state_max"][name] ** 2 for name in STATE])
     r = np.diag([1.0 / weights["input_max"][name] ** 2 for name in ("common", "differential")])
     gain, _, _ = control.dlqr(aug_a, aug_b, q, r)
+    drive = [1, 2, 3, 4, 5]  # no position, no integral: pitch, speed, pitch rate, yaw, yaw rate
+    q_drive = np.diag([1.0 / weights["drive_state_max"][STATE[i]] ** 2 for i in drive])
+    k_drive, _, _ = control.dlqr(ad[np.ix_(drive, drive)], bd[drive, :], q_drive, r)
+    drive_gain = np.zeros((2, len(STATE)))
+    drive_gain[:, drive] = np.asarray(k_drive)
     ff, lean = feedforward(a, b)
     return LqrProfile(
         name="lqr-default",
@@ -109,6 +124,7 @@ def design(robot: RobotParams | None = None, weights: dict | None = None) -> Lqr
         "default_robot(), Bryson weights; see controller/control/lqr_design.py.",
         gain=tuple(tuple(float(x) for x in row) for row in np.asarray(gain)),  # type: ignore[arg-type]
         feedforward=tuple(tuple(float(x) for x in row) for row in ff),  # type: ignore[arg-type]
+        drive_gain=tuple(tuple(float(x) for x in row) for row in drive_gain),  # type: ignore[arg-type]
         lean_per_speed=lean,
         rate_hz=RATE_HZ,
         weights=weights,

@@ -168,3 +168,28 @@ def test_the_lqr_follows_a_speed_and_a_turn():
     truth = np.asarray(rig.trace.truth[-50:])
     assert truth[:, 4].mean() == pytest.approx(0.4, abs=0.02)
     assert truth[:, 5].mean() == pytest.approx(1.0, abs=0.05)
+
+
+def test_a_speed_step_settles_without_overshoot():
+    """The drive gains: a 0.5 m/s step of v_ref settles in 0.6 s, overshooting under 10 %."""
+    from balancebot.controller.mission.pushes import velocity_step
+
+    step = velocity_step(0.5, controller="lqr")
+    assert not step.fell
+    assert step.settling_time_s <= 0.6 and step.overshoot <= 0.10
+    assert step.final_mps == pytest.approx(0.5, abs=0.02)
+
+
+def test_after_driving_it_holds_where_v_ref_returned_to_zero():
+    rig = Rig("dynamic", controller="lqr", record=False)
+    rig.start()
+    for _ in range(100):
+        rig.step(0.3, 0.0)
+    assert rig.controller.mode == "drive"
+    rig.step(0.0, 0.0)
+    mark = rig.truth.x
+    assert rig.controller.mode == "hold"
+    for _ in range(300):
+        rig.step(0.0, 0.0)
+    assert abs(rig.truth.x - mark) < 0.02  # back at the mark, by its integral action
+    assert abs(rig.truth.v) < 0.01
