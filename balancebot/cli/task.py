@@ -34,7 +34,7 @@ from balancebot.controller.mission.gates_task import (
 )
 from balancebot.controller.mission.options import TRACKERS, TaskOptions
 from balancebot.controller.mission.plots import plot_trajectory
-from balancebot.controller.mission.pushes import HOLDS
+from balancebot.controller.mission.pushes import HOLDS, SCHEDULES
 from balancebot.controller.mission.tasks import (
     LINE_OPTIONS,
     post_disks,
@@ -154,6 +154,12 @@ def register(sub) -> None:
         default=0.5,
         metavar="RATE",
         help="hold: pushes per second on average (0.5: one every 2 s)",
+    )
+    parser.add_argument(
+        "--schedule",
+        choices=SCHEDULES,
+        default="paced",
+        help="hold: paced (gaps 0.5-1.5 times the mean) or poisson (exponential gaps, bursts)",
     )
     parser.add_argument(
         "--push-min",
@@ -359,6 +365,7 @@ def _hold(args, options: TaskOptions) -> dict:
         height_m=args.push_height,
         seed=args.seed,
         hold=args.hold,
+        schedule=args.schedule,
     )
     result = run_hold(hold, options.controller, options.profile)
     if not args.json:

@@ -1,14 +1,17 @@
 """``balancebot bench balance``: the two balance controllers side by side on the dynamic simulator.
 
-Per controller (``cascade``, ``lqr``): the pitch impulse's settling time
-(``experiments.run_impulse``), the velocity step's settling time and overshoot
-(``pushes.velocity_step``, 0 to 0.5 m/s), the largest push survived at the centre of mass
-(``pushes.largest_push``), the hold test over ``seeds`` seeds (``pushes.run_hold``: 20 s,
-0.2-0.4 N s every 2 s on average), task 4 (``task gates`` on task4-gates-3laps with the
-trajectory tracker: time driven, mean and largest distance of the true path from the planned
-trajectory's path), the hold test (seed 0) on perturbed robots (:func:`perturbed_robots`:
-did it fall?) and the CPU time per control period of the robot's loop (``bench control``'s
-``run_budget``, link ``none``, passed in by the CLI).
+Per controller (``cascade``, ``lqr``):
+
+- the pitch impulse's settling time (``experiments.run_impulse``);
+- the velocity step's settling time and overshoot (``pushes.velocity_step``, 0 to 0.5 m/s);
+- the largest push survived at the centre of mass (``pushes.largest_push``);
+- the hold test over ``seeds`` seeds (``pushes.run_hold``: 20 s, 0.2-0.4 N s every 2 s on
+  average), with paced and with Poisson pushes;
+- the hold test (seed 0) on perturbed robots (:func:`perturbed_robots`): did it fall?
+- task 4 (``task gates`` on task4-gates-3laps with the trajectory tracker): time driven, mean
+  and largest distance of the true path from the planned trajectory's path;
+- the CPU time per control period of the robot's loop (``bench control``'s ``run_budget``,
+  link ``none``, passed in by the CLI).
 """
 
 from __future__ import annotations
@@ -90,6 +93,16 @@ def perturbed_robots() -> dict[str, RobotParams]:
     }
 
 
+def _hold_summary(holds) -> dict:
+    return {
+        "passed": sum(h.within_limit for h in holds),
+        "seeds": len(holds),
+        "falls": sum(h.fell for h in holds),
+        "max_distance_m": max(h.max_distance_m for h in holds),
+        "off_balance_s": max(h.off_balance_s for h in holds),
+    }
+
+
 def bench_balance(seeds: int, control_cpu) -> dict:
     """The ``--json`` object of ``bench balance``; ``control_cpu(controller)`` measures the
     robot's loop (the CLI passes ``bench control``'s, an edge this core may not import)."""
@@ -99,6 +112,9 @@ def bench_balance(seeds: int, control_cpu) -> dict:
         step = velocity_step(controller=controller)
         push = largest_push(0.0844, controller=controller)
         holds = [run_hold(HoldOptions(seed=k), controller) for k in range(seeds)]
+        bursts = [
+            run_hold(HoldOptions(seed=k, schedule="poisson"), controller) for k in range(seeds)
+        ]
         perturbed = {
             name: run_hold(HoldOptions(seed=0), controller, robot=robot).fell
             for name, robot in perturbed_robots().items()
@@ -107,13 +123,8 @@ def bench_balance(seeds: int, control_cpu) -> dict:
             "pitch_settling_s": pitch.settling_time_s,
             "velocity_step": step.to_json(),
             "largest_push_ns": push.largest_ns,
-            "hold": {
-                "passed": sum(h.within_limit for h in holds),
-                "seeds": seeds,
-                "falls": sum(h.fell for h in holds),
-                "max_distance_m": max(h.max_distance_m for h in holds),
-                "off_balance_s": max(h.off_balance_s for h in holds),
-            },
+            "hold": _hold_summary(holds),
+            "hold_poisson": _hold_summary(bursts),
             "perturbed_falls": [name for name, fell in perturbed.items() if fell],
             "perturbed_robots": len(perturbed),
             "task4": task4(controller),
@@ -154,6 +165,14 @@ def text_table(result: dict) -> str:
                 "hold: largest distance, cm", lambda r: f"{100 * r['hold']['max_distance_m']:.1f}"
             ),
             line("hold: time off balance, s", lambda r: f"{r['hold']['off_balance_s']:.2f}"),
+            line(
+                "hold, poisson pushes: passed",
+                lambda r: f"{r['hold_poisson']['passed']}/{r['hold_poisson']['seeds']}",
+            ),
+            line(
+                "hold, poisson: largest distance, cm",
+                lambda r: f"{100 * r['hold_poisson']['max_distance_m']:.1f}",
+            ),
             line(
                 "perturbed robots held, no fall",
                 lambda r: (

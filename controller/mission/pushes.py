@@ -16,8 +16,11 @@ own fights it: the reference it integrates overshoots the mark).
   the mark is above ``POSITION_BAND`` m (infinite if it still is at the end, or after a fall).
 - :func:`largest_push`: bisection on the impulse between 0 and ``upper`` until the bracket is
   ``tolerance`` N s wide; the largest impulse known survived (no fall within ``record_s``).
-- :func:`run_hold`: ROB550's hold test. Pushes come at random (a Poisson process of ``rate``
-  per second, seeded), each of an impulse uniform in ``impulse_range`` N s, a direction
+- :func:`run_hold`: ROB550's hold test. Pushes come at random, ``rate`` per second on average
+  (seeded; ``schedule``, ``SCHEDULES``: ``paced``, gaps uniform between 0.5 and 1.5 times the
+  mean gap, as a person pushing now and then; ``poisson``, exponential gaps, which also brings
+  bursts of two to four pushes within a second, together a shove of 1 N s or more), each of
+  an impulse uniform in ``impulse_range`` N s, a direction
   uniform in [0, 2 pi) and at ``height_m``; scored by the largest true distance from the mark,
   whether it stayed within ``limit_m`` (10 cm) without falling, and the time off balance
   (|pitch| above ``OFF_BALANCE_RAD``).
@@ -49,6 +52,7 @@ OFF_BALANCE_RAD = 0.1
 """rad: |pitch| beyond this counts as time off balance in the hold test."""
 HOLD_LIMIT_M = 0.10
 HOLDS: tuple[str, ...] = ("auto", "pose", "zero")
+SCHEDULES: tuple[str, ...] = ("paced", "poisson")
 
 
 @dataclass(frozen=True)
@@ -212,7 +216,7 @@ def largest_push(
 
 @dataclass(frozen=True)
 class HoldOptions:
-    """The hold test: ``seconds`` s at the mark, pushes at ``rate`` per second (Poisson), each
+    """The hold test: ``seconds`` s at the mark, pushes at ``rate`` per second (``schedule``), each
     of an impulse uniform in ``impulse_range`` (N s) at ``height_m`` (m), in a direction uniform
     in [0, 2 pi); passed when the robot never falls and stays within ``limit_m`` (m).
     ``hold``: how it holds the mark (``HOLDS``)."""
@@ -224,6 +228,7 @@ class HoldOptions:
     limit_m: float = HOLD_LIMIT_M
     seed: int = 0
     hold: str = "auto"
+    schedule: str = "paced"
 
 
 @dataclass(frozen=True)
@@ -252,6 +257,7 @@ class HoldResult:
             "hold": resolve_hold(o.hold, self.controller),
             "seconds": o.seconds,
             "rate": o.rate,
+            "schedule": o.schedule,
             "seed": o.seed,
             "impulse_range_ns": list(o.impulse_range),
             "height_m": o.height_m,
@@ -274,8 +280,18 @@ def push_schedule(options: HoldOptions) -> list[tuple[float, PushSpec]]:
     rng = np.random.default_rng(options.seed)
     out, t = [], 0.0
     lo, hi = options.impulse_range
+    if options.schedule not in SCHEDULES:
+        raise BalanceBotError.of(
+            ErrorCode.INVALID_REQUEST,
+            f"unknown schedule {options.schedule!r}: use one of {SCHEDULES}",
+            "schedule",
+        )
     while options.rate > 0.0:
-        t += float(rng.exponential(1.0 / options.rate))
+        gap = 1.0 / options.rate
+        if options.schedule == "poisson":
+            t += float(rng.exponential(gap))
+        else:
+            t += float(rng.uniform(0.5 * gap, 1.5 * gap))
         if t >= options.seconds:
             break
         spec = PushSpec(
