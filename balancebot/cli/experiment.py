@@ -17,10 +17,10 @@ from balancebot.cli.common import (
     info,
 )
 from balancebot.controller.control.gains import load_profile
-from balancebot.controller.mission.experiments import LOOPS, PLANTS, run_impulse
-from balancebot.controller.mission.plots import plot_impulse
-from balancebot.controller.mission.pushes import HOLDS, resolve_hold
 from balancebot.errors import BalanceBotError, ErrorCode
+from balancebot.evaluation.experiments import LOOPS, PLANTS, run_impulse
+from balancebot.evaluation.plots import plot_impulse
+from balancebot.evaluation.pushes import HOLDS, resolve_hold
 
 
 def register(sub) -> None:
@@ -121,7 +121,7 @@ def _write_plot(path: str, draw) -> None:
 
 
 def run_push(args: argparse.Namespace) -> int:
-    from balancebot.controller.mission.pushes import PushSpec, largest_push, push_response
+    from balancebot.evaluation.pushes import PushSpec, largest_push, push_response
 
     spec = PushSpec(args.impulse, args.height, args.direction)
     response = push_response(spec, args.controller, seed=args.seed, record_s=4.0, hold=args.hold)
@@ -134,7 +134,7 @@ def run_push(args: argparse.Namespace) -> int:
         hold=args.hold,
     )
     if args.plot:
-        from balancebot.controller.mission.plots import plot_push
+        from balancebot.evaluation.plots import plot_push
 
         _write_plot(args.plot, lambda out: plot_push(response, largest.largest_ns, out))
     obj = {

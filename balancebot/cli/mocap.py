@@ -1,4 +1,5 @@
-"""``balancebot mocap``: a motion-capture system's rigid body on NS/robot/mocap (CONTRACT 8).
+"""``balancebot mocap``: a motion-capture system's rigid body on NS/robot/mocap (docs/interface.md,
+"External pose").
 
 Connects to the capture system with the motioncapture library, converts the body's pose to the
 arena's frame (--axes, --origin, --yaw-offset, --body-yaw) and publishes
@@ -24,9 +25,9 @@ from balancebot.cli.common import (
 )
 from balancebot.cli.zenoh_args import add_zenoh_arguments, peer_config_from_args
 from balancebot.errors import BalanceBotError, ErrorCode
+from balancebot.interface.keys import mocap_key
 from balancebot.mocap.bridge import SYSTEMS, BridgeSetup, run_bridge, stop_on_signals
 from balancebot.mocap.frames import FrameConversion
-from balancebot.mocap.wire import mocap_key
 from balancebot.transport import zconfig
 
 DEFAULT_NAMESPACE = "balancebot"

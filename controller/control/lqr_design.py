@@ -34,9 +34,9 @@ import control
 import numpy as np
 
 from balancebot.controller.control.lqr import LQR_GAINS_FILE, STATE, LqrProfile
-from balancebot.controller.params import RobotParams, default_robot
 from balancebot.controller.sim.linear import PITCH, PITCH_RATE, YAW, YAW_RATE, V, X
 from balancebot.controller.sim.linear import linearize_analytic as linearize
+from balancebot.model.params import RobotParams, default_robot
 
 MODEL_STATES = (X, PITCH, V, PITCH_RATE, YAW, YAW_RATE)
 """The simulator's state indices of ``STATE``'s first six, in order."""

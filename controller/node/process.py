@@ -22,7 +22,7 @@ from balancebot.controller.node.loop import ControlLoop
 from balancebot.controller.robot.metrics import RobotMetrics
 from balancebot.controller.sim.mocap import MocapFaults, MocapStandIn
 from balancebot.errors import BalanceBotError, ErrorCode
-from balancebot.planner_service.service.node import check_namespace
+from balancebot.interface.keys import check_namespace
 from balancebot.scenario.model import Scenario
 
 
@@ -132,9 +132,9 @@ def make_rig(plant_name: str, scenario: Scenario, options: TaskOptions):
             estimator=FusedPose(),
             controller=options.controller,
         )
-    from balancebot.controller.mission.experiments import Rig
+    from balancebot.controller.sim.rig import SimRig
 
-    return Rig(
+    return SimRig(
         plant_name,
         options.profile,
         seed=options.seed,

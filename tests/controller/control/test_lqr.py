@@ -18,11 +18,11 @@ from balancebot.controller.control.lqr import (
     make_controller,
 )
 from balancebot.controller.control.lqr_design import design, reduced_model
-from balancebot.controller.mission.experiments import Rig
-from balancebot.controller.mission.pushes import PushSpec, push_response
-from balancebot.controller.params import default_robot
 from balancebot.controller.sensors import Sensors
+from balancebot.controller.sim.rig import SimRig
 from balancebot.errors import BalanceBotError
+from balancebot.evaluation.pushes import PushSpec, push_response
+from balancebot.model.params import default_robot
 
 
 def test_the_shipped_gain_profile_is_a_fresh_design():
@@ -137,7 +137,7 @@ def test_saturation_and_anti_windup_bound_the_duty_and_the_integral():
 
 def test_the_lqr_balances_quietly_at_rest():
     """No chattering: at rest the duties barely move (a first design banged +-1 at 100 Hz)."""
-    rig = Rig("dynamic", controller="lqr")
+    rig = SimRig("dynamic", controller="lqr")
     rig.start()
     for _ in range(300):
         rig.step(0.0, 0.0)
@@ -161,7 +161,7 @@ def test_the_lqr_survives_a_push_that_fells_the_cascade():
 
 
 def test_the_lqr_follows_a_speed_and_a_turn():
-    rig = Rig("dynamic", controller="lqr", record=True)
+    rig = SimRig("dynamic", controller="lqr", record=True)
     rig.start()
     for _ in range(300):
         rig.step(0.4, 1.0)
@@ -172,7 +172,7 @@ def test_the_lqr_follows_a_speed_and_a_turn():
 
 def test_a_speed_step_settles_without_overshoot():
     """The drive gains: a 0.5 m/s step of v_ref settles in 0.6 s, overshooting under 10 %."""
-    from balancebot.controller.mission.pushes import velocity_step
+    from balancebot.evaluation.pushes import velocity_step
 
     step = velocity_step(0.5, controller="lqr")
     assert not step.fell
@@ -181,7 +181,7 @@ def test_a_speed_step_settles_without_overshoot():
 
 
 def test_after_driving_it_holds_where_v_ref_returned_to_zero():
-    rig = Rig("dynamic", controller="lqr", record=False)
+    rig = SimRig("dynamic", controller="lqr", record=False)
     rig.start()
     for _ in range(100):
         rig.step(0.3, 0.0)

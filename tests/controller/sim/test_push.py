@@ -8,9 +8,9 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from balancebot.controller.params import GRAVITY, default_robot
 from balancebot.controller.sim.dynamic_plant import DynamicPlant
 from balancebot.controller.sim.dynamics import PITCH, PITCH_RATE, YAW, YAW_RATE, V, X, Y, energy
+from balancebot.model.params import GRAVITY, default_robot
 
 
 def kinetic_mass_matrix(state: np.ndarray, params) -> np.ndarray:
