@@ -52,6 +52,10 @@ class Rig(Protocol):
         """Ground truth on the simulator; None on the robot."""
 
     @property
+    def battery_v(self) -> float:
+        """The battery voltage the controller reads (low-passed), V; NaN before a reading."""
+
+    @property
     def realtime_factor(self) -> float:
         """Rig time over the wall time spent stepping it."""
 

@@ -22,7 +22,13 @@ from typing import Any
 
 from balancebot.errors import BalanceBotError, ErrorCode, Problem
 from balancebot.interface import strict_json
-from balancebot.interface.plan import MAX_CLEARANCE_M, OBJECTIVES, PLANNER_IDS, PlanOptions
+from balancebot.interface.plan import (
+    BATTERY_V_RANGE,
+    MAX_CLEARANCE_M,
+    OBJECTIVES,
+    PLANNER_IDS,
+    PlanOptions,
+)
 from balancebot.scenario import catalog
 from balancebot.scenario.model import Scenario
 
@@ -46,7 +52,7 @@ REQUEST_KEYS = (
     "objective",
     "options",
 )
-OPTION_KEYS = ("resolution_m", "clearance_m", "objective")
+OPTION_KEYS = ("resolution_m", "clearance_m", "objective", "battery_v")
 
 
 @dataclass(frozen=True)
@@ -66,6 +72,7 @@ class PlanRequest:
     resolution_m: float = PlanOptions.resolution_m
     clearance_m: float = PlanOptions.clearance_m
     objective: str = PlanOptions.objective
+    battery_v: float | None = None
     scenario_name: str | None = None
     scenario: dict | None = field(default=None, hash=False)
 
@@ -115,6 +122,7 @@ def build_request(
     resolution_m: float | None = None,
     clearance_m: float | None = None,
     objective: str | None = None,
+    battery_v: float | None = None,
 ) -> dict:
     """A request object: ``scenario`` is a shipped scenario's name or a scenario mapping;
     ``objective`` (``length`` or ``time``) is sent only when given (the service's default is
@@ -131,7 +139,7 @@ def build_request(
         request["scenario_name"] = scenario
     else:
         request["scenario"] = scenario
-    options = {"resolution_m": resolution_m, "clearance_m": clearance_m}
+    options = {"resolution_m": resolution_m, "clearance_m": clearance_m, "battery_v": battery_v}
     request["options"] = {k: v for k, v in options.items() if v is not None}
     return request
 
@@ -230,6 +238,14 @@ def _read_options(data: dict) -> dict:
                 "options.clearance_m",
             )
         read["clearance_m"] = float(value)
+    if "battery_v" in options:
+        value, (lo, hi) = options["battery_v"], BATTERY_V_RANGE
+        if not _is_number(value) or not lo <= value <= hi:
+            raise _invalid(
+                f"battery_v must be between {lo:g} and {hi:g} volts, got {_shown(value)}",
+                "options.battery_v",
+            )
+        read["battery_v"] = float(value)
     return read
 
 

@@ -25,7 +25,7 @@ import numpy as np
 
 from balancebot.interface.plan import Plan, PlanOptions
 from balancebot.interface.trajectory import Repeat, Trajectory, concat, from_rows
-from balancebot.model.limits import DriveLimits, default_limits
+from balancebot.model.limits import DriveLimits, derive_limits
 from balancebot.planner_service.mission import shaping
 from balancebot.planner_service.mission.postprocess import polyline_length
 from balancebot.planner_service.mission.sequencing import LegSpec
@@ -63,7 +63,8 @@ class RouteParts:
 def with_trajectory(route, options: PlanOptions, limits: DriveLimits | None = None) -> Plan:
     """``route.plan`` with its ``objective`` and ``trajectory`` (and, for ``time``, the shaped
     path's waypoints, lengths and crossings)."""
-    limits = limits if limits is not None else default_limits()
+    if limits is None:
+        limits = derive_limits(voltage=options.battery_v)
     began = time.perf_counter()
     if options.objective == "time":
         plan, traj = _fastest(route, limits)
