@@ -9,7 +9,15 @@ import time
 from collections.abc import Iterator
 from pathlib import Path
 
-from balancebot.cli.common import SEED, add_json_flag, bounded_int, emit_json, formatter, info
+from balancebot.cli.common import (
+    SEED,
+    add_controller_argument,
+    add_json_flag,
+    bounded_int,
+    emit_json,
+    formatter,
+    info,
+)
 from balancebot.cli.world_args import add_world_argument, world_from_args
 from balancebot.errors import BalanceBotError, ErrorCode
 from balancebot.evaluation.bench import robust
@@ -55,6 +63,7 @@ def register(sub) -> None:
     )
     parser.add_argument("--plot", metavar="FILE.png", help="times and outcomes%(default).0s")
     add_world_argument(parser)
+    add_controller_argument(parser)
     add_json_flag(parser)
     parser.set_defaults(func=run)
 
@@ -77,7 +86,11 @@ def run(args: argparse.Namespace) -> int:
     records = _kept(args)
     done = {r["run"] for r in records}
     wanted = ["nominal", *range(args.runs)]
-    jobs = [robust.RobustJob(args.scenario, args.seed, i, extra) for i in wanted if i not in done]
+    jobs = [
+        robust.RobustJob(args.scenario, args.seed, i, extra, args.controller)
+        for i in wanted
+        if i not in done
+    ]
     began = time.monotonic()
     store = ResultsStore(Path(args.results)) if args.results else None
     if store is not None:
@@ -117,7 +130,7 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _kept(args) -> list[dict]:
-    """The records of this scenario and seed already in --results (with --resume)."""
+    """The records of this scenario, seed and controller already in --results (with --resume)."""
     if not args.resume:
         return []
     records = ResultsStore(Path(args.results)).load()
@@ -128,11 +141,13 @@ def _kept(args) -> list[dict]:
                 f"{args.results} is not a results file of bench robust",
                 "--results",
             )
-        if (r.get("scenario"), r.get("seed")) != (args.scenario, args.seed):
+        mine = (args.scenario, args.seed, args.controller)
+        if (r.get("scenario"), r.get("seed"), r.get("controller", "cascade")) != mine:
             raise BalanceBotError.of(
                 ErrorCode.INVALID_REQUEST,
-                f"{args.results} holds runs of {r.get('scenario')} seed {r.get('seed')}: resume "
-                "with the same --scenario and --seed, or start a new results file",
+                f"{args.results} holds runs of {r.get('scenario')} seed {r.get('seed')} "
+                f"({r.get('controller', 'cascade')}): resume with the same --scenario, --seed "
+                "and --controller, or start a new results file",
                 "--results",
             )
     return records

@@ -105,6 +105,8 @@ class RobustJob:
     """The run's index, or ``"nominal"`` for the reference world."""
     extra: World | None = None
     """A world file applied on top of every drawn one (``--world``: its events, say)."""
+    controller: str = "cascade"
+    """The balance controller (``cascade`` or ``lqr``)."""
 
 
 def run_job(job: RobustJob) -> dict:
@@ -122,7 +124,9 @@ def run_job(job: RobustJob) -> dict:
         if job.extra is not None:
             world = World(world.name, "", world.robot, world.battery, job.extra.events)
     robot = world_robot(task_robot(), world)
-    options = TaskOptions(tracker="trajectory", robot=robot, world=world, seed=job.seed)
+    options = TaskOptions(
+        tracker="trajectory", robot=robot, world=world, seed=job.seed, controller=job.controller
+    )
     scenario = load_scenario(job.scenario)
     volts = plan_voltage(options)
     plan, margin = plan_gates(scenario, battery_v=volts)
@@ -131,6 +135,7 @@ def run_job(job: RobustJob) -> dict:
         "scenario": job.scenario,
         "seed": job.seed,
         "run": job.run,
+        "controller": job.controller,
         "outcome": outcome(result),
         "laps": result.laps_completed,
         "laps_requested": result.laps_requested,
