@@ -151,10 +151,11 @@ def run_impulse(
     seed: int = 0,
     spec: ImpulseSpec | None = None,
     cascade: CascadeConfig | None = None,
+    controller: str = "cascade",
 ) -> ImpulseResult:
     """Run one impulse experiment and measure it (see the module docstring)."""
     spec = spec if spec is not None else default_spec(loop, plant)
-    rig = SimRig(plant, profile, seed=seed, cascade=cascade)
+    rig = SimRig(plant, profile, seed=seed, cascade=cascade, controller=controller)
     rig.start()
     for _ in range(round(spec.lead_s / rig.dt)):
         rig.step(0.0, 0.0)

@@ -43,7 +43,8 @@ class TaskOptions:
     (simulated seconds); None = a budget from the path length. mocap: the simulator's motion
     capture (fused with odometry), or None for odometry alone. world: the world file whose
     events the simulated missions apply (its robot and battery are already in ``robot``:
-    ``controller/sim/world.py``'s ``world_robot``), or None.
+    ``controller/sim/world.py``'s ``world_robot``), or None. controller: the balance
+    controller, ``cascade`` (the report's) or ``lqr`` (``control/lqr.py``).
     """
 
     plant: str = "dynamic"
@@ -56,6 +57,7 @@ class TaskOptions:
     robot: RobotParams = field(default_factory=task_robot)
     mocap: MocapFaults | None = None
     world: World | None = None
+    controller: str = "cascade"
 
 
 def make_tracker(

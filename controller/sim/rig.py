@@ -12,8 +12,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from balancebot.controller.control.cascade import BalanceController, CascadeConfig, ImuCalibration
+from balancebot.controller.control.cascade import CascadeConfig, ImuCalibration
 from balancebot.controller.control.gains import DEFAULT, GainProfile
+from balancebot.controller.control.lqr import make_controller
 from balancebot.controller.control.odometry import Odometry, OdometryParams
 from balancebot.controller.mission.options import nominal_odometry
 from balancebot.controller.sim.dynamic_plant import DynamicPlant
@@ -44,7 +45,8 @@ class Trace:
 class SimRig:
     """A plant with its controller and odometry, stepped one control period at a time.
 
-    On the dynamic plant ``step(v_ref, omega_ref)`` goes through the cascade; on the kinematic
+    On the dynamic plant ``step(v_ref, omega_ref)`` goes through the balance controller
+    (``controller``: ``cascade`` or ``lqr``, see ``control/lqr.py``); on the kinematic
     plant the references are the plant's velocity commands. ``realtime_factor`` is simulated
     time over the wall time spent in :meth:`step` (plant, cascade and odometry together).
 
@@ -64,6 +66,7 @@ class SimRig:
         start_pose: tuple[float, float, float] = (0.0, 0.0, 0.0),
         record: bool = True,
         estimator=None,
+        controller: str = "cascade",
     ):
         if plant not in PLANTS:
             raise BalanceBotError.of(
@@ -80,7 +83,7 @@ class SimRig:
             self.plant = DynamicPlant(self.robot, seed=seed, start_pose=start_pose)
         else:
             self.plant = KinematicPlant(self.robot, seed=seed, start_pose=start_pose)
-        self.controller = BalanceController(profile, odo_params, self.config)
+        self.controller = make_controller(controller, profile, odo_params, self.config)
         self.trace = Trace() if record else None
         self.estimator = estimator
         self._wall = 0.0
@@ -138,6 +141,10 @@ class SimRig:
             calibration = ImuCalibration(cfg.calibration_samples, cfg.gyro_calibration_samples)
         while not calibration.gyro_done:
             s = self._sensors
+            if self.kind == "dynamic" and not self.controller.active:
+                # It fell (or was stopped) while calibrating: the calibration never completes.
+                self.plant.disarm()
+                break
             if self.kind == "dynamic":
                 duty = self.controller.step(s)
                 self._sensors = self.plant.step(duty.left, duty.right, self.dt)
