@@ -39,12 +39,18 @@ from balancebot.controller.tracking.collision_monitor import (
     VelocityGuard,
 )
 from balancebot.controller.tracking.monitor_obstacles import monitor_obstacles
+from balancebot.model import margins
 from balancebot.scenario.model import Scenario
 
 MANUAL_MONITOR = MonitorParams(stop_margin_m=0.03)
 """The monitor for driving by hand: stops 3 cm short of an obstacle."""
-PLAN_MONITOR = MonitorParams(stop_margin_m=0.01)
-"""The monitor for a tracker on the plan: a last guard, 1 cm short of an obstacle."""
+PLAN_MONITOR = MonitorParams(
+    stop_margin_m=margins.PLAN_STOP_MARGIN_M,
+    margin_floor_m=margins.STOP_MARGIN_FLOOR_M,
+    margin_per_speed_s=margins.STOP_MARGIN_PER_SPEED_S,
+)
+"""The monitor for a tracker on the plan: a last guard, 1 cm short of an obstacle at speed and
+less when creeping (``model/margins.py``: a gate narrower than 1 cm a side is passed slowly)."""
 RECOVERY_MPS2 = 1.0
 """m/s² at which a speed the guard cut comes back (the runner's own slew limit)."""
 STOPPED_SPEED = 0.05

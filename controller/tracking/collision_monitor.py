@@ -56,7 +56,12 @@ class MonitorParams:
     reaction_s: seconds of travel at the commanded speed before the braking takes hold: a
         balancing robot must first roll forward to lean back (measured on the dynamic
         simulator: 0.24-0.28 s from 0.2 to 1.3 m/s).
-    stop_margin_m: clearance the footprint keeps from every obstacle, m.
+    stop_margin_m: clearance the footprint keeps from every obstacle, m (at speed, when
+        ``margin_per_speed_s`` is set).
+    margin_floor_m, margin_per_speed_s: a margin that grows with the speed checked,
+        ``min(stop_margin_m, margin_floor_m + margin_per_speed_s |v|)`` (m, and m per m/s):
+        a robot creeping through a gate narrower than the margin at speed is let through
+        (``balancebot/model/margins.py``); ``margin_per_speed_s`` 0 keeps ``stop_margin_m``.
     min_speed_mps: an allowed speed below this is a stop, m/s.
     chord_m: longest chord of the predicted arc, m.
     chord_turn_rad: most heading change along one chord, rad.
@@ -70,16 +75,27 @@ class MonitorParams:
     chord_m: float = 0.05
     chord_turn_rad: float = 0.1
     max_chords: int = 64
+    margin_floor_m: float = 0.0
+    margin_per_speed_s: float = 0.0
 
     def __post_init__(self) -> None:
         for name in ("decel_mps2", "chord_m", "chord_turn_rad"):
             if not getattr(self, name) > 0.0:
                 raise ValueError(f"{name} must be positive")
-        for name in ("reaction_s", "stop_margin_m", "min_speed_mps"):
+        for name in ("reaction_s", "stop_margin_m", "min_speed_mps", "margin_floor_m"):
             if not getattr(self, name) >= 0.0:
                 raise ValueError(f"{name} must be >= 0")
         if self.max_chords < 1:
             raise ValueError("max_chords must be at least 1")
+        if not self.margin_per_speed_s >= 0.0:
+            raise ValueError("margin_per_speed_s must be >= 0")
+
+    def margin_at(self, speed: float) -> float:
+        """The clearance kept when checking a command of ``speed`` (m/s), m."""
+        if self.margin_per_speed_s == 0.0:
+            return self.stop_margin_m
+        grown = self.margin_floor_m + self.margin_per_speed_s * abs(speed)
+        return min(self.stop_margin_m, grown)
 
     def braking_distance(self, speed: float) -> float:
         """Metres travelled from ``speed`` (m/s) until stopped: reaction, then braking."""
@@ -219,6 +235,25 @@ class CollisionMonitor:
         timed trajectory): swept instead of the commanded arc, which on a bend heads straight
         at what the path turns away from.
         """
+        verdict = self._check(pose, v, omega, bars_closed, ahead)
+        p = self.params
+        if verdict.state == "clear" or p.margin_per_speed_s == 0.0:
+            return verdict
+        # A margin that shrinks with speed: slower speeds, whose own margins are smaller, are
+        # checked too (halving from where the margin stops growing), and the first that is
+        # clear is passed (a creep through a gate narrower than the margin at speed).
+        speed = abs(v)
+        top = (p.stop_margin_m - p.margin_floor_m) / p.margin_per_speed_s
+        slow = min(speed, top)
+        while slow >= p.min_speed_mps and slow > speed * verdict.scale:
+            k = slow / speed
+            again = self._check(pose, v * k, omega * k, bars_closed, ahead)
+            if again.state == "clear":
+                return Verdict("slow", k, verdict.obstacle, verdict.clearance_m, again.free_m)
+            slow *= 0.5
+        return verdict
+
+    def _check(self, pose, v, omega, bars_closed, ahead) -> Verdict:
         p = self.params
         mask = self._open_mask(bars_closed)
         c0 = self._clearances(pose[0], pose[1], mask)
@@ -227,7 +262,8 @@ class CollisionMonitor:
         if speed == 0.0 or not (math.isfinite(v) and math.isfinite(omega)):
             return Verdict("clear", 1.0, None, now, 0.0)
         reach = p.braking_distance(speed)
-        if now >= reach + p.stop_margin_m:
+        margin = p.margin_at(speed)
+        if now >= reach + margin:
             return Verdict("clear", 1.0, None, now, reach)
         if ahead is not None and len(ahead):
             s, points = _along(pose, ahead, reach)
@@ -236,7 +272,7 @@ class CollisionMonitor:
             curvature = omega / v
             s, sag = self._arc_stations(reach, curvature)
             points = arc_points(pose, math.copysign(1.0, v), curvature, s)
-        floor = np.minimum(p.stop_margin_m, c0 - sag - ROUNDING_M)
+        floor = np.minimum(margin, c0 - sag - ROUNDING_M)
         blocked = self._blocked(points, floor + sag + self._reach - mask)
         rows = blocked.any(axis=1)
         if not rows.any():

@@ -28,6 +28,7 @@ from balancebot.geometry.gates import make_gate, wrong_way_passes
 from balancebot.interface.plan import Plan, PlanOptions
 from balancebot.interface.trajectory import Repeat, Trajectory, concat, from_rows
 from balancebot.model.limits import DriveLimits, derive_limits
+from balancebot.model.margins import planned_limits
 from balancebot.planner_service.mission import shaped_waypoints, shaping
 from balancebot.planner_service.mission.postprocess import polyline_length
 from balancebot.planner_service.mission.sequencing import LegSpec
@@ -66,7 +67,7 @@ def with_trajectory(route, options: PlanOptions, limits: DriveLimits | None = No
     """``route.plan`` with its ``objective`` and ``trajectory`` (and, for ``time``, the shaped
     path's waypoints, lengths and crossings)."""
     if limits is None:
-        limits = derive_limits(voltage=options.battery_v)
+        limits = planned_limits(derive_limits(voltage=options.battery_v))
     began = time.perf_counter()
     if options.objective == "time":
         plan, traj = _fastest(route, limits)

@@ -257,3 +257,24 @@ def test_a_cut_speed_comes_back_as_a_ramp():
     assert speeds[0] == pytest.approx(0.01)
     assert np.all(np.diff(speeds) <= 0.01 + 1e-12) and speeds[-1] == 0.8
     assert guard.verdict.state == "clear"
+
+
+def test_a_margin_that_shrinks_with_speed_lets_a_creep_pass_a_post_closer_than_it():
+    # The footprint's straight path passes the post 6 mm clear: less than the plan monitor's
+    # 1 cm at speed. A fixed margin stops the robot short of it; the plan's margin policy
+    # (model/margins.py) lets it creep past, at a speed whose own margin fits the 6 mm.
+    from balancebot.controller.mission.guard import PLAN_MONITOR
+    from balancebot.model.margins import stop_margin
+
+    gap = 0.006
+    pose = (-0.03, 0.05 + R + gap, 0.0)
+    fixed = monitor(ONE_POST, replace(PLAN_MONITOR, margin_per_speed_s=0.0)).check(pose, 0.5, 0.0)
+    assert fixed.state == "stop"
+    verdict = monitor(ONE_POST, PLAN_MONITOR).check(pose, 0.5, 0.0)
+    assert verdict.state == "slow" and verdict.obstacle is not None
+    creep = 0.5 * verdict.scale
+    assert stop_margin(creep) <= gap
+    # What it lets through keeps its own margin out to the braking distance (the oracle).
+    path = unicycle_path(pose, creep, 0.0, PLAN_MONITOR.braking_distance(creep))
+    least = oracle_clearance(ONE_POST, path, []).min()
+    assert least >= stop_margin(creep) - 2 * SAGITTA_BOUND

@@ -99,3 +99,14 @@ def test_the_same_runs_on_a_dask_cluster(tmp_path, capsys) -> None:
     local = json.loads(capsys.readouterr().out)
     assert local["time_p50_s"] == out["time_p50_s"]  # the same world, the same run
     assert main([*argv, "--scheduler", "tcp://127.0.0.1:9"]) == 2
+
+
+@pytest.mark.parametrize("run", [7, 9])
+def test_the_worlds_that_touched_a_post_at_the_full_planned_acceleration_keep_clear(run):
+    # Seed 0's runs 7 (10.0 V, gearbox friction x1.75) and 9 (friction x2, centre of mass
+    # +13 %, pitch inertia +22 %): planned at the full derived acceleration the body over-leant
+    # leaving an S-bend, both duties saturated, the turn was lost and the footprint touched a
+    # post (-0.8 and -1.0 cm). The plan's acceleration share (model/margins.py) keeps them clear.
+    record = robust.run_job(robust.RobustJob("task4-gates-3laps", 0, run))
+    assert record["outcome"] == "finished", record
+    assert record["laps"] == 3 and record["min_clearance_m"] > 0.0
