@@ -7,8 +7,10 @@ then runs N client threads for S seconds, each sending its next request as soon 
 ended. Counts ``replies`` (plans), ``errors`` (error replies) and ``lost`` (no reply by the
 request's deadline); ``throughput_per_s`` is replies per second; latency percentiles are over
 the plans, from send to reply, and ``planning_ms`` gives the planner's own time for the same
-plans, so the difference is what the service adds. Stops the service (SIGTERM) and checks that
-it exits cleanly.
+plans, so the difference is what the service adds. With ``--replan F`` that fraction of the
+requests are replans (a robot state and progress, docs/interface.md): states drawn along the
+scenario's time plan, seeded, with a small offset; their latency is ``replan_ms``.
+Stops the service (SIGTERM) and checks that it exits cleanly.
 """
 
 from __future__ import annotations
@@ -81,6 +83,14 @@ def register(sub) -> None:
         metavar="S",
         help="time_limit_s of each request",
     )
+    parser.add_argument(
+        "--replan",
+        type=bounded_float(0.0, 1.0),
+        default=0.0,
+        metavar="F",
+        help="fraction of the requests that are replans from a robot state",
+    )
+    parser.add_argument("--seed", type=bounded_int(0, 2**32 - 1), default=0, help="replan states")
     add_json_flag(parser)
     parser.set_defaults(func=run)
 
@@ -91,15 +101,25 @@ class Tally:
 
     latencies_s: list[float] = field(default_factory=list)
     planning_s: list[float] = field(default_factory=list)
+    replan_s: list[float] = field(default_factory=list)
+    replan_errors: int = 0
     errors: int = 0
     lost: int = 0
     error_codes: dict[str, int] = field(default_factory=dict)
     lock: threading.Lock = field(default_factory=threading.Lock)
 
     def record(
-        self, latency_s: float | None, plan: dict | None, error: BalanceBotError | None
+        self,
+        latency_s: float | None,
+        plan: dict | None,
+        error: BalanceBotError | None,
+        replan: bool = False,
     ) -> None:
         with self.lock:
+            if replan and error is None:
+                self.replan_s.append(latency_s)
+            elif replan and not isinstance(error, NoReply):
+                self.replan_errors += 1
             if error is None:
                 self.latencies_s.append(latency_s)
                 self.planning_s.append(plan["planning_time_s"])
@@ -122,7 +142,8 @@ def run(args) -> int:
             try:
                 for _ in range(WARMUP_REQUESTS * args.workers):
                     client.plan(request).result()
-                tally, elapsed = _drive(client, request, args.clients, args.seconds)
+                mix = _replan_mix(client, args) if args.replan > 0 else None
+                tally, elapsed = _drive(client, request, args.clients, args.seconds, mix)
             finally:
                 client.close()
     result = _report(args, tally, elapsed)
@@ -135,6 +156,12 @@ def run(args) -> int:
             f"{elapsed:.1f} s: {result['throughput_per_s']:.1f}/s; latency p50 {p['p50']} ms, "
             f"p90 {p['p90']} ms, p99 {p['p99']} ms"
         )
+        if args.replan > 0:
+            r = {k: "-" if v is None else f"{v:.1f}" for k, v in result["replan_ms"].items()}
+            print(
+                f"{result['replans']} replans, {result['replan_errors']} refused; replan "
+                f"latency p50 {r['p50']} ms, p95 {r['p95']} ms, p99 {r['p99']} ms"
+            )
     return 0
 
 
@@ -193,7 +220,53 @@ def _start_failure(proc: subprocess.Popen, log) -> BalanceBotError:
     )
 
 
-def _drive(client: PlannerClient, request: dict, clients: int, seconds: float):
+class ReplanMix:
+    """Replan requests drawn along a time plan of the benchmark's scenario (seeded): the
+    robot at a sample of the trajectory, offset by about 3 cm and 0.05 rad, at its speed, with
+    the progress its reference time implies; ``fraction`` of all requests."""
+
+    def __init__(self, base: dict, plan: dict, fraction: float, seed: int) -> None:
+        from balancebot.planner_service.trajectory.model import from_wire
+
+        self.base, self.fraction = base, fraction
+        self.rows = from_wire(plan["trajectory"]).rows()
+        gates = [w for w in plan["waypoints"] if w["kind"] == "cross"]
+        self.per_lap = len(dict.fromkeys(w["gate"] for w in gates)) or 1
+        self.crossings = _crossing_times(self.rows, gates)
+        self._rng = np.random.default_rng(seed)
+        self._lock = threading.Lock()
+
+    def next(self) -> tuple[dict, bool]:
+        """The next request and whether it is a replan."""
+        with self._lock:
+            if self._rng.random() >= self.fraction:
+                return self.base, False
+            row = self.rows[self._rng.integers(0, max(1, len(self.rows) - 25))]
+            dx, dy, dth = self._rng.normal(0.0, (0.03, 0.03, 0.05))
+        passed = int(np.searchsorted(self.crossings, row[0], side="right"))
+        state = {"x": row[1] + dx, "y": row[2] + dy, "theta": row[3] + dth, "v": row[4]}
+        lap, next_gate = divmod(passed, self.per_lap)
+        if passed == len(self.crossings):  # every gate passed: on the way to the goal
+            lap, next_gate = lap - 1, self.per_lap
+        progress = {"next_gate": next_gate, "lap": lap + 1}
+        return {**self.base, "state": state, "progress": progress}, True
+
+
+def _crossing_times(rows: np.ndarray, gates: list[dict]) -> np.ndarray:
+    from balancebot.controller.tracking.trajectory import waypoint_times
+
+    return np.asarray(waypoint_times(rows, [(w["x"], w["y"]) for w in gates]))
+
+
+def _replan_mix(client: PlannerClient, args) -> ReplanMix:
+    base = wire.build_request(
+        args.scenario, planner=args.planner, time_limit_s=args.time_limit, objective="time"
+    )
+    plan = client.plan(base).result()
+    return ReplanMix(base, plan, args.replan, args.seed)
+
+
+def _drive(client: PlannerClient, request: dict, clients: int, seconds: float, mix=None):
     tally = Tally()
     start = time.perf_counter()
     end = start + seconds
@@ -201,11 +274,12 @@ def _drive(client: PlannerClient, request: dict, clients: int, seconds: float):
     def loop() -> None:
         while time.perf_counter() < end:
             sent = time.perf_counter()
+            ask, replan = mix.next() if mix is not None else (request, False)
             try:
-                plan = client.plan(request).result()
-                tally.record(time.perf_counter() - sent, plan, None)
+                plan = client.plan(ask).result()
+                tally.record(time.perf_counter() - sent, plan, None, replan)
             except BalanceBotError as exc:
-                tally.record(None, None, exc)
+                tally.record(None, None, exc, replan)
 
     threads = [threading.Thread(target=loop, name=f"bench-client-{i}") for i in range(clients)]
     for thread in threads:
@@ -233,9 +307,13 @@ def _report(args, tally: Tally, elapsed: float) -> dict:
         "scenario": args.scenario,
         "error_codes": tally.error_codes,
         "cpu_count": os.cpu_count(),
+        "replan_fraction": args.replan,
+        "replans": len(tally.replan_s),
+        "replan_errors": tally.replan_errors,
+        "replan_ms": _percentiles(tally.replan_s, (50, 90, 95, 99)),
     }
 
 
-def _percentiles(seconds: list[float]) -> dict:
+def _percentiles(seconds: list[float], quantiles=(50, 90, 99)) -> dict:
     ms = np.asarray(seconds) * 1000.0
-    return {f"p{q}": float(np.percentile(ms, q)) if ms.size else None for q in (50, 90, 99)}
+    return {f"p{q}": float(np.percentile(ms, q)) if ms.size else None for q in quantiles}

@@ -327,13 +327,23 @@ def _gates(problems: Problems, value: object) -> list[GateSpec] | None:
     return gates
 
 
-def _obstacles(problems: Problems, value: object) -> list | None:
-    items = problems.sequence("obstacles", value, limit=MAX_OBSTACLES)
+def parse_obstacles(value: object, where: str = "obstacles") -> tuple:
+    """Obstacles as the scenario schema writes them (``[{"circle": ...}, {"polygon": ...}]``),
+    validated; BalanceBotError naming the field at fault."""
+    problems = Problems()
+    obstacles = _obstacles(problems, value, where)
+    if problems.items:
+        raise BalanceBotError(_ordered(problems.items))
+    return tuple(obstacles or ())
+
+
+def _obstacles(problems: Problems, value: object, where: str = "obstacles") -> list | None:
+    items = problems.sequence(where, value, limit=MAX_OBSTACLES)
     if items is None:
         return None
     obstacles = []
     for i, item in enumerate(items):
-        path = f"obstacles[{i}]"
+        path = f"{where}[{i}]"
         if problems.mapping(path, item, optional=("circle", "polygon")) is None:
             continue
         kinds = [k for k in ("circle", "polygon") if k in item]

@@ -84,19 +84,31 @@ def plan_mission(
     With ``options.clearance_m`` the mission is planned for a wider footprint where that works
     (the plan reports the ``clearance_m`` it kept), else for the true one.
     """
+    return _timed(plan_route(scenario, options, leg_planner=leg_planner), options)
+
+
+def plan_route(
+    scenario: Scenario, options: PlanOptions, *, leg_planner: LegPlanner | None = None
+) -> Route:
+    """The mission's route before timing, under :func:`plan_mission`'s clearance rule (its
+    plan's ``extra`` says the ``clearance_m`` kept when one was asked); raises
+    :class:`BalanceBotError`. Replans (:mod:`.replan`) shape this route once per world."""
     _check_options(options)
     if options.clearance_m == 0.0:
-        return _timed(_plan(scenario, options, leg_planner), options)
+        return _plan(scenario, options, leg_planner)
     kept = usable_clearance(scenario, options.clearance_m)
     if kept > 0.0:
         try:
-            plan = _timed(_plan(widened(scenario, kept), options, leg_planner), options)
-            return replace(plan, extra={**plan.extra, "clearance_m": kept})
+            return _with_clearance(_plan(widened(scenario, kept), options, leg_planner), kept)
         except BalanceBotError as exc:
             if exc.code not in _CLEARANCE_FALLBACK:
                 raise
-    plan = _timed(_plan(scenario, options, leg_planner), options)
-    return replace(plan, extra={**plan.extra, "clearance_m": 0.0})
+    return _with_clearance(_plan(scenario, options, leg_planner), 0.0)
+
+
+def _with_clearance(route: Route, kept: float) -> Route:
+    plan = route.plan
+    return replace(route, plan=replace(plan, extra={**plan.extra, "clearance_m": kept}))
 
 
 def _timed(route: Route, options: PlanOptions) -> Plan:
@@ -114,13 +126,13 @@ class Route:
     scenario: Scenario
     plan: Plan
     legs: tuple[tuple[LegSpec, tuple[Point, ...]], ...]
-    spaces: _Spaces
+    spaces: Spaces
 
 
 def _plan(scenario: Scenario, options: PlanOptions, leg_planner: LegPlanner | None) -> Route:
     planner = leg_planner if leg_planner is not None else make_leg_planner(scenario, options)
     began = time.perf_counter()
-    spaces = _Spaces(scenario)
+    spaces = Spaces(scenario)
     legs = mission_legs(scenario)
     _check_endpoints(scenario, legs, spaces)
     taut = options.planner == "exact"
@@ -182,7 +194,7 @@ def warm_up(planner: str) -> None:
         make_leg_planner(WARM_UP_SCENARIO, options)
 
 
-class _Spaces:
+class Spaces:
     """One configuration space per set of closed gates, sharing the scenario's static part."""
 
     def __init__(self, scenario: Scenario) -> None:
@@ -225,7 +237,7 @@ _START = _EndpointCodes(ErrorCode.START_OUT_OF_BOUNDS, ErrorCode.START_OCCUPIED)
 _GOAL = _EndpointCodes(ErrorCode.GOAL_OUT_OF_BOUNDS, ErrorCode.GOAL_OCCUPIED)
 
 
-def _check_endpoints(scenario: Scenario, legs: tuple[LegSpec, ...], spaces: _Spaces) -> None:
+def _check_endpoints(scenario: Scenario, legs: tuple[LegSpec, ...], spaces: Spaces) -> None:
     """Start, waypoints, enter and exit points and goal must hold the whole footprint, each
     under the gates closed when the robot is there; every problem is reported at once."""
     problems = _endpoint_problems(
@@ -274,7 +286,7 @@ def _leg_path(
     scenario: Scenario,
     leg: LegSpec,
     planner: LegPlanner,
-    spaces: _Spaces,
+    spaces: Spaces,
     reused: dict[tuple, LegPath],
     time_limit_s: float,
     taut: bool,

@@ -48,7 +48,14 @@ REQUEST_KEYS = (
     "seed",
     "objective",
     "options",
+    "state",
+    "progress",
+    "obstacles",
 )
+STATE_KEYS = ("x", "y", "theta", "v", "omega")
+"""A replan's robot state (docs/interface.md): x, y (m), theta (rad) required; v (m/s, >= 0)
+and omega (rad/s) default 0."""
+PROGRESS_KEYS = ("next_gate", "lap")
 OPTION_KEYS = ("resolution_m", "clearance_m", "objective")
 
 
@@ -70,6 +77,28 @@ class PlanRequest:
     objective: str = PlanOptions.objective
     scenario_name: str | None = None
     scenario: dict | None = field(default=None, hash=False)
+    state: tuple[float, float, float, float, float] | None = None
+    """A replan's robot state (x, y, theta, v, omega), or None for a plan from the start."""
+    progress: tuple[int, int] = (0, 1)
+    """A replan's (next gate index, lap)."""
+    obstacles: list | None = field(default=None, hash=False)
+    """A replan's extra obstacles, as the scenario schema writes them (checked by resolve)."""
+
+    @property
+    def replan(self) -> bool:
+        """The request asks for the rest of the mission from a robot state."""
+        return self.state is not None
+
+    def replan_args(self) -> dict:
+        """``plan_from_state``'s keyword arguments: state, progress and extra obstacles."""
+        from balancebot.planner_service.mission.replan import Progress, RobotState
+        from balancebot.scenario.loader import parse_obstacles
+
+        return {
+            "state": RobotState(*self.state),
+            "progress": Progress(*self.progress),
+            "obstacles": parse_obstacles(self.obstacles or [], "obstacles"),
+        }
 
     def resolve(self) -> tuple[Scenario, PlanOptions]:
         """The validated scenario and the planner's options; raises BalanceBotError."""
@@ -167,10 +196,13 @@ def build_request(
     resolution_m: float | None = None,
     clearance_m: float | None = None,
     objective: str | None = None,
+    state: dict | None = None,
+    progress: dict | None = None,
+    obstacles: list | None = None,
 ) -> dict:
     """A request object: ``scenario`` is a shipped scenario's name or a scenario mapping;
     ``objective`` (``length`` or ``time``) is sent only when given (the service's default is
-    ``length``)."""
+    ``length``); ``state``, ``progress`` and ``obstacles`` make it a replan."""
     request: dict[str, Any] = {
         "version": WIRE_VERSION,
         "planner": planner,
@@ -185,6 +217,9 @@ def build_request(
         request["scenario"] = scenario
     options = {"resolution_m": resolution_m, "clearance_m": clearance_m}
     request["options"] = {k: v for k, v in options.items() if v is not None}
+    for key, value in (("state", state), ("progress", progress), ("obstacles", obstacles)):
+        if value is not None:
+            request[key] = value
     return request
 
 
@@ -301,6 +336,51 @@ def _read_objective(data: dict) -> dict:
     return {"objective": next(iter(found.values()))} if found else {}
 
 
+def _read_state(data: dict) -> dict:
+    """``state``, ``progress`` and ``obstacles``: a replan's (docs/interface.md)."""
+    if "state" not in data:
+        for key in ("progress", "obstacles"):
+            if key in data:
+                raise _invalid(f"{key} is for a plan from a state: send state too", key)
+        return {}
+    state = _fields(data["state"], "state", STATE_KEYS, required=("x", "y", "theta"))
+    for key in STATE_KEYS:
+        if key in state and not _is_number(state[key]):
+            raise _invalid(
+                f"state.{key} must be a finite number, got {_shown(state[key])}", f"state.{key}"
+            )
+    if state.get("v", 0.0) < 0.0:
+        raise _invalid("state.v must be >= 0 m/s (a replan drives forward)", "state.v")
+    progress = _fields(data.get("progress", {}), "progress", PROGRESS_KEYS, required=())
+    for key, least in (("next_gate", 0), ("lap", 1)):
+        value = progress.get(key, least)
+        if not isinstance(value, int) or isinstance(value, bool) or value < least:
+            raise _invalid(
+                f"progress.{key} must be an integer >= {least}, got {_shown(value)}",
+                f"progress.{key}",
+            )
+    obstacles = data.get("obstacles", [])
+    if not isinstance(obstacles, list):
+        raise _invalid(f"obstacles must be an array, got {_kind(obstacles)}", "obstacles")
+    return {
+        "state": tuple(float(state.get(k, 0.0)) for k in STATE_KEYS),
+        "progress": (progress.get("next_gate", 0), progress.get("lap", 1)),
+        "obstacles": obstacles,
+    }
+
+
+def _fields(value: object, where: str, allowed: tuple, required: tuple) -> dict:
+    if not isinstance(value, dict):
+        raise _invalid(f"{where} must be an object, got {_kind(value)}", where)
+    for key in value:
+        if key not in allowed:
+            raise _invalid(f"unknown key {key!r} (allowed: {', '.join(allowed)})", f"{where}.{key}")
+    for key in required:
+        if key not in value:
+            raise _invalid(f"{where}.{key} is required", f"{where}.{key}")
+    return value
+
+
 _READERS = (
     _read_scenario,
     _read_planner,
@@ -308,6 +388,7 @@ _READERS = (
     _read_seed,
     _read_options,
     _read_objective,
+    _read_state,
 )
 
 

@@ -57,6 +57,10 @@ def run_job(plan: Callable, request: PlanRequest, *, quiet: bool = False) -> tup
     """Plan one request: ("ok", plan JSON) or ("error", [problem objects])."""
     try:
         scenario, options = request.resolve()
+        if request.replan:
+            from balancebot.planner_service.mission.replan import plan_from_state
+
+            return "ok", plan_from_state(scenario, options, **request.replan_args()).to_json()
         return "ok", plan(scenario, options).to_json()
     except BalanceBotError as exc:
         return "error", [p.to_json() for p in exc.problems]

@@ -55,8 +55,10 @@ def time_mission(
     dt_s: float = DEFAULT_DT_S,
     method: str = "forward-backward",
     smoothing_m: float = HEADING_SMOOTHING_M,
+    v_start: float = 0.0,
 ) -> Trajectory:
-    """The fastest rest-to-rest trajectory along ``first``, ``lap`` x ``count``, ``last``.
+    """The fastest trajectory along ``first``, ``lap`` x ``count``, ``last``, from ``v_start``
+    (m/s: a robot already moving, a replan) to rest.
 
     Paths are (N x 2) metres; ``lap`` must start and end at the junction, where ``first`` ends
     and ``last`` begins (either may be that single point). Headings, ``dt_s``, ``method`` and
@@ -68,16 +70,16 @@ def time_mission(
         raise ValueError("the lap must be a closed path of at least two points")
     if count < TIMED_COPIES:
         xy = joined(first, *[lap] * count, last)
-        return time_path(xy, limits, start_heading, end_heading, dt_s, method, smoothing_m)
+        return time_path(xy, limits, start_heading, end_heading, dt_s, method, smoothing_m, v_start)
     geometry = path_geometry(joined(first, *[lap] * TIMED_COPIES, last), smoothing_m)
-    drive = path_piece(geometry, limits, method=method)
+    drive = path_piece(geometry, limits, v_start, method=method)
     # Node index where each timed copy of the lap starts (and where the fourth ends).
     bounds = [len(first) - 1 + j * (len(lap) - 1) for j in range(TIMED_COPIES + 1)]
     second = drive.v[bounds[1] : bounds[2] + 1]
     third = drive.v[bounds[2] : bounds[3] + 1]
     if np.max(np.abs(second - third)) > PERIODIC_TOL:
         xy = joined(first, *[lap] * count, last)
-        return time_path(xy, limits, start_heading, end_heading, dt_s, method, smoothing_m)
+        return time_path(xy, limits, start_heading, end_heading, dt_s, method, smoothing_m, v_start)
     return _repeated(geometry, drive, bounds, count, limits, start_heading, end_heading, dt_s)
 
 

@@ -122,6 +122,20 @@ def speeds_toppra(
     return np.minimum(np.maximum(sd, 0.0), caps)
 
 
+def max_start_speed(
+    xy: np.ndarray, limits: DriveLimits, smoothing_m: float = HEADING_SMOOTHING_M
+) -> float:
+    """The highest speed, m/s, at which the path ``xy`` may be entered and still be driven
+    within the limits, braking to rest at its end (the backward pass alone)."""
+    geometry = path_geometry(densify(xy, MAX_SPACING_M), smoothing_m)
+    w = speed_caps(geometry, limits) ** 2
+    w[-1] = 0.0
+    s = geometry.s
+    down = 2.0 * limits.decel_mps2 * (s[-1] - s)
+    backward = down + np.minimum.accumulate((w - down)[::-1])[::-1]
+    return float(np.sqrt(max(backward[0], 0.0)))
+
+
 def path_piece(
     geometry: PathGeometry,
     limits: DriveLimits,
@@ -151,9 +165,12 @@ def drive_pieces(
     end_heading: float | None = None,
     method: str = "forward-backward",
     drive: PathPiece | None = None,
+    v_start: float = 0.0,
 ) -> list[Piece]:
-    """Rotation to the path's tangent (if needed), the path, and the final rotation (if asked)."""
-    drive = drive if drive is not None else path_piece(geometry, limits, method=method)
+    """Rotation to the path's tangent (if needed), the path, and the final rotation (if asked);
+    the path entered at ``v_start`` m/s (then no rotation may come first)."""
+    if drive is None:
+        drive = path_piece(geometry, limits, v_start, method=method)
     (x0, y0), (x1, y1) = geometry.xy[0], geometry.xy[-1]
     pieces: list[Piece] = []
     if start_heading is not None:
@@ -172,8 +189,9 @@ def time_path(
     dt_s: float = DEFAULT_DT_S,
     method: str = "forward-backward",
     smoothing_m: float = HEADING_SMOOTHING_M,
+    v_start: float = 0.0,
 ) -> Trajectory:
-    """The fastest rest-to-rest trajectory along the path ``xy`` (N x 2, m).
+    """The fastest trajectory along the path ``xy`` (N x 2, m), from ``v_start`` m/s to rest.
 
     The path should be dense and curvature-continuous (a corner is turned at nearly a stop);
     segments longer than :data:`MAX_SPACING_M` are split.
@@ -182,12 +200,14 @@ def time_path(
     tangent the trajectory starts with a rotation in place. ``end_heading``: a heading to turn to
     at the end, or None. ``method``: "forward-backward" (the default, exact and fast) or
     "toppra". ``smoothing_m``: the headings' smoothing (against resampling noise, which would
-    make ``omega`` jitter), m. Raises ValueError for a path of fewer than two distinct points.
+    make ``omega`` jitter), m. ``v_start``: the speed at the first point (a robot already
+    moving along the path's first tangent), m/s. Raises ValueError for a path of fewer than two
+    distinct points, or a ``v_start`` above the path's first speed cap or too fast to brake.
     """
     if not 0.0 < dt_s <= 0.05:
         raise ValueError(f"dt_s must be in (0, 0.05] s, got {dt_s}")
     geometry = path_geometry(densify(xy, MAX_SPACING_M), smoothing_m)
-    pieces = drive_pieces(geometry, limits, start_heading, end_heading, method)
+    pieces = drive_pieces(geometry, limits, start_heading, end_heading, method, v_start=v_start)
     return sample_pieces(pieces, dt_s, limits)
 
 

@@ -1,0 +1,460 @@
+"""Plans from a state: the rest of a mission from where the robot is, at the speed it has.
+
+A replan (docs/interface.md, "Plan request": ``state``, ``progress``, ``obstacles``) asks for
+the trajectory from the robot's pose, speed and heading through the gates still due (the rest
+of the current lap from ``progress.next_gate``, the laps after it) and on to the goal.
+
+What a replan does not change is reused. The course's shaped path (the time objective's
+smoothed lap, its way in and its way to the goal, :mod:`.shaping`) depends only on the arena,
+the extra obstacles and the options, not on the robot: it is built once per such world and kept
+(:func:`shaped_course`, a small LRU cache in the process, so each service worker keeps its
+own). A replan then only finds a way back onto it: a cubic curve that leaves the robot along its
+heading (so the reference starts at the robot's speed: no stop to rejoin) and joins the course
+tangentially a little ahead, before the next gate's crossing, checked with the exact swept-disk
+test against the gates still closed. Candidates are tried from the nearest join outwards;
+the first whose trajectory can be driven from the robot's speed wins. A robot at rest (after a
+hold, a take-over, a re-arm) may turn in place first, toward the join.
+
+The whole remaining path is then timed at the drive limits from the robot's speed
+(:func:`~balancebot.planner_service.trajectory.mission.time_mission`), and the plan's waypoints
+are the course's, with a ``cross`` waypoint at each crossing still due.
+
+Refused, with a code: a robot outside the arena (``START_OUT_OF_BOUNDS``) or whose footprint
+touches an obstacle, a post or a gate still closed (``START_OCCUPIED``); a progress that names
+no gate or lap of the mission (``INVALID_REQUEST``); no way back onto the course from here
+(``NO_VALID_PATH``: the robot holds, and a replan from rest may find one).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections import OrderedDict
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from balancebot.controller.limits import DriveLimits, default_limits
+from balancebot.errors import BalanceBotError, ErrorCode
+from balancebot.geometry.cspace import ConfigurationSpace
+from balancebot.planner_service.api import Plan, PlanOptions, Waypoint
+from balancebot.planner_service.mission import shaping
+from balancebot.planner_service.mission.postprocess import polyline_length
+from balancebot.scenario.model import Obstacle, Scenario
+
+REST_SPEED_MPS = 0.05
+"""Below this speed the robot counts as at rest: its trajectory may begin by turning in place."""
+JOIN_DISTANCES_M = (0.25, 0.35, 0.5, 0.7, 0.9, 1.2, 1.6, 2.0)
+"""Arc lengths along the course ahead of the robot's nearest point where a rejoin is tried, m
+(the first that works wins: the shortest way back)."""
+SPEED_REACH_S = 0.4
+"""A join is at least this many seconds of the robot's speed ahead (room to bend), s."""
+TANGENT_FACTORS = (0.4, 0.6, 0.25)
+"""Bezier handle lengths tried, as fractions of the chord to the join."""
+CURVE_SPACING_M = 0.01
+ENTRY_RETRIES = (1.0 - 1e-6, 0.97, 0.9, 0.8)
+"""Fractions of the bounded entry speed tried in turn when timing the whole path."""
+BRAKING_POINTS = 300
+"""Course points (about 1 cm apart) after a join that bound the entry speed: more than the
+robot needs to brake from its top speed."""
+CACHE_SIZE = 16
+"""Shaped courses kept per process (one per world and options)."""
+
+
+@dataclass(frozen=True)
+class RobotState:
+    """Where the robot is and how it moves: x, y in metres, theta in radians, v in m/s (along
+    its heading, >= 0 for a replan at speed), omega in rad/s."""
+
+    x: float
+    y: float
+    theta: float
+    v: float = 0.0
+    omega: float = 0.0
+
+
+@dataclass(frozen=True)
+class Progress:
+    """How far the mission is: ``next_gate`` the index (from 0, in the scenario's order) of the
+    next gate to pass, ``lap`` the lap it belongs to (from 1). ``next_gate`` equal to the number
+    of gates means the lap's gates are all passed (the next lap's first gate, or the goal after
+    the last lap)."""
+
+    next_gate: int = 0
+    lap: int = 1
+
+
+@dataclass(frozen=True, eq=False)
+class Course:
+    """A shaped course as one dense path: its points, each gate crossing as
+    ``(point index, gate index, lap)``, the indices where each lap's part ends (the first
+    part's end, then each lap copy's: none for a one-lap course) and the configuration spaces
+    of the true world, one per set of closed gates."""
+
+    shaped: shaping.Shaped
+    xy: np.ndarray
+    crossings: tuple[tuple[int, int, int], ...]
+    junctions: tuple[int, ...]
+    spaces: object
+
+
+_CACHE: OrderedDict[tuple, Course] = OrderedDict()
+
+
+def shaped_course(world: Scenario, options: PlanOptions, limits: DriveLimits) -> Course:
+    """The time objective's shaped course of ``world`` (cached per world, options and limits)."""
+    key = (world, replace(options, time_limit_s=0.0), limits)
+    hit = _CACHE.get(key)
+    if hit is not None:
+        _CACHE.move_to_end(key)
+        return hit
+    from balancebot.planner_service.mission.planner import Spaces, plan_route
+    from balancebot.planner_service.mission.timed import route_parts
+
+    route = plan_route(world, options)
+    parts = route_parts(route.legs)
+    shaped = shaping.shape_route(route.scenario, parts, route.spaces, limits)
+    course = _course(world, shaped, parts.count, Spaces(world))
+    _CACHE[key] = course
+    while len(_CACHE) > CACHE_SIZE:
+        _CACHE.popitem(last=False)
+    return course
+
+
+def _course(world: Scenario, shaped: shaping.Shaped, count: int, spaces) -> Course:
+    index = {g.name: i for i, g in enumerate(world.gates)}
+    pieces: list[np.ndarray] = [shaped.first]
+    crossings = [(i, index[g], 1) for i, g in shaped.crossings[0]]
+    offset = len(shaped.first) - 1
+    junctions = []
+    if shaped.lap is not None:
+        junctions.append(offset)
+        for k in range(count):
+            pieces.append(shaped.lap[1:])
+            crossings += [(offset + i, index[g], k + 2) for i, g in shaped.crossings[1]]
+            offset += len(shaped.lap) - 1
+            junctions.append(offset)
+    pieces.append(shaped.last[1:])
+    return Course(shaped, np.vstack(pieces), tuple(crossings), tuple(junctions), spaces)
+
+
+def plan_from_state(
+    scenario: Scenario,
+    options: PlanOptions,
+    state: RobotState,
+    progress: Progress,
+    obstacles: tuple[Obstacle, ...] = (),
+    limits: DriveLimits | None = None,
+) -> Plan:
+    """The rest of the mission from ``state`` (module docstring); BalanceBotError when refused."""
+    began = time.perf_counter()
+    limits = limits if limits is not None else default_limits()
+    if scenario.waypoints:
+        raise BalanceBotError.of(
+            ErrorCode.INVALID_REQUEST,
+            "a plan from a state needs a gate course: this scenario has waypoints",
+            "state",
+        )
+    if options.objective != "time":
+        raise BalanceBotError.of(
+            ErrorCode.INVALID_REQUEST,
+            "a plan from a state is a timed one: send objective time",
+            "objective",
+        )
+    world = replace(scenario, obstacles=scenario.obstacles + tuple(obstacles))
+    progress = _normalised(world, progress)
+    course = shaped_course(world, options, limits)
+    lo, hi = _window(course, world, progress)
+    space = _space(course, world, progress, state, lo, hi)
+    _check_start(world, space, state)
+    traj, _, start = _rejoin(course, world, progress, space, state, lo, hi, limits)
+    waypoints = _waypoints(world, course, state, start)
+    plan = Plan(
+        planner=options.planner,
+        scenario=scenario.name,
+        length_m=polyline_length([(w.x, w.y) for w in waypoints]),
+        planning_time_s=time.perf_counter() - began,
+        waypoints=tuple(waypoints),
+        extra={
+            "objective": "time",
+            "trajectory": traj.to_wire(),
+            "replan": {
+                "from": {"x": state.x, "y": state.y, "theta": state.theta, "v": state.v},
+                "next_gate": progress.next_gate,
+                "lap": progress.lap,
+                "rejoin_m": float(start["rejoin_m"]),
+                "turned_in_place": bool(start["turned"]),
+                "entry_v": float(start["entry_v"]),
+            },
+        },
+    )
+    return replace(plan, planning_time_s=time.perf_counter() - began)
+
+
+def _normalised(world: Scenario, progress: Progress) -> Progress:
+    n, laps = len(world.gates), world.laps
+    if not 1 <= progress.lap <= laps:
+        raise BalanceBotError.of(
+            ErrorCode.INVALID_REQUEST,
+            f"progress.lap must be between 1 and {laps}, got {progress.lap}",
+            "progress.lap",
+        )
+    if not 0 <= progress.next_gate <= n:
+        raise BalanceBotError.of(
+            ErrorCode.INVALID_REQUEST,
+            f"progress.next_gate must be between 0 and {n}, got {progress.next_gate}",
+            "progress.next_gate",
+        )
+    if progress.next_gate == n and progress.lap < laps:
+        return Progress(0, progress.lap + 1)
+    return progress
+
+
+def _crossing(course: Course, gate: int, lap: int) -> int:
+    return next(i for i, g, k in course.crossings if g == gate and k == lap)
+
+
+def _window(course: Course, world: Scenario, progress: Progress) -> tuple[int, int]:
+    """The course's points between the last crossing passed and the next one due."""
+    n, gate, lap = len(world.gates), progress.next_gate, progress.lap
+    if gate > 0:
+        lo = _crossing(course, gate - 1, lap)
+    elif lap > 1:
+        lo = _crossing(course, n - 1, lap - 1)
+    else:
+        lo = 0
+    hi = _crossing(course, gate, lap) if gate < n else len(course.xy) - 1
+    return lo, hi
+
+
+def _closed(world: Scenario, progress: Progress) -> frozenset[str]:
+    """The gates closed now: those of this lap not passed yet (after the last lap: none)."""
+    if progress.next_gate >= len(world.gates):
+        return frozenset()
+    return frozenset(g.name for g in world.gates[progress.next_gate :])
+
+
+def _space(course, world, progress, state, lo, hi) -> ConfigurationSpace:
+    """The space a rejoin is checked in: the gates still closed, except the next one when the
+    robot is already in its passage and the last one passed while the robot is still in its
+    passage (where the gate rule opens them)."""
+    closed = _closed(world, progress)
+    n = len(world.gates)
+    reach = shaping.WINDOW_SCALE * (world.robot.radius + shaping.MARGIN_M)
+    near = _nearest(course.xy, state, lo, hi)
+    if progress.next_gate < n and polyline_length(course.xy[near : hi + 1]) <= reach:
+        closed = closed - {world.gates[progress.next_gate].name}
+    if n and (progress.next_gate > 0 or progress.lap > 1):
+        if polyline_length(course.xy[lo : near + 1]) <= reach:
+            closed = closed - {world.gates[progress.next_gate - 1].name}
+    return course.spaces(closed)
+
+
+def _check_start(world: Scenario, space: ConfigurationSpace, state: RobotState) -> None:
+    a, r = world.arena, world.robot.radius
+    wall = min(state.x - a.xmin, a.xmax - state.x, state.y - a.ymin, a.ymax - state.y)
+    if wall <= r:
+        where = "outside the arena" if wall < 0.0 else "too close to the arena's edge"
+        raise BalanceBotError.of(
+            ErrorCode.START_OUT_OF_BOUNDS,
+            f"the robot at ({state.x:.3f}, {state.y:.3f}) is {where}: the footprint "
+            f"(radius {r:g} m) must fit inside",
+            "state",
+        )
+    if not space.point_free(state.x, state.y):
+        raise BalanceBotError.of(
+            ErrorCode.START_OCCUPIED,
+            f"the robot at ({state.x:.3f}, {state.y:.3f}) is occupied: its footprint touches "
+            "an obstacle, a post or a gate still closed",
+            "state",
+        )
+
+
+def _nearest(xy: np.ndarray, state: RobotState, lo: int, hi: int) -> int:
+    d = np.hypot(xy[lo : hi + 1, 0] - state.x, xy[lo : hi + 1, 1] - state.y)
+    return lo + int(np.argmin(d))
+
+
+def _tangent(xy: np.ndarray, j: int) -> np.ndarray:
+    a, b = xy[max(0, j - 2)], xy[min(len(xy) - 1, j + 2)]
+    t = b - a
+    return t / max(np.hypot(*t), 1e-12)
+
+
+def _bezier(p0, h0, p3, t3, handle: float) -> np.ndarray:
+    p1, p2 = p0 + handle * h0, p3 - handle * t3
+    chord = float(np.hypot(*(p3 - p0)))
+    n = max(8, math.ceil(1.5 * chord / CURVE_SPACING_M))
+    u = np.linspace(0.0, 1.0, n)[:, None]
+    return (1 - u) ** 3 * p0 + 3 * (1 - u) ** 2 * u * p1 + 3 * (1 - u) * u**2 * p2 + u**3 * p3
+
+
+def _free(space: ConfigurationSpace, xy: np.ndarray) -> bool:
+    """Every segment of ``xy`` passes the exact swept-disk check (as shaping verifies)."""
+    clear = space.clearances(xy)
+    if np.any(clear <= 0.0):
+        return False
+    half = 0.5 * np.hypot(*np.diff(xy, axis=0).T)
+    near = np.flatnonzero(np.minimum(clear[:-1], clear[1:]) <= half)
+    return all(space.segment_free(tuple(xy[i]), tuple(xy[i + 1])) for i in near)
+
+
+def _rejoin(course, world, progress, space, state, lo, hi, limits):
+    """The rejoin that can be driven fastest from the robot's speed (the nearest of those
+    that take it whole): ``(trajectory, connector, info)``. A join comes before the next
+    gate's crossing, or after it when the connector itself passes the gate (straight through
+    its posts, in its direction: a robot close to the gate)."""
+    from balancebot.planner_service.trajectory.timing import max_start_speed
+
+    xy = course.xy
+    p0 = np.array([state.x, state.y])
+    moving = state.v > REST_SPEED_MPS
+    heading = np.array([math.cos(state.theta), math.sin(state.theta)])
+    near = _nearest(xy, state, lo, hi)
+    s = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(xy[near:], axis=0).T))])
+    least = SPEED_REACH_S * max(state.v, 0.0)
+    n = len(world.gates)
+    gate = world.gates[progress.next_gate] if progress.next_gate < n else None
+    # Beyond the gate after the next one no join is tried: the connector would skip a gate.
+    after = _after_next(course, progress, n)
+    through = course.spaces(space.closed_gates - {gate.name}) if gate is not None else space
+    best = None  # (entry speed, curve, j, crossing): the fastest entry found
+    for d in JOIN_DISTANCES_M:
+        if d < least:
+            continue
+        j = min(near + int(np.searchsorted(s, d)), len(xy) - 2)
+        if j >= after - 1:
+            break
+        passes = gate is not None and j >= hi - 1
+        pj, tj = xy[j], _tangent(xy, j)
+        chord = float(np.hypot(*(pj - p0)))
+        if chord < 1e-6:
+            continue
+        h0 = heading if moving else (pj - p0) / chord
+        for f in TANGENT_FACTORS:
+            curve = _bezier(p0, h0, pj, tj, f * chord)
+            crossing = _passes(curve, world, gate) if passes else None
+            if passes and crossing is None:
+                continue
+            if not _free(through if passes else space, curve):
+                continue
+            entry = state.v
+            if moving:
+                ahead = np.vstack([curve, xy[j + 1 : j + 1 + BRAKING_POINTS]])
+                entry = min(state.v, max_start_speed(ahead, limits))
+            if best is None or entry > best[0] + 1e-9:
+                best = (entry, curve, j, crossing)
+            if entry >= state.v - 1e-9:
+                break
+        if best is not None and best[0] >= state.v - 1e-9:
+            break
+    if best is None:
+        raise BalanceBotError.of(
+            ErrorCode.NO_VALID_PATH,
+            f"no way back onto the course from ({state.x:.3f}, {state.y:.3f}) at "
+            f"{state.v:.2f} m/s: hold, and ask again from rest",
+            "state",
+        )
+    entry, curve, j, crossing = best
+    traj = None
+    for slower in ENTRY_RETRIES:  # the whole path's ends differ a little from the bound's
+        try:
+            traj = _timed(course, curve, j, replace(state, v=entry * slower), moving, limits)
+            break
+        except ValueError:
+            continue
+    if traj is None:
+        raise BalanceBotError.of(
+            ErrorCode.NO_VALID_PATH,
+            f"the way back onto the course from ({state.x:.3f}, {state.y:.3f}) cannot be "
+            f"driven from {state.v:.2f} m/s: hold, and ask again from rest",
+            "state",
+        )
+    entry *= slower
+    info = {
+        "rejoin_m": polyline_length(curve),
+        "turned": not moving,
+        "join": j,
+        "entry_v": entry,
+        "crossing": None if crossing is None else (crossing, gate.name),
+    }
+    return traj, curve, info
+
+
+def _after_next(course: Course, progress: Progress, n: int) -> int:
+    """Course index of the crossing after the next one due (the course's end if none)."""
+    if progress.next_gate >= n:
+        return len(course.xy)
+    gate, lap = progress.next_gate + 1, progress.lap
+    if gate == n:
+        gate, lap = 0, lap + 1
+    found = [i for i, g, k in course.crossings if g == gate and k == lap]
+    return found[0] if found else len(course.xy)
+
+
+def _passes(curve: np.ndarray, world: Scenario, spec) -> tuple[float, float] | None:
+    """Where ``curve`` crosses the gate's line between its posts in its direction, once and
+    never back; None if it does not."""
+    from balancebot.geometry.gates import make_gate
+
+    gate = make_gate(spec, world.robot.radius)
+    a, b, normal = np.asarray(gate.right), np.asarray(gate.left), np.asarray(gate.normal)
+    side = (curve - a) @ normal
+    ups = np.flatnonzero((side[:-1] < 0.0) & (side[1:] >= 0.0))
+    downs = np.flatnonzero((side[:-1] >= 0.0) & (side[1:] < 0.0))
+    if len(ups) != 1 or len(downs):
+        return None
+    h = int(ups[0])
+    f = side[h] / (side[h] - side[h + 1])
+    point = curve[h] + f * (curve[h + 1] - curve[h])
+    along = float(np.dot(point - a, b - a) / np.dot(b - a, b - a))
+    return (float(point[0]), float(point[1])) if 0.0 <= along <= 1.0 else None
+
+
+def _timed(course, curve, j, state, moving, limits):
+    """The connector ``curve`` and the course after point ``j`` timed from the robot's speed
+    (a rotation first when at rest); the laps still whole are timed as repeats."""
+    from balancebot.planner_service.trajectory.mission import time_mission
+    from balancebot.planner_service.trajectory.timing import time_path
+
+    heading = None if moving else state.theta
+    v0 = max(0.0, state.v) if moving else 0.0
+    xy, shaped = course.xy, course.shaped
+    ahead = [k for k in course.junctions if k > j]
+    if not ahead:
+        path = np.vstack([curve, xy[j + 1 :]])
+        return time_path(path, limits, start_heading=heading, v_start=v0)
+    first = np.vstack([curve, xy[j + 1 : ahead[0] + 1]])
+    return time_mission(
+        first, shaped.lap, len(ahead) - 1, shaped.last, limits, start_heading=heading, v_start=v0
+    )
+
+
+def _waypoints(world, course, state, start) -> list[Waypoint]:
+    """Start at the robot, a ``cross`` waypoint at every crossing still due, the goal."""
+    j = start["join"]
+    names = [g.name for g in world.gates]
+    out = [Waypoint(state.x, state.y, kind="start")]
+    if start["crossing"] is not None:
+        (cx, cy), gate = start["crossing"]
+        out.append(Waypoint(cx, cy, "cross", gate))
+    marks = [(i, names[g]) for i, g, _ in course.crossings if i > j]
+    xy = course.xy
+    prev = j
+    for i, gate in marks:
+        out += _simplified(xy[prev : i + 1])
+        out.append(Waypoint(float(xy[i][0]), float(xy[i][1]), "cross", gate))
+        prev = i
+    out += _simplified(xy[prev:])
+    end = world.goal.xy
+    out.append(Waypoint(float(end[0]), float(end[1]), kind="goal"))
+    return out
+
+
+def _simplified(xy: np.ndarray) -> list[Waypoint]:
+    import shapely
+
+    if len(xy) < 3:
+        return []
+    line = shapely.simplify(shapely.LineString(xy), shaping.WAYPOINT_TOLERANCE_M)
+    return [Waypoint(float(x), float(y)) for x, y in list(line.coords)[1:-1]]
