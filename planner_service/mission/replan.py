@@ -29,7 +29,6 @@ from __future__ import annotations
 
 import math
 import time
-from collections import OrderedDict
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -39,6 +38,13 @@ from balancebot.errors import BalanceBotError, ErrorCode
 from balancebot.geometry.cspace import ConfigurationSpace
 from balancebot.planner_service.api import Plan, PlanOptions, Waypoint
 from balancebot.planner_service.mission import shaping
+from balancebot.planner_service.mission.course import (
+    Course,
+    bezier,
+    offset_rejoin,
+    shaped_course,
+    tangent_at,
+)
 from balancebot.planner_service.mission.postprocess import polyline_length
 from balancebot.scenario.model import Obstacle, Scenario
 
@@ -51,14 +57,14 @@ SPEED_REACH_S = 0.4
 """A join is at least this many seconds of the robot's speed ahead (room to bend), s."""
 TANGENT_FACTORS = (0.4, 0.6, 0.25)
 """Bezier handle lengths tried, as fractions of the chord to the join."""
-CURVE_SPACING_M = 0.01
 ENTRY_RETRIES = (1.0 - 1e-6, 0.97, 0.9, 0.8)
 """Fractions of the bounded entry speed tried in turn when timing the whole path."""
+HEADING_SLACK_RAD = 0.15
+"""A robot heading this close to the course's tangent may start along the tangent, rad (the
+tracker takes the difference out)."""
 BRAKING_POINTS = 300
 """Course points (about 1 cm apart) after a join that bound the entry speed: more than the
 robot needs to brake from its top speed."""
-CACHE_SIZE = 16
-"""Shaped courses kept per process (one per world and options)."""
 
 
 @dataclass(frozen=True)
@@ -82,60 +88,6 @@ class Progress:
 
     next_gate: int = 0
     lap: int = 1
-
-
-@dataclass(frozen=True, eq=False)
-class Course:
-    """A shaped course as one dense path: its points, each gate crossing as
-    ``(point index, gate index, lap)``, the indices where each lap's part ends (the first
-    part's end, then each lap copy's: none for a one-lap course) and the configuration spaces
-    of the true world, one per set of closed gates."""
-
-    shaped: shaping.Shaped
-    xy: np.ndarray
-    crossings: tuple[tuple[int, int, int], ...]
-    junctions: tuple[int, ...]
-    spaces: object
-
-
-_CACHE: OrderedDict[tuple, Course] = OrderedDict()
-
-
-def shaped_course(world: Scenario, options: PlanOptions, limits: DriveLimits) -> Course:
-    """The time objective's shaped course of ``world`` (cached per world, options and limits)."""
-    key = (world, replace(options, time_limit_s=0.0), limits)
-    hit = _CACHE.get(key)
-    if hit is not None:
-        _CACHE.move_to_end(key)
-        return hit
-    from balancebot.planner_service.mission.planner import Spaces, plan_route
-    from balancebot.planner_service.mission.timed import route_parts
-
-    route = plan_route(world, options)
-    parts = route_parts(route.legs)
-    shaped = shaping.shape_route(route.scenario, parts, route.spaces, limits)
-    course = _course(world, shaped, parts.count, Spaces(world))
-    _CACHE[key] = course
-    while len(_CACHE) > CACHE_SIZE:
-        _CACHE.popitem(last=False)
-    return course
-
-
-def _course(world: Scenario, shaped: shaping.Shaped, count: int, spaces) -> Course:
-    index = {g.name: i for i, g in enumerate(world.gates)}
-    pieces: list[np.ndarray] = [shaped.first]
-    crossings = [(i, index[g], 1) for i, g in shaped.crossings[0]]
-    offset = len(shaped.first) - 1
-    junctions = []
-    if shaped.lap is not None:
-        junctions.append(offset)
-        for k in range(count):
-            pieces.append(shaped.lap[1:])
-            crossings += [(offset + i, index[g], k + 2) for i, g in shaped.crossings[1]]
-            offset += len(shaped.lap) - 1
-            junctions.append(offset)
-    pieces.append(shaped.last[1:])
-    return Course(shaped, np.vstack(pieces), tuple(crossings), tuple(junctions), spaces)
 
 
 def plan_from_state(
@@ -244,9 +196,9 @@ def _space(course, world, progress, state, lo, hi) -> ConfigurationSpace:
     near = _nearest(course.xy, state, lo, hi)
     if progress.next_gate < n and polyline_length(course.xy[near : hi + 1]) <= reach:
         closed = closed - {world.gates[progress.next_gate].name}
-    if n and (progress.next_gate > 0 or progress.lap > 1):
-        if polyline_length(course.xy[lo : near + 1]) <= reach:
-            closed = closed - {world.gates[progress.next_gate - 1].name}
+    behind = n and (progress.next_gate > 0 or progress.lap > 1)
+    if behind and polyline_length(course.xy[lo : near + 1]) <= reach:
+        closed = closed - {world.gates[progress.next_gate - 1].name}
     return course.spaces(closed)
 
 
@@ -273,20 +225,6 @@ def _check_start(world: Scenario, space: ConfigurationSpace, state: RobotState) 
 def _nearest(xy: np.ndarray, state: RobotState, lo: int, hi: int) -> int:
     d = np.hypot(xy[lo : hi + 1, 0] - state.x, xy[lo : hi + 1, 1] - state.y)
     return lo + int(np.argmin(d))
-
-
-def _tangent(xy: np.ndarray, j: int) -> np.ndarray:
-    a, b = xy[max(0, j - 2)], xy[min(len(xy) - 1, j + 2)]
-    t = b - a
-    return t / max(np.hypot(*t), 1e-12)
-
-
-def _bezier(p0, h0, p3, t3, handle: float) -> np.ndarray:
-    p1, p2 = p0 + handle * h0, p3 - handle * t3
-    chord = float(np.hypot(*(p3 - p0)))
-    n = max(8, math.ceil(1.5 * chord / CURVE_SPACING_M))
-    u = np.linspace(0.0, 1.0, n)[:, None]
-    return (1 - u) ** 3 * p0 + 3 * (1 - u) ** 2 * u * p1 + 3 * (1 - u) * u**2 * p2 + u**3 * p3
 
 
 def _free(space: ConfigurationSpace, xy: np.ndarray) -> bool:
@@ -326,17 +264,24 @@ def _rejoin(course, world, progress, space, state, lo, hi, limits):
         if j >= after - 1:
             break
         passes = gate is not None and j >= hi - 1
-        pj, tj = xy[j], _tangent(xy, j)
+        pj, tj = xy[j], tangent_at(xy, j)
         chord = float(np.hypot(*(pj - p0)))
         if chord < 1e-6:
             continue
         h0 = heading if moving else (pj - p0) / chord
-        for f in TANGENT_FACTORS:
-            curve = _bezier(p0, h0, pj, tj, f * chord)
-            crossing = _passes(curve, world, gate) if passes else None
-            if passes and crossing is None:
+        curves = [offset_rejoin(xy, near, j, p0, h0)]
+        along = tangent_at(xy, near)
+        if moving and float(np.dot(along, h0)) >= math.cos(HEADING_SLACK_RAD):
+            # Beside a post the course leaves no room to turn: start along the course itself.
+            curves.append(offset_rejoin(xy, near, j, p0, along))
+        curves += [bezier(p0, h0, pj, tj, f * chord) for f in TANGENT_FACTORS]
+        for curve in curves:
+            # The next gate's bar only forbids crossing its line early or the wrong way: with
+            # the crossing checked, the connector is checked with that gate open.
+            crossing = _passes(curve, world, gate) if gate is not None else None
+            if gate is not None and (crossing is _NOT_CLEAR or (crossing is None) == passes):
                 continue
-            if not _free(through if passes else space, curve):
+            if not _free(through, curve):
                 continue
             entry = state.v
             if moving:
@@ -392,23 +337,40 @@ def _after_next(course: Course, progress: Progress, n: int) -> int:
     return found[0] if found else len(course.xy)
 
 
-def _passes(curve: np.ndarray, world: Scenario, spec) -> tuple[float, float] | None:
-    """Where ``curve`` crosses the gate's line between its posts in its direction, once and
-    never back; None if it does not."""
+_NOT_CLEAR = "not clear"
+
+
+def _passes(curve: np.ndarray, world: Scenario, spec):
+    """How ``curve`` meets the gate: the point where it crosses the gate's line between the
+    posts in the gate's direction (once, never back), None if it stays before the line, or
+    :data:`_NOT_CLEAR` for anything else. A robot already across the line, in the passage
+    (its count lagged), passes it where it stands."""
     from balancebot.geometry.gates import make_gate
 
     gate = make_gate(spec, world.robot.radius)
     a, b, normal = np.asarray(gate.right), np.asarray(gate.left), np.asarray(gate.normal)
     side = (curve - a) @ normal
-    ups = np.flatnonzero((side[:-1] < 0.0) & (side[1:] >= 0.0))
-    downs = np.flatnonzero((side[:-1] >= 0.0) & (side[1:] < 0.0))
-    if len(ups) != 1 or len(downs):
-        return None
-    h = int(ups[0])
-    f = side[h] / (side[h] - side[h + 1])
-    point = curve[h] + f * (curve[h + 1] - curve[h])
-    along = float(np.dot(point - a, b - a) / np.dot(b - a, b - a))
-    return (float(point[0]), float(point[1])) if 0.0 <= along <= 1.0 else None
+    span = np.dot(b - a, b - a)
+
+    def between(p) -> bool:
+        return 0.0 <= float(np.dot(p - a, b - a) / span) <= 1.0
+
+    def where(h: int) -> np.ndarray:
+        f = side[h] / (side[h] - side[h + 1])
+        return curve[h] + f * (curve[h + 1] - curve[h])
+
+    # Only crossings between the posts count: beyond them the line is no gate.
+    rising = np.flatnonzero((side[:-1] < 0.0) & (side[1:] >= 0.0))
+    ups = [p for h in rising if between(p := where(h))]
+    falling = np.flatnonzero((side[:-1] >= 0.0) & (side[1:] < 0.0))
+    downs = [h for h in falling if between(where(h))]
+    if downs or len(ups) > 1:
+        return _NOT_CLEAR
+    if ups:
+        return (float(ups[0][0]), float(ups[0][1]))
+    if 0.0 <= side[0] <= 2.0 * world.robot.radius and between(curve[0]):
+        return (float(curve[0][0]), float(curve[0][1]))
+    return None
 
 
 def _timed(course, curve, j, state, moving, limits):

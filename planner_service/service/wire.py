@@ -23,7 +23,7 @@ from typing import Any
 from balancebot.errors import BalanceBotError, ErrorCode, Problem
 from balancebot.planner_service.api import OBJECTIVES, PLANNER_IDS, PlanOptions
 from balancebot.planner_service.mission.clearance import MAX_CLEARANCE_M
-from balancebot.planner_service.service import strict_json
+from balancebot.planner_service.service import replan_wire, strict_json
 from balancebot.scenario import catalog
 from balancebot.scenario.model import Scenario
 
@@ -52,10 +52,6 @@ REQUEST_KEYS = (
     "progress",
     "obstacles",
 )
-STATE_KEYS = ("x", "y", "theta", "v", "omega")
-"""A replan's robot state (docs/interface.md): x, y (m), theta (rad) required; v (m/s, >= 0)
-and omega (rad/s) default 0."""
-PROGRESS_KEYS = ("next_gate", "lap")
 OPTION_KEYS = ("resolution_m", "clearance_m", "objective")
 
 
@@ -336,51 +332,6 @@ def _read_objective(data: dict) -> dict:
     return {"objective": next(iter(found.values()))} if found else {}
 
 
-def _read_state(data: dict) -> dict:
-    """``state``, ``progress`` and ``obstacles``: a replan's (docs/interface.md)."""
-    if "state" not in data:
-        for key in ("progress", "obstacles"):
-            if key in data:
-                raise _invalid(f"{key} is for a plan from a state: send state too", key)
-        return {}
-    state = _fields(data["state"], "state", STATE_KEYS, required=("x", "y", "theta"))
-    for key in STATE_KEYS:
-        if key in state and not _is_number(state[key]):
-            raise _invalid(
-                f"state.{key} must be a finite number, got {_shown(state[key])}", f"state.{key}"
-            )
-    if state.get("v", 0.0) < 0.0:
-        raise _invalid("state.v must be >= 0 m/s (a replan drives forward)", "state.v")
-    progress = _fields(data.get("progress", {}), "progress", PROGRESS_KEYS, required=())
-    for key, least in (("next_gate", 0), ("lap", 1)):
-        value = progress.get(key, least)
-        if not isinstance(value, int) or isinstance(value, bool) or value < least:
-            raise _invalid(
-                f"progress.{key} must be an integer >= {least}, got {_shown(value)}",
-                f"progress.{key}",
-            )
-    obstacles = data.get("obstacles", [])
-    if not isinstance(obstacles, list):
-        raise _invalid(f"obstacles must be an array, got {_kind(obstacles)}", "obstacles")
-    return {
-        "state": tuple(float(state.get(k, 0.0)) for k in STATE_KEYS),
-        "progress": (progress.get("next_gate", 0), progress.get("lap", 1)),
-        "obstacles": obstacles,
-    }
-
-
-def _fields(value: object, where: str, allowed: tuple, required: tuple) -> dict:
-    if not isinstance(value, dict):
-        raise _invalid(f"{where} must be an object, got {_kind(value)}", where)
-    for key in value:
-        if key not in allowed:
-            raise _invalid(f"unknown key {key!r} (allowed: {', '.join(allowed)})", f"{where}.{key}")
-    for key in required:
-        if key not in value:
-            raise _invalid(f"{where}.{key} is required", f"{where}.{key}")
-    return value
-
-
 _READERS = (
     _read_scenario,
     _read_planner,
@@ -388,7 +339,7 @@ _READERS = (
     _read_seed,
     _read_options,
     _read_objective,
-    _read_state,
+    replan_wire.read_state,
 )
 
 

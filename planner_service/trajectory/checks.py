@@ -69,20 +69,21 @@ def _limits(traj: Trajectory, tol: float) -> list[str]:
     return problems
 
 
-def check(traj: Trajectory, tol: float = 1e-3) -> list[str]:
+def check(traj: Trajectory, tol: float = 1e-3, *, from_rest: bool = True) -> list[str]:
     """Every way ``traj`` is inconsistent or exceeds its limits; empty when it is sound.
 
     ``tol`` is the slack in SI units on each sample (m, rad, m/s, rad/s); speed differences get
     ``2 tol / dt_s``, the integration of speeds to poses what the midpoint rule misses at the
     limits' accelerations. Checked: ``t = k dt_s``; rest at both ends; positions and headings follow
     from ``v``, ``theta`` and ``omega``; each wheel's rim speed, the yaw rate, the lateral
-    acceleration and ``dv/dt`` within the trajectory's limits.
+    acceleration and ``dv/dt`` within the trajectory's limits. ``from_rest=False``: a replan's
+    trajectory, which starts at the robot's speed (only the end must be at rest).
     """
     problems = []
     k = np.arange(len(traj))
     if np.max(np.abs(traj.t - k * traj.dt_s)) > 1e-9 * max(1.0, traj.duration_s):
         problems.append("t is not k * dt_s")
-    for name, i in (("start", 0), ("end", -1)):
+    for name, i in (("start", 0), ("end", -1))[0 if from_rest else 1 :]:
         if abs(traj.v[i]) > tol or abs(traj.omega[i]) > tol:
             problems.append(
                 f"not at rest at the {name}: v {traj.v[i]:.4g}, omega {traj.omega[i]:.4g}"

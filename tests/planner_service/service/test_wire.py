@@ -221,6 +221,12 @@ LIKELY = {
     "options": st.just({}),
     "scenario": st.just({}),
     "objective": st.sampled_from(["length", "time", "fast"]),
+    "state": st.fixed_dictionaries(
+        {"x": st.floats(-2, 2), "y": st.floats(-2, 2), "theta": st.floats(-4, 4)},
+        optional={"v": st.floats(-1, 2), "omega": st.floats(-3, 3)},
+    ),
+    "progress": st.fixed_dictionaries({}, optional={"next_gate": st.integers(-1, 5)}),
+    "obstacles": st.just([{"circle": {"center": [0, 0], "radius": 0.1}}]),
 }
 TOP = st.fixed_dictionaries(
     {"version": st.just(1)},

@@ -1,0 +1,66 @@
+"""A replan's fields of a plan request (docs/interface.md, "Plan request"): ``state``,
+``progress`` and ``obstacles``, checked with the rest of the envelope by :mod:`.wire`. The
+obstacles' own schema is checked in the worker (``PlanRequest.replan_args``)."""
+
+from __future__ import annotations
+
+from balancebot.errors import BalanceBotError, ErrorCode
+
+STATE_KEYS = ("x", "y", "theta", "v", "omega")
+"""A replan's robot state: x, y (m), theta (rad) required; v (m/s, >= 0) and omega (rad/s)
+default 0."""
+PROGRESS_KEYS = ("next_gate", "lap")
+
+
+def read_state(data: dict) -> dict:
+    """``state``, ``progress`` and ``obstacles``: a replan's (docs/interface.md)."""
+    from balancebot.planner_service.service.wire import _is_number as _finite
+    from balancebot.planner_service.service.wire import _kind, _shown
+
+    if "state" not in data:
+        for key in ("progress", "obstacles"):
+            if key in data:
+                raise _invalid(f"{key} is for a plan from a state: send state too", key)
+        return {}
+    state = _fields(data["state"], "state", STATE_KEYS, required=("x", "y", "theta"))
+    for key in STATE_KEYS:
+        if key in state and not _finite(state[key]):
+            raise _invalid(
+                f"state.{key} must be a finite number, got {_shown(state[key])}", f"state.{key}"
+            )
+    if state.get("v", 0.0) < 0.0:
+        raise _invalid("state.v must be >= 0 m/s (a replan drives forward)", "state.v")
+    progress = _fields(data.get("progress", {}), "progress", PROGRESS_KEYS, required=())
+    for key, least in (("next_gate", 0), ("lap", 1)):
+        value = progress.get(key, least)
+        if not isinstance(value, int) or isinstance(value, bool) or value < least:
+            raise _invalid(
+                f"progress.{key} must be an integer >= {least}, got {_shown(value)}",
+                f"progress.{key}",
+            )
+    obstacles = data.get("obstacles", [])
+    if not isinstance(obstacles, list):
+        raise _invalid(f"obstacles must be an array, got {_kind(obstacles)}", "obstacles")
+    return {
+        "state": tuple(float(state.get(k, 0.0)) for k in STATE_KEYS),
+        "progress": (progress.get("next_gate", 0), progress.get("lap", 1)),
+        "obstacles": obstacles,
+    }
+
+
+def _fields(value: object, where: str, allowed: tuple, required: tuple) -> dict:
+    from balancebot.planner_service.service.wire import _kind
+
+    if not isinstance(value, dict):
+        raise _invalid(f"{where} must be an object, got {_kind(value)}", where)
+    for key in value:
+        if key not in allowed:
+            raise _invalid(f"unknown key {key!r} (allowed: {', '.join(allowed)})", f"{where}.{key}")
+    for key in required:
+        if key not in value:
+            raise _invalid(f"{where}.{key} is required", f"{where}.{key}")
+    return value
+
+
+def _invalid(message: str, field_path: str) -> BalanceBotError:
+    return BalanceBotError.of(ErrorCode.INVALID_REQUEST, message, field_path)

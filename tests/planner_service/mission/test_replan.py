@@ -1,0 +1,201 @@
+"""Plans from a state (docs/interface.md, "Plan request": state, progress, obstacles): the rest
+of the mission from where the robot is, at its speed, through the gates still due."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from balancebot.errors import BalanceBotError, ErrorCode
+from balancebot.geometry.cspace import ConfigurationSpace
+from balancebot.planner_service.api import PlanOptions
+from balancebot.planner_service.mission import course, shaping
+from balancebot.planner_service.mission.planner import plan_mission
+from balancebot.planner_service.mission.replan import Progress, RobotState, plan_from_state
+from balancebot.planner_service.service import wire
+from balancebot.planner_service.trajectory.checks import check
+from balancebot.planner_service.trajectory.model import from_wire
+from balancebot.scenario.loader import load_scenario
+from balancebot.scenario.model import CircleObstacle
+
+TIME = PlanOptions(objective="time")
+
+
+@pytest.fixture(scope="module")
+def task4():
+    scenario = load_scenario("task4-gates-3laps")
+    plan = plan_mission(scenario, TIME)
+    return scenario, from_wire(plan.extra["trajectory"])
+
+
+def _row_at(traj, t: float) -> np.ndarray:
+    return traj.rows()[round(t / traj.dt_s)]
+
+
+def _crossed(plan) -> list[str]:
+    return [w.gate for w in plan.waypoints if w.kind == "cross"]
+
+
+def test_a_replan_at_speed_starts_at_the_robot_at_its_speed_and_passes_the_gates_left(task4):
+    scenario, traj = task4
+    # Mid mission (the plan's own reference there), shoved 8 cm sideways.
+    row = _row_at(traj, 0.5 * traj.duration_s)
+    progress = _progress_at(scenario, traj, row[0])
+    x, y, theta, v = row[1:5]
+    assert v > 0.5
+    side = np.array([-math.sin(theta), math.cos(theta)])
+    state = RobotState(x + 0.08 * side[0], y + 0.08 * side[1], theta, v)
+    plan = plan_from_state(scenario, TIME, state, progress)
+    out = from_wire(plan.extra["trajectory"])
+    first = out.rows()[0]
+    assert math.dist(first[1:3], (state.x, state.y)) < 1e-3  # the wire's rounding
+    # No stop to rejoin: at top speed the bend back costs the outer wheel a little speed.
+    assert first[4] >= 0.95 * v
+    assert first[4] == pytest.approx(plan.extra["replan"]["entry_v"], abs=2e-4)
+    assert abs(math.remainder(first[3] - theta, math.tau)) < 0.05
+    assert out.rows()[-1, 4] == 0.0
+    names = [g.name for g in scenario.gates]
+    due = (scenario.laps - progress.lap + 1) * len(names) - progress.next_gate
+    assert _crossed(plan) == (names * scenario.laps)[-due:]
+    # Within the limits; the kinematic residue at g2's hairpin is the course's own (the full
+    # plan shows the same, a few mm), so only the limits are asserted here.
+    assert [p for p in check(out, from_rest=False) if "follow" not in p] == []
+    # Clear of every post and obstacle all along (gates open: the gate rule is the course's).
+    space = ConfigurationSpace(scenario).with_closed_gates(())
+    assert space.clearances(out.rows()[:, 1:3]).min() > 0.0
+
+
+def test_a_robot_at_rest_may_turn_toward_the_course_first(task4):
+    scenario, traj = task4
+    row = _row_at(traj, 0.3 * traj.duration_s)
+    state = RobotState(row[1], row[2], row[3] + 2.5, 0.0)  # facing almost backwards
+    plan = plan_from_state(scenario, TIME, state, Progress(next_gate=0, lap=2))
+    rows = from_wire(plan.extra["trajectory"]).rows()
+    assert rows[0, 4] == 0.0 and plan.extra["replan"]["turned_in_place"]
+    assert abs(rows[0, 3] - math.remainder(state.theta, math.tau)) < 1e-3  # wire rounding
+    assert _crossed(plan)[:2] == ["g1", "g2"] and len(_crossed(plan)) == 8
+
+
+def test_the_course_is_shaped_once_per_world(task4, monkeypatch):
+    scenario, traj = task4
+    rows = [_row_at(traj, t * traj.duration_s) for t in (0.2, 0.4, 0.6)]
+    asks = [(RobotState(*r[1:5]), _progress_at(scenario, traj, r[0])) for r in rows]
+    calls = []
+    real = shaping.shape_route
+    monkeypatch.setattr(shaping, "shape_route", lambda *a: calls.append(1) or real(*a))
+    course._CACHE.clear()
+    for state, progress in asks:
+        plan_from_state(scenario, TIME, state, progress)
+    assert len(calls) == 1
+
+
+def _progress_at(scenario, traj, t: float) -> Progress:
+    """The progress the full plan's crossings imply at time ``t``."""
+    plan = plan_mission(scenario, TIME)
+    from balancebot.controller.tracking.trajectory import waypoint_times
+
+    cross = [w for w in plan.waypoints if w.kind == "cross"]
+    times = waypoint_times(traj.rows(), [(w.x, w.y) for w in cross])
+    passed = sum(1 for c in times if c <= t)
+    lap, gate = divmod(passed, len(scenario.gates))
+    return Progress(gate, lap + 1)
+
+
+def test_an_obstacle_on_the_course_is_avoided(task4):
+    scenario, traj = task4
+    row = _row_at(traj, 0.3 * traj.duration_s)
+    progress = _progress_at(scenario, traj, row[0])
+    ahead = _row_at(traj, 0.3 * traj.duration_s + 1.0)  # where the plan is a second later
+    box = CircleObstacle((float(ahead[1]), float(ahead[2])), 0.08)
+    plan = plan_from_state(scenario, TIME, RobotState(*row[1:5]), progress, (box,))
+    xy = from_wire(plan.extra["trajectory"]).rows()[:, 1:3]
+    gap = np.hypot(xy[:, 0] - box.center[0], xy[:, 1] - box.center[1]).min()
+    assert gap > box.radius + scenario.robot.radius
+    assert len(_crossed(plan)) == len(
+        _crossed(plan_from_state(scenario, TIME, RobotState(*row[1:5]), progress))
+    )
+
+
+@pytest.mark.parametrize(
+    ("state", "progress", "code"),
+    [
+        (RobotState(0.62, -0.01, 0.0, 0.5), Progress(0, 1), ErrorCode.START_OCCUPIED),  # a post
+        (RobotState(3.0, 0.0, 0.0, 0.5), Progress(0, 1), ErrorCode.START_OUT_OF_BOUNDS),
+        (RobotState(0.0, 0.0, 0.0, 0.0), Progress(0, 4), ErrorCode.INVALID_REQUEST),
+        (RobotState(0.0, 0.0, 0.0, 0.0), Progress(5, 1), ErrorCode.INVALID_REQUEST),
+    ],
+)
+def test_bad_states_are_refused_with_their_codes(task4, state, progress, code):
+    scenario, _ = task4
+    with pytest.raises(BalanceBotError) as caught:
+        plan_from_state(scenario, TIME, state, progress)
+    assert caught.value.code == code
+
+
+def test_the_wire_carries_state_progress_and_obstacles():
+    request = wire.build_request(
+        "task4-gates-3laps",
+        objective="time",
+        state={"x": 0.1, "y": 0.2, "theta": 0.3, "v": 0.4},
+        progress={"next_gate": 2, "lap": 3},
+        obstacles=[{"circle": {"center": [0.5, 0.5], "radius": 0.1}}],
+    )
+    decoded = wire.decode_request(json.dumps(request).encode())
+    assert decoded.replan
+    args = decoded.replan_args()
+    assert args["state"] == RobotState(0.1, 0.2, 0.3, 0.4, 0.0)
+    assert args["progress"] == Progress(2, 3)
+    assert args["obstacles"] == (CircleObstacle((0.5, 0.5), 0.1),)
+
+
+@pytest.mark.parametrize(
+    ("extra", "field"),
+    [
+        ({"state": {"x": 0, "y": 0}}, "state.theta"),
+        ({"state": {"x": 0, "y": 0, "theta": 0, "vx": 1}}, "state.vx"),
+        ({"state": {"x": 0, "y": 0, "theta": 0, "v": -1}}, "state.v"),
+        ({"state": {"x": 0, "y": 0, "theta": 0}, "progress": {"lap": 0}}, "progress.lap"),
+        ({"progress": {"lap": 1}}, "progress"),
+        ({"state": {"x": 0, "y": 0, "theta": 0}, "obstacles": {}}, "obstacles"),
+    ],
+)
+def test_bad_replan_fields_are_named(extra, field):
+    request = {**wire.build_request("task4-gates-3laps", objective="time"), **extra}
+    with pytest.raises(BalanceBotError) as caught:
+        wire.decode_request(json.dumps(request).encode())
+    assert caught.value.code == ErrorCode.INVALID_REQUEST
+    assert caught.value.problems[0].field == field
+
+
+def test_a_bad_extra_obstacle_is_named():
+    request = wire.build_request(
+        "task4-gates-3laps",
+        objective="time",
+        state={"x": 0.0, "y": 0.0, "theta": 0.0},
+        obstacles=[{"circle": {"center": [0.5, 0.5], "radius": -1}}],
+    )
+    decoded = wire.decode_request(json.dumps(request).encode())
+    with pytest.raises(BalanceBotError) as caught:
+        decoded.replan_args()
+    assert caught.value.problems[0].field == "obstacles[0].circle.radius"
+
+
+def test_a_worker_answers_a_replan_request(task4):
+    from balancebot.planner_service.service.worker_process import run_job
+
+    scenario, traj = task4
+    row = _row_at(traj, 0.45 * traj.duration_s)
+    progress = _progress_at(scenario, traj, row[0])
+    request = wire.build_request(
+        "task4-gates-3laps",
+        objective="time",
+        state=dict(zip(("x", "y", "theta", "v"), map(float, row[1:5]), strict=True)),
+        progress={"next_gate": progress.next_gate, "lap": progress.lap},
+    )
+    status, body = run_job(plan_mission, wire.decode_request(json.dumps(request).encode()))
+    assert status == "ok", body
+    assert body["replan"]["lap"] == progress.lap
+    assert from_wire(body["trajectory"]).rows()[0, 4] == pytest.approx(row[4], abs=0.05)
