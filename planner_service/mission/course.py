@@ -16,6 +16,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from balancebot.controller.limits import DriveLimits
+from balancebot.geometry.gates import make_gate
 from balancebot.planner_service.api import PlanOptions
 from balancebot.planner_service.mission import shaping
 from balancebot.scenario.model import Scenario
@@ -112,3 +113,38 @@ def offset_rejoin(xy: np.ndarray, near: int, j: int, p0, h0) -> np.ndarray:
     e0 = np.asarray(p0, dtype=float) - part[0]
     slope = np.asarray(h0, dtype=float) - tangent_at(xy, near)
     return part + (2 * u**3 - 3 * u**2 + 1) * e0 + (u**3 - 2 * u**2 + u) * length * slope
+
+
+NOT_CLEAR = "not clear"
+
+
+def gate_passage(curve: np.ndarray, world: Scenario, spec):
+    """How ``curve`` meets the gate: the point where it crosses the gate's line between the
+    posts in the gate's direction (once, never back), None if it stays before the line, or
+    :data:`NOT_CLEAR` for anything else. A robot already across the line, in the passage
+    (its count lagged), passes it where it stands."""
+
+    gate = make_gate(spec, world.robot.radius)
+    a, b, normal = np.asarray(gate.right), np.asarray(gate.left), np.asarray(gate.normal)
+    side = (curve - a) @ normal
+    span = np.dot(b - a, b - a)
+
+    def between(p) -> bool:
+        return 0.0 <= float(np.dot(p - a, b - a) / span) <= 1.0
+
+    def where(h: int) -> np.ndarray:
+        f = side[h] / (side[h] - side[h + 1])
+        return curve[h] + f * (curve[h + 1] - curve[h])
+
+    # Only crossings between the posts count: beyond them the line is no gate.
+    rising = np.flatnonzero((side[:-1] < 0.0) & (side[1:] >= 0.0))
+    ups = [p for h in rising if between(p := where(h))]
+    falling = np.flatnonzero((side[:-1] >= 0.0) & (side[1:] < 0.0))
+    downs = [h for h in falling if between(where(h))]
+    if downs or len(ups) > 1:
+        return NOT_CLEAR
+    if ups:
+        return (float(ups[0][0]), float(ups[0][1]))
+    if 0.0 <= side[0] <= 2.0 * world.robot.radius and between(curve[0]):
+        return (float(curve[0][0]), float(curve[0][1]))
+    return None

@@ -39,8 +39,10 @@ from balancebot.geometry.cspace import ConfigurationSpace
 from balancebot.planner_service.api import Plan, PlanOptions, Waypoint
 from balancebot.planner_service.mission import shaping
 from balancebot.planner_service.mission.course import (
+    NOT_CLEAR,
     Course,
     bezier,
+    gate_passage,
     offset_rejoin,
     shaped_course,
     tangent_at,
@@ -278,8 +280,8 @@ def _rejoin(course, world, progress, space, state, lo, hi, limits):
         for curve in curves:
             # The next gate's bar only forbids crossing its line early or the wrong way: with
             # the crossing checked, the connector is checked with that gate open.
-            crossing = _passes(curve, world, gate) if gate is not None else None
-            if gate is not None and (crossing is _NOT_CLEAR or (crossing is None) == passes):
+            crossing = gate_passage(curve, world, gate) if gate is not None else None
+            if gate is not None and (crossing is NOT_CLEAR or (crossing is None) == passes):
                 continue
             if not _free(through, curve):
                 continue
@@ -335,42 +337,6 @@ def _after_next(course: Course, progress: Progress, n: int) -> int:
         gate, lap = 0, lap + 1
     found = [i for i, g, k in course.crossings if g == gate and k == lap]
     return found[0] if found else len(course.xy)
-
-
-_NOT_CLEAR = "not clear"
-
-
-def _passes(curve: np.ndarray, world: Scenario, spec):
-    """How ``curve`` meets the gate: the point where it crosses the gate's line between the
-    posts in the gate's direction (once, never back), None if it stays before the line, or
-    :data:`_NOT_CLEAR` for anything else. A robot already across the line, in the passage
-    (its count lagged), passes it where it stands."""
-    from balancebot.geometry.gates import make_gate
-
-    gate = make_gate(spec, world.robot.radius)
-    a, b, normal = np.asarray(gate.right), np.asarray(gate.left), np.asarray(gate.normal)
-    side = (curve - a) @ normal
-    span = np.dot(b - a, b - a)
-
-    def between(p) -> bool:
-        return 0.0 <= float(np.dot(p - a, b - a) / span) <= 1.0
-
-    def where(h: int) -> np.ndarray:
-        f = side[h] / (side[h] - side[h + 1])
-        return curve[h] + f * (curve[h + 1] - curve[h])
-
-    # Only crossings between the posts count: beyond them the line is no gate.
-    rising = np.flatnonzero((side[:-1] < 0.0) & (side[1:] >= 0.0))
-    ups = [p for h in rising if between(p := where(h))]
-    falling = np.flatnonzero((side[:-1] >= 0.0) & (side[1:] < 0.0))
-    downs = [h for h in falling if between(where(h))]
-    if downs or len(ups) > 1:
-        return _NOT_CLEAR
-    if ups:
-        return (float(ups[0][0]), float(ups[0][1]))
-    if 0.0 <= side[0] <= 2.0 * world.robot.radius and between(curve[0]):
-        return (float(curve[0][0]), float(curve[0][1]))
-    return None
 
 
 def _timed(course, curve, j, state, moving, limits):

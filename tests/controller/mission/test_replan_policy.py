@@ -1,0 +1,73 @@
+"""When the controller replans (controller/mission/replan.py): on invalidation, after an
+interruption, on straying with hysteresis; throttled; one at a time; logged."""
+
+from __future__ import annotations
+
+import itertools
+
+from balancebot.controller.mission.replan import ReplanParams, ReplanPolicy
+
+DT = 0.01
+
+
+def _run(policy: ReplanPolicy, errors, t0: float = 0.0) -> list[tuple[float, str]]:
+    """Step the policy over cross-track ``errors`` (one per period), answering each replan at
+    once; the replans asked, with their times."""
+    asked = []
+    for k, e in enumerate(errors):
+        t = t0 + k * DT
+        reason = policy.due(t, e, 0.0)
+        if reason is not None:
+            policy.sent(t, reason)
+            policy.answered(t + DT, used=True)
+            asked.append((t, reason))
+    return asked
+
+
+def test_a_robot_on_its_trajectory_never_replans():
+    assert _run(ReplanPolicy(), [0.01] * 500) == []
+
+
+def test_straying_replans_once_until_the_robot_comes_back():
+    policy = ReplanPolicy()
+    # Far off for 3 s (the replan's trajectory would bring it back; here it stays off).
+    asked = _run(policy, [0.3] * 300)
+    assert len(asked) == 1 and "strayed 0.30 m" in asked[0][1]
+    # Back on, then off again: a second replan.
+    asked = _run(policy, [0.02] * 50 + [0.3] * 50, t0=3.0)
+    assert len(asked) == 1
+
+
+def test_events_are_throttled_to_two_a_second():
+    policy = ReplanPolicy(ReplanParams(min_interval_s=0.5))
+    asked = []
+    for k in range(200):  # the world changes every period for 2 s
+        t = k * DT
+        policy.invalidate("world changed")
+        reason = policy.due(t, 0.0, 0.0)
+        if reason is not None:
+            policy.sent(t, reason)
+            policy.answered(t, used=True)
+            asked.append(t)
+    assert len(asked) == 4
+    assert all(b - a >= 0.5 - 1e-9 for a, b in itertools.pairwise(asked))
+
+
+def test_no_second_replan_while_one_is_out():
+    policy = ReplanPolicy()
+    policy.after_interruption("hold")
+    reason = policy.due(0.0, 0.0, 0.0)
+    assert reason == "after hold"
+    policy.sent(0.0, reason)
+    policy.invalidate("world changed")
+    assert policy.due(2.0, 0.5, 0.0) is None  # still out
+    policy.answered(2.5, used=False)
+    assert policy.due(2.5, 0.0, 0.0) == "world changed"
+    summary = policy.log.summary()
+    assert summary["replans"] == 1 and summary["replans_used"] == 0
+    assert summary["replan_took_s"] == [2.5]
+
+
+def test_time_behind_counts_as_straying():
+    policy = ReplanPolicy()
+    assert policy.due(0.0, 0.0, 1.5) == "1.5 s behind the trajectory"
