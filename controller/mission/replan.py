@@ -17,7 +17,10 @@ replan's reason, when it was asked, how long it took and whether it was used.
 
 from __future__ import annotations
 
+import logging
 from dataclasses import dataclass, field
+
+_log = logging.getLogger(__name__)
 
 
 @dataclass(frozen=True)
@@ -132,3 +135,118 @@ class ReplanPolicy:
         self._out.took_s = t - self._out.asked_at
         self._out.used = used
         self._out = None
+
+
+class Replanner:
+    """Asks for replans for a :class:`~balancebot.controller.mission.runner.MissionRunner`
+    when its :class:`ReplanPolicy` says so, and swaps each answer in at a period boundary.
+
+    ``base`` is the mission's plan request (a replan adds ``state`` and ``progress`` to it);
+    ``ask(request, now)`` starts one and returns an object whose ``poll(now)`` gives the plan
+    once it has come, None meanwhile, or raises BalanceBotError (the node's ``PlanFetch``).
+    While a replan is out the robot drives on its current trajectory. ``gates`` and ``laps``
+    are the scenario's: the progress sent is the runner's gate count.
+    """
+
+    def __init__(
+        self, runner, base: dict, ask, gates: int, laps: int, policy=None, say=None
+    ) -> None:
+        self.runner = runner
+        self.say = say if say is not None else _log.info
+        """Where the replans are told (the node: stderr)."""
+        self.base = {**base, "objective": "time"}
+        self.ask = ask
+        self.gates, self.laps = gates, laps
+        self.policy = policy if policy is not None else ReplanPolicy()
+        self.last_reason: str | None = None
+        self.last_error: str | None = None
+        self._fetch = None
+        self._asked_at = 0.0
+        self._previous = runner.state
+        self._ready = True
+        self._tracker = None
+        self._since = 0.0
+
+    def step(self, now: float) -> None:
+        """Once a period, before the runner's step: note interruptions, take an answer, ask."""
+        from balancebot.controller.mission.runner import MissionState
+
+        runner, rig = self.runner, self.runner.rig
+        state, ready = runner.state, bool(getattr(rig, "ready", True))
+        if state == MissionState.DRIVING and self._previous in _INTERRUPTIONS:
+            self.policy.after_interruption(_INTERRUPTIONS[self._previous])
+        if ready and not self._ready and runner.started_at is not None:
+            self.policy.after_interruption("re-arm")
+        self._previous, self._ready = state, ready
+        if self._fetch is not None:
+            self._take(now)
+            return
+        tracker = runner.tracker
+        if state != MissionState.DRIVING or not hasattr(tracker, "cross_track_m"):
+            return
+        if tracker is not self._tracker:
+            self._tracker, self._since = tracker, rig.t - tracker.tau
+        behind = (rig.t - self._since) - tracker.tau
+        reason = self.policy.due(rig.t, tracker.cross_track_m, behind)
+        if reason is not None:
+            self._send(now, reason)
+
+    def request(self) -> dict:
+        """The replan request for where the robot is now."""
+        runner, rig = self.runner, self.runner.rig
+        x, y, theta = rig.pose
+        v = max(0.0, float(getattr(rig, "speed", 0.0) or 0.0))
+        lap, gate = divmod(runner.gates_passed, max(1, self.gates))
+        if lap >= self.laps:
+            lap, gate = self.laps - 1, self.gates
+        return {
+            **self.base,
+            "state": {"x": x, "y": y, "theta": theta, "v": v},
+            "progress": {"next_gate": gate, "lap": lap + 1},
+        }
+
+    def _send(self, now: float, reason: str) -> None:
+        self._fetch = self.ask(self.request(), now)
+        self._asked_at = self.runner.rig.t
+        self.policy.sent(self._asked_at, reason)
+        self.last_reason = reason
+        self.say(f"replanning: {reason}")
+
+    def _take(self, now: float) -> None:
+        from balancebot.controller.mission.plan_io import plan_trajectory, plan_waypoints
+        from balancebot.controller.mission.runner import MissionState
+        from balancebot.errors import BalanceBotError
+
+        runner, t = self.runner, self.runner.rig.t
+        try:
+            plan = self._fetch.poll(now)
+        except BalanceBotError as exc:
+            self._fetch = None
+            self.last_error = f"{exc.code}: {exc.message}"
+            self.policy.answered(t, used=False)
+            self.say(f"the replan was refused ({self.last_error}); driving on")
+            return
+        if plan is None:
+            return
+        self._fetch = None
+        used = runner.state == MissionState.DRIVING
+        if used:
+            rows = plan_trajectory(plan)
+            runner.adopt_plan(plan_waypoints(plan), rows, tau=t - self._asked_at)
+            self._tracker = None
+        self.policy.answered(t, used=used)
+        took = t - self._asked_at
+        self.say(f"replan {'driven' if used else 'not used'} after {took:.2f} s")
+
+    def telemetry(self) -> dict:
+        """What the telemetry says of replanning: count, outstanding, the last reason."""
+        return {
+            "count": len(self.policy.log.records),
+            "outstanding": self.policy.outstanding,
+            "last_reason": self.last_reason,
+            "last_error": self.last_error,
+        }
+
+
+_INTERRUPTIONS = {"holding": "hold", "released": "take-over", "manual": "take-over"}
+"""States whose end back into driving asks for a replan, and what to call them."""

@@ -28,8 +28,8 @@ runner given a :class:`~balancebot.controller.mission.guard.MissionGuard` also s
 from the pose in every state (the telemetry's ``gates_passed`` and ``laps`` are then those, the
 plan's are ``plan_gates_passed`` and ``plan_laps``) and passes every command, by hand or from
 the tracker, through its collision monitor on the way to the cascade.
-References always go through slew limiters, so a change of state never steps the cascade's
-set-points (a balancer must lean before it accelerates).
+References always go through slew limiters (a balancer must lean before it accelerates).
+:meth:`MissionRunner.adopt_plan` swaps in a replan (:mod:`.replan`).
 """
 
 from __future__ import annotations
@@ -45,8 +45,11 @@ from balancebot.controller.control.pid import SlewLimiter
 from balancebot.controller.mission.guard import guarded_step
 from balancebot.controller.mission.holds import Deadman, PoseHold
 from balancebot.controller.mission.options import TaskOptions, make_tracker
+from balancebot.controller.mission.plan_io import plan_trajectory, plan_waypoints
 from balancebot.controller.tracking.trajectory import TrajectoryTracker, waypoint_times
 from balancebot.planner_service.api import Waypoint
+
+__all__ = ["MissionRunner", "MissionState", "plan_trajectory", "plan_waypoints"]
 
 
 class MissionState(StrEnum):
@@ -85,24 +88,6 @@ class MissionParams:
     max_turn_accel: float = 10.0
     settle_s: float = 1.0
     release_hold_s: float = 1.0
-
-
-def plan_waypoints(plan: dict) -> list[Waypoint]:
-    """The waypoints of a contract plan object (``{"waypoints": [{"x", "y", "kind", "gate"}]}``)."""
-    return [
-        Waypoint(float(w["x"]), float(w["y"]), str(w.get("kind", "turn")), w.get("gate"))
-        for w in plan["waypoints"]
-    ]
-
-
-def plan_trajectory(plan: dict) -> np.ndarray | None:
-    """The rows (t, x, y, theta, v, omega) of a plan's ``trajectory``, expanded; None when the
-    plan has none (a service older than CONTRACT section 6)."""
-    if "trajectory" not in plan:
-        return None
-    from balancebot.planner_service.trajectory.model import from_wire
-
-    return from_wire(plan["trajectory"]).rows()
 
 
 class MissionRunner:
@@ -162,6 +147,21 @@ class MissionRunner:
             self.message = "plan received: waiting for the robot to balance"
         gates = [w.gate for w in self.waypoints if w.kind == self._gate_kind]
         self._gates_per_lap = len(dict.fromkeys(gates))
+
+    def adopt_plan(self, waypoints: Sequence[Waypoint], trajectory: np.ndarray, tau: float) -> None:
+        """A replan's plan (docs/interface.md), swapped in at this period boundary: its
+        trajectory is driven from reference time ``tau`` (its age) at full rate; gates and laps
+        are counted on."""
+        self.waypoints, self.trajectory, self.reached = list(waypoints), trajectory, 1
+        self._targets = list(range(1, len(self.waypoints)))
+        times = waypoint_times(trajectory, [(w.x, w.y) for w in self.waypoints[1:]])
+        self._tracker = TrajectoryTracker(trajectory, waypoint_times=times, start_tau=tau)
+        self._tau = max(tau, 1e-9)
+
+    @property
+    def tracker(self):
+        """The tracker driving now (None before driving or after a hold)."""
+        return self._tracker
 
     def service(self, alive: bool) -> None:
         """The planning service's health: lost -> hold in place; back -> drive on."""

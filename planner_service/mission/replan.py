@@ -118,11 +118,14 @@ def plan_from_state(
     world = replace(scenario, obstacles=scenario.obstacles + tuple(obstacles))
     progress = _normalised(world, progress)
     course = shaped_course(world, options, limits)
-    lo, hi = _window(course, world, progress)
-    space = _space(course, world, progress, state, lo, hi)
-    _check_start(world, space, state)
-    traj, _, start = _rejoin(course, world, progress, space, state, lo, hi, limits)
-    waypoints = _waypoints(world, course, state, start)
+    try:
+        traj, waypoints, how = from_state(world, course, state, progress, limits)
+    except BalanceBotError as exc:
+        if exc.code != ErrorCode.NO_VALID_PATH or state.v > REST_SPEED_MPS:
+            raise
+        from balancebot.planner_service.mission.detour import detour
+
+        traj, waypoints, how = detour(world, options, course, state, progress, limits, from_state)
     plan = Plan(
         planner=options.planner,
         scenario=scenario.name,
@@ -136,13 +139,27 @@ def plan_from_state(
                 "from": {"x": state.x, "y": state.y, "theta": state.theta, "v": state.v},
                 "next_gate": progress.next_gate,
                 "lap": progress.lap,
-                "rejoin_m": float(start["rejoin_m"]),
-                "turned_in_place": bool(start["turned"]),
-                "entry_v": float(start["entry_v"]),
+                **how,
             },
         },
     )
     return replace(plan, planning_time_s=time.perf_counter() - began)
+
+
+def from_state(world: Scenario, course: Course, state: RobotState, progress: Progress, limits):
+    """The rejoin from ``state``: ``(trajectory, waypoints, what it did)``; BalanceBotError
+    (``START_*``, ``NO_VALID_PATH``) when refused."""
+    lo, hi = _window(course, world, progress)
+    space = _space(course, world, progress, state, lo, hi)
+    _check_start(world, space, state)
+    traj, _, start = _rejoin(course, world, progress, space, state, lo, hi, limits)
+    how = {
+        "kind": "rejoin",
+        "rejoin_m": float(start["rejoin_m"]),
+        "turned_in_place": bool(start["turned"]),
+        "entry_v": float(start["entry_v"]),
+    }
+    return traj, _waypoints(world, course, state, start), how
 
 
 def _normalised(world: Scenario, progress: Progress) -> Progress:

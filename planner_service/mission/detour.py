@@ -1,0 +1,62 @@
+"""The detour of a replan from rest when no curve leads back onto the course (:mod:`.replan`).
+
+A robot standing where no short curve rejoins the course (shoved round a post, boxed in by an
+obstacle put down) is led by the leg planner (``options.planner``, with the gates still closed)
+to the next gate's enter point, stopping at each corner as RTR drives a length plan, and from
+there, at rest, rejoins the course through the gate as any replan does. With no gate left the
+detour leads to the goal. The detour is verified with the exact swept-disk check; one that fails
+is never returned (``NO_VALID_PATH``).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from balancebot.errors import BalanceBotError, ErrorCode
+from balancebot.geometry.gates import make_gate
+from balancebot.planner_service.api import Waypoint
+from balancebot.planner_service.mission import postprocess
+
+
+def detour(world, options, course, state, progress, limits, from_state):
+    """``(trajectory, waypoints, what it did)`` of the detour from ``state`` (at rest);
+    ``from_state`` is the replan's rejoin (:func:`.replan.from_state`)."""
+    from balancebot.planner_service.mission.planner import make_leg_planner
+    from balancebot.planner_service.mission.replan import RobotState, _check_start, _closed
+    from balancebot.planner_service.trajectory.model import concat
+    from balancebot.planner_service.trajectory.stops import time_polyline_with_stops
+
+    closed = _closed(world, progress)
+    space = course.spaces(closed)
+    _check_start(world, space, state)
+    n = len(world.gates)
+    if progress.next_gate < n:
+        spec = world.gates[progress.next_gate]
+        target, kind, gate = make_gate(spec, world.robot.radius).enter, "enter", spec.name
+    else:
+        target, kind, gate = world.goal.xy, "goal", None
+    start = (float(state.x), float(state.y))
+    planner = make_leg_planner(world, options)
+    raw = planner.plan_leg(start, tuple(target), closed, options.time_limit_s).points
+    points = postprocess.postprocess([start, *raw[1:-1], tuple(target)], space.segment_free)
+    if not space.path_free(points):
+        raise BalanceBotError.of(
+            ErrorCode.NO_VALID_PATH,
+            f"no detour from ({state.x:.3f}, {state.y:.3f}) passes the exact collision check",
+            "state",
+        )
+    lead = time_polyline_with_stops(np.asarray(points), limits, state.theta)
+    waypoints = [Waypoint(*start, kind="start")]
+    waypoints += [Waypoint(float(x), float(y)) for x, y in points[1:-1]]
+    waypoints.append(Waypoint(float(target[0]), float(target[1]), kind, gate))
+    if gate is None:
+        return lead, waypoints, {"kind": "detour", "detour_m": _length(points)}
+    heading = float(lead.rows()[-1, 3])
+    at_gate = RobotState(float(target[0]), float(target[1]), heading, 0.0)
+    rest, more, how = from_state(world, course, at_gate, progress, limits)
+    traj = concat([lead, rest])
+    return traj, waypoints + list(more[1:]), {**how, "kind": "detour", "detour_m": _length(points)}
+
+
+def _length(points) -> float:
+    return postprocess.polyline_length(points)

@@ -1,0 +1,101 @@
+"""The runner replans when the robot is displaced (controller/mission/replan.Replanner), in
+process: the replan is planned by the planner's own ``plan_from_state`` and swapped in after
+its planning time has passed in simulated time, as a service's answer would be."""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from balancebot.controller.mission.gates_task import PLAN_MARGIN
+from balancebot.controller.mission.guard import MissionGuard
+from balancebot.controller.mission.replan import Replanner
+from balancebot.controller.mission.report import MissionMetrics
+from balancebot.controller.mission.runner import (
+    MissionRunner,
+    MissionState,
+    plan_trajectory,
+    plan_waypoints,
+)
+from balancebot.controller.mission.options import task_robot
+from balancebot.controller.mission.tasks import TaskOptions
+from balancebot.controller.node.process import make_rig
+from balancebot.controller.sim.dynamics import X, Y
+from balancebot.errors import BalanceBotError
+from balancebot.planner_service.mission.planner import plan_mission
+from balancebot.planner_service.service import wire
+from balancebot.scenario.loader import load_scenario
+
+SCENARIO = "seed-gates-x10"
+
+
+class LocalFetch:
+    """A replan answered in process, ready once its planning time has passed in robot time."""
+
+    def __init__(self, rig, request: dict) -> None:
+        import json
+
+        from balancebot.planner_service.mission.replan import plan_from_state
+
+        decoded = wire.decode_request(json.dumps(request).encode())
+        scenario, options = decoded.resolve()
+        began = time.perf_counter()
+        self.plan, self.error = None, None
+        try:
+            self.plan = plan_from_state(scenario, options, **decoded.replan_args()).to_json()
+        except BalanceBotError as exc:
+            self.error = exc
+        self.ready_at = rig.t + (time.perf_counter() - began)
+        self.rig = rig
+
+    def poll(self, _now: float):
+        if self.rig.t < self.ready_at:
+            return None
+        if self.error is not None:
+            raise self.error
+        return self.plan
+
+
+def _drive(shove_m: float, at_s: float = 3.0):
+    scenario = load_scenario(SCENARIO)
+    base = wire.build_request(SCENARIO, objective="time", clearance_m=PLAN_MARGIN)
+    plan = plan_mission(*wire.decode_request(__import__("json").dumps(base).encode()).resolve())
+    plan = plan.to_json()
+    options = TaskOptions(plant="dynamic", tracker="trajectory", robot=task_robot())
+    rig = make_rig("dynamic", scenario, options)  # as `balancebot control` makes it
+    runner = MissionRunner(rig, options, guard=MissionGuard(scenario))
+    runner.set_plan(plan_waypoints(plan), plan_trajectory(plan))
+    replanner = Replanner(
+        runner, base, lambda req, _now: LocalFetch(rig, req), len(scenario.gates), scenario.laps
+    )
+    metrics = MissionMetrics(scenario)
+    rig.start()
+    shoved = False
+    while not runner.finished and rig.t < 40.0:
+        if not shoved and runner.started_at is not None and rig.t - runner.started_at >= at_s:
+            shoved = True
+            theta = rig.pose[2]
+            side = np.array([-np.sin(theta), np.cos(theta)]) * shove_m
+            rig.plant._state[[X, Y]] += side
+            rig.odometry.x += side[0]
+            rig.odometry.y += side[1]
+            rig.estimator.reset((rig.odometry.x, rig.odometry.y, theta), rig.t)
+        replanner.step(rig.t)
+        runner.step(rig.t)
+        metrics.add(rig)
+    return runner, replanner, metrics
+
+
+def test_a_known_sideways_displacement_is_replanned_and_the_mission_finishes():
+    calm, _, _ = _drive(0.0)
+    runner, replanner, metrics = _drive(0.2)
+    assert calm.state == MissionState.DONE
+    assert runner.state == MissionState.DONE, runner.message
+    log = replanner.policy.log.summary()
+    assert log["replans"] >= 1 and log["replans_used"] >= 1
+    assert "strayed" in log["replan_reasons"][0]
+    assert runner.gates_passed == calm.gates_passed
+    assert not metrics.contact
+    lost = (runner.finished_at - runner.started_at) - (calm.finished_at - calm.started_at)
+    assert lost < 2.0
