@@ -38,6 +38,8 @@ IDLE_WAIT_S = 0.01
 """Seconds between passes while a simulated robot waits for its plan."""
 MAX_LAG_S = 0.25
 """A loop this far behind its pace starts afresh from now instead of sprinting to catch up."""
+REPLAN_TIMEOUT_S = 2.0
+"""Seconds a replan may take, retries included, before it counts as refused (driving on)."""
 
 
 class Pace:
@@ -108,6 +110,9 @@ class ControlLoop:
         self._said = ""
         self._references = (0.0, 0.0)
         self._published_state = None
+        self.replanner = None
+        """The :class:`~balancebot.controller.mission.replan.Replanner` of a timed gate plan."""
+        self._request = None
 
     def run(
         self, *, config, listen, namespace: str, request, plan_timeout_s: float, log_path
@@ -133,6 +138,7 @@ class ControlLoop:
             )
             try:
                 fetch = None
+                self._request = request
                 if request is not None:
                     where = ", ".join(zconfig.endpoints(config, "connect")) or "no endpoint"
                     fetch = PlanFetch(
@@ -211,6 +217,8 @@ class ControlLoop:
                 fetch = None
         if self._monitor is not None:
             runner.service(self._monitor.alive)
+        if self.replanner is not None:
+            self.replanner.step(now)
         return fetch
 
     def _got_plan(self, link: ControlLink, plan: dict, attempts: int) -> None:
@@ -223,6 +231,7 @@ class ControlLoop:
             f"{len(plan['waypoints'])} waypoints (request {attempts})"
         )
         self._monitor = HealthMonitor(link.planner())
+        self.replanner = make_replanner(self, link)
 
     def _say(self) -> None:
         message = self.runner.message
@@ -243,9 +252,32 @@ class ControlLoop:
         message = telemetry_message(self.rig, self.runner, self.metrics)
         message.update(link_fields(link, self._references, now))
         message["loop"] = self.timing.telemetry()
+        if self.replanner is not None:
+            message["replan"] = self.replanner.telemetry()
         link.publish(encode_message(message))
         if log is not None:
             log.write(message, max(0.0, t))
+
+
+def make_replanner(loop: ControlLoop, link: ControlLink):
+    """A Replanner for a timed plan of a gate course driven by the trajectory tracker, asking
+    the service over ``link``; None otherwise (docs/interface.md, "Plan request": state)."""
+    from balancebot.controller.mission.replan import Replanner
+
+    scenario, request, runner = loop.scenario, loop._request, loop.runner
+    timed = runner.trajectory is not None and runner.options.tracker == "trajectory"
+    if scenario is None or request is None or not timed or not scenario.gates:
+        return None
+    if scenario.waypoints:
+        return None
+
+    def ask(replan: dict, now: float) -> PlanFetch:
+        return PlanFetch(link.planner(), replan, REPLAN_TIMEOUT_S, now, "a replan")
+
+    def say(message: str) -> None:
+        info(f"balancebot control: {message}")
+
+    return Replanner(runner, request, ask, len(scenario.gates), scenario.laps, say=say)
 
 
 def link_fields(link: ControlLink, references: tuple[float, float], now: float) -> dict:

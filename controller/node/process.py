@@ -200,6 +200,7 @@ def summary(setup: NodeSetup, scenario: Scenario, loop, wall_s: float, tracker: 
         "sim_rate": rig.t / wall_s if wall_s > 0 else None,
         "telemetry_messages": loop.published,
         "loop": loop.timing.summary(),
+        "replan": None if loop.replanner is None else loop.replanner.policy.log.summary(),
         "log": setup.log_path,
         "plan": plan,
     }

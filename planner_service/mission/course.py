@@ -16,6 +16,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from balancebot.controller.limits import DriveLimits
+from balancebot.errors import BalanceBotError, ErrorCode
 from balancebot.geometry.gates import make_gate
 from balancebot.planner_service.api import PlanOptions
 from balancebot.planner_service.mission import shaping
@@ -148,3 +149,25 @@ def gate_passage(curve: np.ndarray, world: Scenario, spec):
     if 0.0 <= side[0] <= 2.0 * world.robot.radius and between(curve[0]):
         return (float(curve[0][0]), float(curve[0][1]))
     return None
+
+
+def check_start(world: Scenario, space, state) -> None:
+    """START_OUT_OF_BOUNDS or START_OCCUPIED (field ``state``) for a robot whose footprint is
+    not inside the arena or touches what ``space`` holds."""
+    a, r = world.arena, world.robot.radius
+    wall = min(state.x - a.xmin, a.xmax - state.x, state.y - a.ymin, a.ymax - state.y)
+    if wall <= r:
+        where = "outside the arena" if wall < 0.0 else "too close to the arena's edge"
+        raise BalanceBotError.of(
+            ErrorCode.START_OUT_OF_BOUNDS,
+            f"the robot at ({state.x:.3f}, {state.y:.3f}) is {where}: the footprint "
+            f"(radius {r:g} m) must fit inside",
+            "state",
+        )
+    if not space.point_free(state.x, state.y):
+        raise BalanceBotError.of(
+            ErrorCode.START_OCCUPIED,
+            f"the robot at ({state.x:.3f}, {state.y:.3f}) is occupied: its footprint touches "
+            "an obstacle, a post or a gate still closed",
+            "state",
+        )

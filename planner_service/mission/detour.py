@@ -1,6 +1,8 @@
-"""The detour of a replan from rest when no curve leads back onto the course (:mod:`.replan`).
+"""The detour of a replan when no curve leads back onto the course (:mod:`.replan`).
 
-A robot standing where no short curve rejoins the course (shoved round a post, boxed in by an
+A robot still moving first brakes to rest straight along its heading (that stretch checked
+like any other; none free: ``NO_VALID_PATH``, the controller's collision monitor stops it). A
+robot standing where no short curve rejoins the course (shoved round a post, boxed in by an
 obstacle put down) is led by the leg planner (``options.planner``, with the gates still closed)
 to the next gate's enter point, stopping at each corner as RTR drives a length plan, and from
 there, at rest, rejoins the course through the gate as any replan does. With no gate left the
@@ -16,19 +18,27 @@ from balancebot.errors import BalanceBotError, ErrorCode
 from balancebot.geometry.gates import make_gate
 from balancebot.planner_service.api import Waypoint
 from balancebot.planner_service.mission import postprocess
+from balancebot.planner_service.mission.course import check_start
 
 
 def detour(world, options, course, state, progress, limits, from_state):
     """``(trajectory, waypoints, what it did)`` of the detour from ``state`` (at rest);
     ``from_state`` is the replan's rejoin (:func:`.replan.from_state`)."""
     from balancebot.planner_service.mission.planner import make_leg_planner
-    from balancebot.planner_service.mission.replan import RobotState, _check_start, _closed
+    from balancebot.planner_service.mission.replan import (
+        REST_SPEED_MPS,
+        RobotState,
+        _closed,
+    )
     from balancebot.planner_service.trajectory.model import concat
     from balancebot.planner_service.trajectory.stops import time_polyline_with_stops
 
     closed = _closed(world, progress)
     space = course.spaces(closed)
-    _check_start(world, space, state)
+    check_start(world, space, state)
+    brake = None
+    if state.v > REST_SPEED_MPS:
+        brake, state = _braking(space, state, limits)
     n = len(world.gates)
     if progress.next_gate < n:
         spec = world.gates[progress.next_gate]
@@ -46,6 +56,9 @@ def detour(world, options, course, state, progress, limits, from_state):
             "state",
         )
     lead = time_polyline_with_stops(np.asarray(points), limits, state.theta)
+    if brake is not None:
+        lead = concat([brake, lead])
+        start = (float(brake.rows()[0, 1]), float(brake.rows()[0, 2]))
     waypoints = [Waypoint(*start, kind="start")]
     waypoints += [Waypoint(float(x), float(y)) for x, y in points[1:-1]]
     waypoints.append(Waypoint(float(target[0]), float(target[1]), kind, gate))
@@ -60,3 +73,27 @@ def detour(world, options, course, state, progress, limits, from_state):
 
 def _length(points) -> float:
     return postprocess.polyline_length(points)
+
+
+def _braking(space, state, limits):
+    """The straight stop from the robot's speed along its heading: ``(trajectory, the state
+    at rest)``; NO_VALID_PATH when that stretch is not free."""
+    import math
+
+    from balancebot.planner_service.mission.replan import RobotState
+    from balancebot.planner_service.trajectory.timing import time_path
+
+    v = min(state.v, limits.wheel_speed_mps)
+    reach = v * v / (2.0 * limits.decel_mps2) + 0.01
+    p0 = np.array([state.x, state.y])
+    p1 = p0 + reach * np.array([math.cos(state.theta), math.sin(state.theta)])
+    if not space.segment_free(tuple(p0), tuple(p1)):
+        raise BalanceBotError.of(
+            ErrorCode.NO_VALID_PATH,
+            f"the robot at ({state.x:.3f}, {state.y:.3f}) cannot stop straight ahead within "
+            f"{reach:.2f} m: no detour",
+            "state",
+        )
+    brake = time_path(np.vstack([p0, p1]), limits, v_start=v, smoothing_m=0.0)
+    end = brake.rows()[-1]
+    return brake, RobotState(float(end[1]), float(end[2]), float(end[3]), 0.0)

@@ -42,6 +42,7 @@ from balancebot.planner_service.mission.course import (
     NOT_CLEAR,
     Course,
     bezier,
+    check_start,
     gate_passage,
     offset_rejoin,
     shaped_course,
@@ -121,7 +122,7 @@ def plan_from_state(
     try:
         traj, waypoints, how = from_state(world, course, state, progress, limits)
     except BalanceBotError as exc:
-        if exc.code != ErrorCode.NO_VALID_PATH or state.v > REST_SPEED_MPS:
+        if exc.code != ErrorCode.NO_VALID_PATH:
             raise
         from balancebot.planner_service.mission.detour import detour
 
@@ -151,7 +152,7 @@ def from_state(world: Scenario, course: Course, state: RobotState, progress: Pro
     (``START_*``, ``NO_VALID_PATH``) when refused."""
     lo, hi = _window(course, world, progress)
     space = _space(course, world, progress, state, lo, hi)
-    _check_start(world, space, state)
+    check_start(world, space, state)
     traj, _, start = _rejoin(course, world, progress, space, state, lo, hi, limits)
     how = {
         "kind": "rejoin",
@@ -219,26 +220,6 @@ def _space(course, world, progress, state, lo, hi) -> ConfigurationSpace:
     if behind and polyline_length(course.xy[lo : near + 1]) <= reach:
         closed = closed - {world.gates[progress.next_gate - 1].name}
     return course.spaces(closed)
-
-
-def _check_start(world: Scenario, space: ConfigurationSpace, state: RobotState) -> None:
-    a, r = world.arena, world.robot.radius
-    wall = min(state.x - a.xmin, a.xmax - state.x, state.y - a.ymin, a.ymax - state.y)
-    if wall <= r:
-        where = "outside the arena" if wall < 0.0 else "too close to the arena's edge"
-        raise BalanceBotError.of(
-            ErrorCode.START_OUT_OF_BOUNDS,
-            f"the robot at ({state.x:.3f}, {state.y:.3f}) is {where}: the footprint "
-            f"(radius {r:g} m) must fit inside",
-            "state",
-        )
-    if not space.point_free(state.x, state.y):
-        raise BalanceBotError.of(
-            ErrorCode.START_OCCUPIED,
-            f"the robot at ({state.x:.3f}, {state.y:.3f}) is occupied: its footprint touches "
-            "an obstacle, a post or a gate still closed",
-            "state",
-        )
 
 
 def _nearest(xy: np.ndarray, state: RobotState, lo: int, hi: int) -> int:

@@ -12,7 +12,7 @@ import pytest
 from balancebot.errors import BalanceBotError, ErrorCode
 from balancebot.geometry.cspace import ConfigurationSpace
 from balancebot.planner_service.api import PlanOptions
-from balancebot.planner_service.mission import course, shaping
+from balancebot.planner_service.mission import course, replan, shaping
 from balancebot.planner_service.mission.planner import plan_mission
 from balancebot.planner_service.mission.replan import Progress, RobotState, plan_from_state
 from balancebot.planner_service.service import wire
@@ -199,3 +199,27 @@ def test_a_worker_answers_a_replan_request(task4):
     assert status == "ok", body
     assert body["replan"]["lap"] == progress.lap
     assert from_wire(body["trajectory"]).rows()[0, 4] == pytest.approx(row[4], abs=0.05)
+
+
+@pytest.mark.parametrize("v", [0.0, 0.8])
+def test_no_curve_back_round_a_post_takes_a_detour_by_the_leg_planner(v):
+    # Shoved out of g1's passage round its right post (0.62, -0.01): no curve rejoins the
+    # course before the gate; the leg planner leads round the post to g1's enter point (a
+    # moving robot first brakes straight ahead).
+    scenario = load_scenario("seed-gates-x10")
+    state = RobotState(0.644, 0.151, 1.57, v)
+    with pytest.raises(BalanceBotError):
+        replan.from_state(
+            scenario,
+            course.shaped_course(scenario, TIME, replan.default_limits()),
+            state,
+            Progress(0, 1),
+            replan.default_limits(),
+        )
+    plan = plan_from_state(scenario, TIME, state, Progress(0, 1))
+    assert plan.extra["replan"]["kind"] == "detour"
+    assert _crossed(plan) == ["g1", "g2", "g3", "g4"]
+    rows = from_wire(plan.extra["trajectory"]).rows()
+    assert rows[0, 4] == pytest.approx(v, abs=1e-3)
+    space = ConfigurationSpace(scenario).with_closed_gates(())
+    assert space.clearances(rows[:, 1:3]).min() > 0.0

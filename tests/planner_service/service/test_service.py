@@ -58,6 +58,25 @@ def test_plan_by_name_is_the_real_planners_plan(planning_service, planner_client
     assert plan["length_m"] == pytest.approx(sum(map(math.dist, drive, drive[1:])))
 
 
+def test_a_replan_comes_from_the_service_and_a_bad_state_is_refused(planner_client):
+    state = {"x": 0.0, "y": 0.0, "theta": 0.0, "v": 0.0}
+    request = wire.build_request("seed-gates-x10", objective="time", state=state)
+    plan = planner_client.plan(request).result()
+    assert plan["replan"]["lap"] == 1 and plan["waypoints"][0]["kind"] == "start"
+    assert [w["gate"] for w in plan["waypoints"] if w["kind"] == "cross"] == [
+        "g1",
+        "g2",
+        "g3",
+        "g4",
+    ]
+    post = {"x": 0.62, "y": -0.01, "theta": 0.0, "v": 0.5}  # g1's right post
+    with pytest.raises(BalanceBotError) as caught:
+        planner_client.plan(
+            wire.build_request("seed-gates-x10", objective="time", state=post)
+        ).result()
+    assert caught.value.code == ErrorCode.START_OCCUPIED
+
+
 def test_plan_by_mapping_equals_plan_by_name(planning_service, planner_client):
     by_name = planner_client.plan(wire.build_request("seed-gates-x10", time_limit_s=5.0))
     mapping = load_scenario("seed-gates-x10").to_mapping()
