@@ -35,6 +35,7 @@ COMMANDS: dict[str, str] = {
     "demo": "the whole mission end to end on the embedded default",
     "viz": "live view: Foxglove WebSocket server and web console with E-STOP",
     "mocap": "bridge a motion-capture system's rigid body to NS/robot/mocap",
+    "arena": "put obstacles down, take them away, move gates while a mission runs",
 }
 
 

@@ -129,6 +129,21 @@ class GateScorer:
         gates = [make_gate(spec, scenario.robot.radius) for spec in scenario.gates]
         return cls(gates, scenario.laps)
 
+    def move_gates(self, gates: Sequence[Gate]) -> None:
+        """The gates where they are now (moved on the arena): the count goes on, and a moved
+        gate's side is read afresh from the robot's last position."""
+        sides = []
+        for gate, old in zip(gates, self._sides, strict=True):
+            if gate == old.gate:
+                sides.append(old)
+                continue
+            side = _GateSide(gate)
+            if old.last is not None:
+                s = side.signed_distance(*old.last)
+                side.side, side.last = (1 if s > 0.0 else -1 if s < 0.0 else 0), old.last
+            sides.append(side)
+        self.gates, self._sides = tuple(gates), sides
+
     @property
     def next_gate(self) -> str | None:
         return self.gates[self.next_index].name if self.gates else None

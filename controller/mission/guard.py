@@ -38,6 +38,7 @@ from balancebot.controller.tracking.collision_monitor import (
     VelocityGuard,
 )
 from balancebot.controller.tracking.monitor_obstacles import monitor_obstacles
+from balancebot.geometry.gates import make_gate
 from balancebot.scenario.model import Scenario
 
 MANUAL_MONITOR = MonitorParams(stop_margin_m=0.03)
@@ -155,6 +156,15 @@ class MissionGuard:
         self._kept_open: set[int] = set()
         """Gates closed again by a new lap whose bar the footprint still overlaps: open until
         it is off them (the pass of a lap's last gate ends on its bar)."""
+
+    def update_world(self, scenario: Scenario) -> None:
+        """The arena changed (docs/interface.md, "Arena updates"): the monitors see its
+        obstacles and gates now, the scorer scores the gates where they are (its count goes on)."""
+        obstacles = monitor_obstacles(scenario)
+        for guard in self._guards.values():
+            guard.monitor = CollisionMonitor(obstacles, guard.monitor.params)
+        self._monitor = self._guards["manual"].monitor
+        self.scorer.move_gates([make_gate(g, scenario.robot.radius) for g in scenario.gates])
 
     @property
     def verdict(self):

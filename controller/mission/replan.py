@@ -149,9 +149,11 @@ class Replanner:
     """
 
     def __init__(
-        self, runner, base: dict, ask, gates: int, laps: int, policy=None, say=None
+        self, runner, base: dict, ask, gates: int, laps: int, policy=None, say=None, on_adopt=None
     ) -> None:
         self.runner = runner
+        self.on_adopt = on_adopt
+        """Called with each plan swapped in (the node shares it with the viewers)."""
         self.say = say if say is not None else _log.info
         """Where the replans are told (the node: stderr)."""
         self.base = {**base, "objective": "time"}
@@ -234,6 +236,8 @@ class Replanner:
             rows = plan_trajectory(plan)
             runner.adopt_plan(plan_waypoints(plan), rows, tau=t - self._asked_at)
             self._tracker = None
+            if self.on_adopt is not None:
+                self.on_adopt(plan)
         self.policy.answered(t, used=used)
         took = t - self._asked_at
         self.say(f"replan {'driven' if used else 'not used'} after {took:.2f} s")

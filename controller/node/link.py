@@ -23,6 +23,7 @@ from balancebot.cli.common import info
 from balancebot.errors import BalanceBotError, ErrorCode
 from balancebot.planner_service.service.client import NoReply, PlannerClient
 from balancebot.planner_service.service.replies import MalformedReply
+from balancebot.scenario.arena_update import arena_key
 from balancebot.transport.payload import versioned_numbers
 
 RETRY_S = 1.0
@@ -60,6 +61,26 @@ class Inbox:
         """cmd_vel messages that were not valid set-points (ignored)."""
         self.last_command_at: float | None = None
         """time.monotonic() when the last valid set-point arrived (None: none yet)."""
+        self._arena: list = []
+        self.arena_refused: str | None = None
+        """What was wrong with the last arena update that was not one."""
+
+    def on_arena(self, sample: zenoh.Sample) -> None:
+        from balancebot.scenario.arena_update import decode_update
+
+        try:
+            update = decode_update(sample.payload.to_bytes())
+        except BalanceBotError as exc:
+            self.arena_refused = exc.message
+            return
+        with self._lock:
+            self._arena.append(update)
+
+    def take_arena(self) -> list:
+        """The arena updates that arrived since the last call, in order."""
+        with self._lock:
+            updates, self._arena = self._arena, []
+        return updates
 
     def on_cmd_vel(self, sample: zenoh.Sample) -> None:
         command = parse_cmd_vel(sample.payload.to_bytes())
@@ -98,6 +119,7 @@ class ControlLink:
             for key, handler in (
                 (cmd_vel_key(namespace), self.inbox.on_cmd_vel),
                 (estop_key(namespace), self.inbox.on_estop),
+                (arena_key(namespace), self.inbox.on_arena),
             ):
                 self._entities.append(session.declare_subscriber(key, handler))
         except zenoh.ZError as exc:

@@ -30,6 +30,7 @@ from balancebot.controller.node.plan_share import PlanShare
 from balancebot.controller.node.telemetry_log import TelemetryLog, encode_message
 from balancebot.controller.node.timing import LoopTiming
 from balancebot.errors import BalanceBotError, ErrorCode
+from balancebot.scenario.arena_update import ArenaState
 from balancebot.transport import zconfig
 
 TELEMETRY_PERIOD_S = 0.04
@@ -113,6 +114,8 @@ class ControlLoop:
         self.replanner = None
         """The :class:`~balancebot.controller.mission.replan.Replanner` of a timed gate plan."""
         self._request = None
+        self.arena = ArenaState()
+        """The arena updates of this scenario heard on NS/arena/update."""
 
     def run(
         self, *, config, listen, namespace: str, request, plan_timeout_s: float, log_path
@@ -217,9 +220,31 @@ class ControlLoop:
                 fetch = None
         if self._monitor is not None:
             runner.service(self._monitor.alive)
+        self._arena_updates(link)
         if self.replanner is not None:
             self.replanner.step(now)
         return fetch
+
+    def _arena_updates(self, link: ControlLink) -> None:
+        """Arena updates of our scenario: the guard sees the world now, the viewers get it on
+        NS/robot/plan, and the mission replans (its trajectory was planned without them)."""
+        name = None if self.scenario is None else self.scenario.name
+        changed = [u for u in link.inbox.take_arena() if u.scenario == name]
+        if not any([self.arena.apply(u) for u in changed]):
+            return
+        try:
+            world = self.arena.world(self.scenario)
+        except BalanceBotError as exc:
+            info(f"balancebot control: an arena update was refused: {exc.message}")
+            return
+        info(f"balancebot control: the arena changed (update {self.arena.seq})")
+        if self.runner.guard is not None:
+            self.runner.guard.update_world(world)
+        if self._share is not None:
+            self._share.scenario = world
+            self._share.publish(self._share.message.get("plan"), self.rig.t)
+        if self.replanner is not None:
+            self.replanner.policy.invalidate(f"the arena changed (update {self.arena.seq})")
 
     def _got_plan(self, link: ControlLink, plan: dict, attempts: int) -> None:
         self.plan = plan
@@ -277,7 +302,13 @@ def make_replanner(loop: ControlLoop, link: ControlLink):
     def say(message: str) -> None:
         info(f"balancebot control: {message}")
 
-    return Replanner(runner, request, ask, len(scenario.gates), scenario.laps, say=say)
+    def adopted(plan: dict) -> None:  # the viewers draw the trajectory now driven
+        if loop._share is not None:
+            loop._share.publish(plan, loop.rig.t)
+
+    return Replanner(
+        runner, request, ask, len(scenario.gates), scenario.laps, say=say, on_adopt=adopted
+    )
 
 
 def link_fields(link: ControlLink, references: tuple[float, float], now: float) -> dict:

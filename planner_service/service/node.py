@@ -20,13 +20,15 @@ from __future__ import annotations
 import os
 import sys
 import time
+from dataclasses import replace
 from functools import partial
 
 import zenoh
 
 from balancebot.errors import BalanceBotError, ErrorCode
-from balancebot.planner_service.service import replies, wire
+from balancebot.planner_service.service import replan_wire, replies, wire
 from balancebot.planner_service.service.workers import Outcome, WorkerPool
+from balancebot.scenario.arena_update import Arenas, arena_key, decode_update
 
 KILL_GRACE_S = 0.25
 """Seconds past a request's time limit before its worker is killed and TIMEOUT is replied."""
@@ -81,6 +83,8 @@ class PlanningService:
         self.namespace = check_namespace(namespace)
         self.instance = str(session.zid())
         self._declared: list = []
+        self.arenas = Arenas()
+        """The arena updates heard on NS/arena/update, applied to every plan of their scenario."""
 
     def start(self) -> None:
         ns = self.namespace
@@ -92,6 +96,7 @@ class PlanningService:
             self._declared.append(
                 self.session.declare_queryable(key, partial(handler, key), complete=True)
             )
+        self._declared.append(self.session.declare_subscriber(arena_key(ns), self._on_arena))
         # Declared last, so a client that sees the token finds the queryables already there.
         self._declared.append(self.session.liveliness().declare_token(alive_key(ns, self.instance)))
 
@@ -111,8 +116,24 @@ class PlanningService:
         except Exception as exc:  # a bug of ours must still get its one reply
             self._answer(key, query, _internal(exc))
             return
+        arena = self.arenas.get(replan_wire.scenario_name(request) or "")
+        if arena is not None:
+            request = replace(request, arena=arena)
         deadline = received + request.time_limit_s + KILL_GRACE_S
         self.pool.submit(request, deadline, partial(self._answer, key, query))
+
+    def _on_arena(self, sample: zenoh.Sample) -> None:
+        """An arena update: kept for the plans of its scenario (a bad one is said and dropped)."""
+        try:
+            update = decode_update(sample.payload.to_bytes())
+        except BalanceBotError as exc:
+            print(f"balancebot serve: an arena update was refused: {exc}", file=sys.stderr)
+            return
+        if self.arenas.apply(update):
+            print(
+                f"balancebot serve: arena of {update.scenario} updated (seq {update.seq})",
+                file=sys.stderr,
+            )
 
     def _answer(self, key: str, query: zenoh.Query, outcome: Outcome) -> None:
         """Send the one reply of a plan query, then close the query."""

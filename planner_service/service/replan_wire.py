@@ -64,3 +64,24 @@ def _fields(value: object, where: str, allowed: tuple, required: tuple) -> dict:
 
 def _invalid(message: str, field_path: str) -> BalanceBotError:
     return BalanceBotError.of(ErrorCode.INVALID_REQUEST, message, field_path)
+
+
+def replan_args(request) -> dict:
+    """``plan_from_state``'s keyword arguments of a decoded request: state, progress and the
+    extra obstacles (their schema checked here, naming ``obstacles[i]...``)."""
+    from balancebot.planner_service.mission.replan import Progress, RobotState
+    from balancebot.scenario.loader import parse_obstacles
+
+    return {
+        "state": RobotState(*request.state),
+        "progress": Progress(*request.progress),
+        "obstacles": parse_obstacles(request.obstacles or [], "obstacles"),
+    }
+
+
+def scenario_name(request) -> str | None:
+    """The name of a request's scenario (a mapping's ``name``), for its arena's updates."""
+    if request.scenario_name is not None:
+        return request.scenario_name
+    name = (request.scenario or {}).get("name")
+    return name if isinstance(name, str) else None

@@ -79,6 +79,9 @@ class PlanRequest:
     """A replan's (next gate index, lap)."""
     obstacles: list | None = field(default=None, hash=False)
     """A replan's extra obstacles, as the scenario schema writes them (checked by resolve)."""
+    arena: object = field(default=None, hash=False, compare=False)
+    """The service's :class:`~balancebot.scenario.arena_update.ArenaState` of this scenario
+    (obstacles put down, gates moved), applied by :meth:`resolve`; None: as the scenario is."""
 
     @property
     def replan(self) -> bool:
@@ -87,14 +90,7 @@ class PlanRequest:
 
     def replan_args(self) -> dict:
         """``plan_from_state``'s keyword arguments: state, progress and extra obstacles."""
-        from balancebot.planner_service.mission.replan import Progress, RobotState
-        from balancebot.scenario.loader import parse_obstacles
-
-        return {
-            "state": RobotState(*self.state),
-            "progress": Progress(*self.progress),
-            "obstacles": parse_obstacles(self.obstacles or [], "obstacles"),
-        }
+        return replan_wire.replan_args(self)
 
     def resolve(self) -> tuple[Scenario, PlanOptions]:
         """The validated scenario and the planner's options; raises BalanceBotError."""
@@ -104,6 +100,8 @@ class PlanRequest:
             scenario = _shipped(self.scenario_name, _mtime(self.scenario_name))
         else:
             scenario = parse_scenario(self.scenario, source="request", default_name="request")
+        if self.arena is not None:
+            scenario = self.arena.world(scenario)
         options = PlanOptions(
             planner=self.planner,
             time_limit_s=leg_time_limit(scenario, self.time_limit_s),

@@ -60,8 +60,12 @@ def run_job(plan: Callable, request: PlanRequest, *, quiet: bool = False) -> tup
         if request.replan:
             from balancebot.planner_service.mission.replan import plan_from_state
 
-            return "ok", plan_from_state(scenario, options, **request.replan_args()).to_json()
-        return "ok", plan(scenario, options).to_json()
+            body = plan_from_state(scenario, options, **request.replan_args()).to_json()
+        else:
+            body = plan(scenario, options).to_json()
+        if request.arena is not None:
+            body["arena_seq"] = request.arena.seq
+        return "ok", body
     except BalanceBotError as exc:
         return "error", [p.to_json() for p in exc.problems]
     except Exception as exc:  # a planner bug: the caller gets INTERNAL, the worker lives on

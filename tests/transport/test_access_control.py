@@ -51,6 +51,7 @@ from balancebot.planner_service.service.client import NoReply, PlannerClient
 from balancebot.transport import zconfig
 
 IDENTITIES = ("service", "controller", "teleop", "operator", "viewer", "mocap")
+ARENA = f"{NS}/arena/update"
 
 
 @pytest.fixture(scope="module")
@@ -105,6 +106,7 @@ class Net:
         ("teleop", TELEMETRY): ["controller"],
         ("viewer", TELEMETRY): ["controller"],
         ("viewer", PLAN): ["controller"],
+        ("controller", ARENA): ["operator"],
     }
 
     def __init__(self, sessions: dict[str, zenoh.Session]):
@@ -291,6 +293,23 @@ def test_only_the_authorised_identities_move_the_robot(net, who, key, allowed):
     net.settle(who)
     net.drain("controller")
     assert (payload in net.inbox["controller", key].payloads) is allowed
+
+
+@pytest.mark.parametrize(
+    "who, allowed",
+    [
+        ("operator", True),
+        ("teleop", False),
+        ("viewer", False),
+        ("mocap", False),
+        ("service", False),
+    ],
+)
+def test_only_the_operator_changes_the_arena(net, who, allowed):
+    payload = send(net.sessions[who], ARENA, f"{who}-arena")
+    net.settle(who)
+    net.drain("controller")
+    assert (payload in net.inbox["controller", ARENA].payloads) is allowed
 
 
 def test_nobody_but_the_controller_hears_the_robot_commands(net, home, router):
