@@ -12,16 +12,13 @@ from __future__ import annotations
 
 import time
 
-import zenoh
-
 from balancebot.cli.common import add_json_flag, bounded_float, emit_json, formatter, info
 from balancebot.cli.zenoh_args import add_zenoh_arguments
 from balancebot.errors import BalanceBotError, ErrorCode
 from balancebot.planner_service.service.node import DEFAULT_NAMESPACE
-from balancebot.scenario.arena_update import VERSION, arena_key, encode_update
+from balancebot.scenario.arena_update import VERSION, encode_update
 from balancebot.transport import zconfig
-
-POLL_S = 0.05
+from balancebot.transport.arena_publish import publish_update
 
 
 def register(sub) -> None:
@@ -121,23 +118,7 @@ def run(args) -> int:
     payload = encode_update(update)
     connect = args.connect or ([] if args.zenoh_config else [zconfig.DEFAULT_ENDPOINT])
     config = zconfig.build_config(mode=args.mode, connect=connect, config_file=args.zenoh_config)
-    session = zconfig.open_session(config, what="the arena command's Zenoh session")
-    key = arena_key(args.namespace)
-    try:
-        publisher = session.declare_publisher(key, encoding=zenoh.Encoding.APPLICATION_JSON)
-        deadline = time.monotonic() + args.wait
-        while not publisher.matching_status.matching:
-            if time.monotonic() > deadline:
-                raise BalanceBotError.of(
-                    ErrorCode.TIMEOUT,
-                    f"nobody subscribes to {key} (no service, controller or live view) within "
-                    f"{args.wait:g} s: the update was not sent",
-                )
-            time.sleep(POLL_S)
-        publisher.put(payload)
-        publisher.undeclare()
-    finally:
-        session.close()
+    key = publish_update(config, args.namespace, payload, args.wait)
     if args.json:
         emit_json({"ok": True, "key": key, "update": update})
     else:

@@ -139,15 +139,13 @@ def _added(value: object) -> tuple[tuple[str, Obstacle], ...]:
     from balancebot.scenario.loader import parse_obstacles
 
     items = _list(value, "add")
-    out = []
+    keys, shapes = [], []
     for i, item in enumerate(items):
         if not isinstance(item, dict):
             raise _invalid("an added obstacle must be an object", f"add[{i}]")
-        key = _id(item.get("id"), f"add[{i}].id")
-        shape = {k: v for k, v in item.items() if k != "id"}
-        (obstacle,) = parse_obstacles([shape], f"add[{i}]") or (None,)
-        out.append((key, obstacle))
-    return tuple(out)
+        keys.append(_id(item.get("id"), f"add[{i}].id"))
+        shapes.append({k: v for k, v in item.items() if k != "id"})
+    return tuple(zip(keys, parse_obstacles(shapes, "add"), strict=True))
 
 
 def _removed(value: object) -> tuple[str, ...]:

@@ -11,6 +11,7 @@ import math
 import os
 import signal
 import tempfile
+import time
 from pathlib import Path
 
 import pytest
@@ -19,6 +20,7 @@ from zenoh_fixtures import new_namespace, start_service
 
 from balancebot.cli.main import main
 from balancebot.errors import BalanceBotError, ErrorCode
+from balancebot.geometry.gates import make_gate
 from balancebot.planner_service.mission.planner import plan_mission
 from balancebot.planner_service.service import wire
 from balancebot.planner_service.service.client import NoReply, PlannerClient
@@ -75,6 +77,44 @@ def test_a_replan_comes_from_the_service_and_a_bad_state_is_refused(planner_clie
             wire.build_request("seed-gates-x10", objective="time", state=post)
         ).result()
     assert caught.value.code == ErrorCode.START_OCCUPIED
+
+
+def test_the_service_plans_with_the_arena_the_operator_changed(
+    router_endpoint, planning_service, planner_client, capsys
+):
+    """``balancebot arena`` puts a box down on seed-gates-x10's course: the service's plans of
+    that scenario go round it (and say which update they used); other scenarios' do not."""
+    request = wire.build_request("seed-gates-x10", objective="time", time_limit_s=5.0)
+    before = planner_client.plan(request).result()
+    assert "arena_seq" not in before
+    scenario = load_scenario("seed-gates-x10")
+    marks = [p for g in scenario.gates for p in (g.left, g.right)]
+    gates = [make_gate(g, scenario.robot.radius) for g in scenario.gates]
+    marks += [p for g in gates for p in (g.enter, g.exit)] + [scenario.start.xy, scenario.goal.xy]
+    from balancebot.planner_service.trajectory.model import from_wire
+
+    xy = from_wire(before["trajectory"]).rows()[:, 1:3]
+    spot = next(p for p in xy if min(math.dist(p, m) for m in marks) > 0.28)
+    row = {"x": float(spot[0]), "y": float(spot[1])}
+    box = ["--add-circle", "box", str(row["x"]), str(row["y"]), "0.05"]
+    args = ["arena", "seed-gates-x10", *box, "--seq", "7", "--connect", router_endpoint]
+    assert main([*args, "--namespace", planner_client.namespace, "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["update"]["seq"] == 7
+    # The update and the query travel on different sessions: ask until a plan has used it.
+    deadline = time.monotonic() + 10.0
+    while "arena_seq" not in (after := planner_client.plan(request).result()):
+        assert time.monotonic() < deadline, planning_service.stderr()
+    assert after["arena_seq"] == 7
+    xy = from_wire(after["trajectory"]).rows()[:, 1:3]
+    assert min(math.dist(p, (row["x"], row["y"])) for p in xy) > 0.05 + 0.1225
+    other = planner_client.plan(wire.build_request("slalom", time_limit_s=5.0)).result()
+    assert "arena_seq" not in other
+
+
+def test_an_arena_update_nobody_hears_is_not_called_sent(router_endpoint, capsys):
+    args = ["arena", "seed-gates-x10", "--remove", "box", "--wait", "0.3"]
+    assert main([*args, "--connect", router_endpoint, "--namespace", new_namespace()]) != 0
+    assert "nobody subscribes" in capsys.readouterr().err
 
 
 def test_plan_by_mapping_equals_plan_by_name(planning_service, planner_client):
