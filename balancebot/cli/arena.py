@@ -12,7 +12,14 @@ from __future__ import annotations
 
 import time
 
-from balancebot.cli.common import add_json_flag, bounded_float, emit_json, formatter, info
+from balancebot.cli.common import (
+    add_json_flag,
+    bounded_float,
+    bounded_int,
+    emit_json,
+    formatter,
+    info,
+)
 from balancebot.cli.zenoh_args import add_zenoh_arguments
 from balancebot.errors import BalanceBotError, ErrorCode
 from balancebot.planner_service.service.node import DEFAULT_NAMESPACE
@@ -61,7 +68,10 @@ def register(sub) -> None:
         help="move gate NAME's left and right posts to these points, m (repeatable)%(default).0s",
     )
     parser.add_argument(
-        "--seq", type=int, metavar="N", help="the update's order (default: ms since 1970)"
+        "--seq",
+        type=bounded_int(0, 2**53),
+        metavar="N",
+        help="the update's order (default: ms since 1970)%(default).0s",
     )
     parser.add_argument(
         "--wait",
