@@ -22,7 +22,7 @@ from balancebot.cli.common import (
 )
 from balancebot.cli.zenoh_args import add_zenoh_arguments
 from balancebot.errors import BalanceBotError, ErrorCode
-from balancebot.planner_service.service.node import DEFAULT_NAMESPACE
+from balancebot.interface.keys import DEFAULT_NAMESPACE
 from balancebot.scenario.arena_update import VERSION, encode_update
 from balancebot.transport import zconfig
 from balancebot.transport.arena_publish import publish_update

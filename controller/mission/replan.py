@@ -215,26 +215,27 @@ class Replanner:
         self.say(f"replanning: {reason}")
 
     def _take(self, now: float) -> None:
-        from balancebot.controller.mission.plan_io import plan_trajectory, plan_waypoints
         from balancebot.controller.mission.runner import MissionState
         from balancebot.errors import BalanceBotError
+        from balancebot.interface.plan_check import decode_plan
 
         runner, t = self.runner, self.runner.rig.t
         try:
             plan = self._fetch.poll(now)
+            decoded = None if plan is None else decode_plan(plan)
         except BalanceBotError as exc:
             self._fetch = None
             self.last_error = f"{exc.code}: {exc.message}"
             self.policy.answered(t, used=False)
             self.say(f"the replan was refused ({self.last_error}); driving on")
             return
-        if plan is None:
+        if decoded is None:
             return
         self._fetch = None
-        used = runner.state == MissionState.DRIVING
+        waypoints, trajectory = decoded
+        used = runner.state == MissionState.DRIVING and trajectory is not None
         if used:
-            rows = plan_trajectory(plan)
-            runner.adopt_plan(plan_waypoints(plan), rows, tau=t - self._asked_at)
+            runner.adopt_plan(list(waypoints.waypoints), trajectory.rows(), tau=t - self._asked_at)
             self._tracker = None
             if self.on_adopt is not None:
                 self.on_adopt(plan)

@@ -4,7 +4,7 @@ Pure: no Zenoh, no clock of its own. The process feeds it the plan, the service'
 ``cmd_vel`` set-points and the estop, each with the wall time ``now`` it happened at, and calls
 :meth:`MissionRunner.step` once per control period; the runner steps the rig (any object with
 ``step(v_ref, omega_ref)``, ``pose``, ``t``, ``dt``, ``fallen``, ``controller`` and ``plant``,
-like :class:`~balancebot.controller.mission.experiments.Rig`; a rig whose ``ready`` is False
+like :class:`~balancebot.controller.sim.rig.SimRig`; a rig whose ``ready`` is False
 is not yet balancing, and the plan waits for it).
 
 States (:class:`MissionState`):
@@ -28,8 +28,8 @@ runner given a :class:`~balancebot.controller.mission.guard.MissionGuard` also s
 from the pose in every state (the telemetry's ``gates_passed`` and ``laps`` are then those, the
 plan's are ``plan_gates_passed`` and ``plan_laps``) and passes every command, by hand or from
 the tracker, through its collision monitor on the way to the cascade.
-References always go through slew limiters (a balancer must lean before it accelerates).
-:meth:`MissionRunner.adopt_plan` swaps in a replan (:mod:`.replan`).
+References always go through slew limiters, so a change of state never steps the cascade's
+set-points (a balancer must lean before it accelerates).
 """
 
 from __future__ import annotations
@@ -45,11 +45,10 @@ from balancebot.controller.control.pid import SlewLimiter
 from balancebot.controller.mission.guard import guarded_step
 from balancebot.controller.mission.holds import Deadman, PoseHold
 from balancebot.controller.mission.options import TaskOptions, make_tracker
-from balancebot.controller.mission.plan_io import plan_trajectory, plan_waypoints
+from balancebot.controller.rig import Rig
 from balancebot.controller.tracking.trajectory import TrajectoryTracker, waypoint_times
-from balancebot.planner_service.api import Waypoint
-
-__all__ = ["MissionRunner", "MissionState", "plan_trajectory", "plan_waypoints"]
+from balancebot.interface.plan import Waypoint
+from balancebot.model.limits import MANUAL as MANUAL_CAPS
 
 
 class MissionState(StrEnum):
@@ -72,8 +71,9 @@ class MissionParams:
     """Limits and timings of the mission.
 
     deadman_s: a manual set-point falls back to zero this long after the last message, s.
-    max_linear: manual linear set-points are clamped to +-this, m/s.
-    max_angular: manual turning set-points are clamped to +-this, rad/s.
+    max_linear: manual linear set-points are clamped to +-this, m/s (the drive limits' manual
+        caps, :func:`balancebot.model.limits.manual_caps`).
+    max_angular: manual turning set-points are clamped to +-this, rad/s (likewise).
     max_accel: slew limit of the linear reference, m/s^2.
     max_turn_accel: slew limit of the turning reference, rad/s^2.
     settle_s: simulated seconds the robot balances at the goal before the mission counts as
@@ -82,8 +82,8 @@ class MissionParams:
     """
 
     deadman_s: float = 0.5
-    max_linear: float = 0.8
-    max_angular: float = 3.0
+    max_linear: float = MANUAL_CAPS.linear
+    max_angular: float = MANUAL_CAPS.angular
     max_accel: float = 1.0
     max_turn_accel: float = 10.0
     settle_s: float = 1.0
@@ -95,7 +95,7 @@ class MissionRunner:
 
     def __init__(
         self,
-        rig,
+        rig: Rig,
         options: TaskOptions | None = None,
         params: MissionParams | None = None,
         *,
@@ -149,9 +149,8 @@ class MissionRunner:
         self._gates_per_lap = len(dict.fromkeys(gates))
 
     def adopt_plan(self, waypoints: Sequence[Waypoint], trajectory: np.ndarray, tau: float) -> None:
-        """A replan's plan (docs/interface.md), swapped in at this period boundary: its
-        trajectory is driven from reference time ``tau`` (its age) at full rate; gates and laps
-        are counted on."""
+        """A replan's plan (:mod:`.replan`), swapped in at this period boundary: its trajectory
+        driven from reference time ``tau`` (its age) at full rate; gates and laps counted on."""
         self.waypoints, self.trajectory, self.reached = list(waypoints), trajectory, 1
         self._targets = list(range(1, len(self.waypoints)))
         times = waypoint_times(trajectory, [(w.x, w.y) for w in self.waypoints[1:]])

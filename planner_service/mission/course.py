@@ -15,10 +15,10 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from balancebot.controller.limits import DriveLimits
 from balancebot.errors import BalanceBotError, ErrorCode
 from balancebot.geometry.gates import make_gate
-from balancebot.planner_service.api import PlanOptions
+from balancebot.interface.plan import PlanOptions
+from balancebot.model.limits import DriveLimits
 from balancebot.planner_service.mission import shaping
 from balancebot.scenario.model import Scenario
 

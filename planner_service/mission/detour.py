@@ -16,7 +16,7 @@ import numpy as np
 
 from balancebot.errors import BalanceBotError, ErrorCode
 from balancebot.geometry.gates import make_gate
-from balancebot.planner_service.api import Waypoint
+from balancebot.interface.plan import Waypoint
 from balancebot.planner_service.mission import postprocess
 from balancebot.planner_service.mission.course import check_start
 
@@ -24,13 +24,13 @@ from balancebot.planner_service.mission.course import check_start
 def detour(world, options, course, state, progress, limits, from_state):
     """``(trajectory, waypoints, what it did)`` of the detour from ``state`` (at rest);
     ``from_state`` is the replan's rejoin (:func:`.replan.from_state`)."""
+    from balancebot.interface.trajectory import concat
     from balancebot.planner_service.mission.planner import make_leg_planner
     from balancebot.planner_service.mission.replan import (
         REST_SPEED_MPS,
         RobotState,
         _closed,
     )
-    from balancebot.planner_service.trajectory.model import concat
     from balancebot.planner_service.trajectory.stops import time_polyline_with_stops
 
     closed = _closed(world, progress)

@@ -29,14 +29,15 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, replace
+from dataclasses import replace
 
 import numpy as np
 
-from balancebot.controller.limits import DriveLimits, default_limits
 from balancebot.errors import BalanceBotError, ErrorCode
 from balancebot.geometry.cspace import ConfigurationSpace
-from balancebot.planner_service.api import Plan, PlanOptions, Waypoint
+from balancebot.interface.plan import Plan, PlanOptions, Waypoint
+from balancebot.interface.replan_request import Progress, RobotState
+from balancebot.model.limits import DriveLimits, default_limits
 from balancebot.planner_service.mission import shaping
 from balancebot.planner_service.mission.course import (
     NOT_CLEAR,
@@ -68,29 +69,6 @@ tracker takes the difference out)."""
 BRAKING_POINTS = 300
 """Course points (about 1 cm apart) after a join that bound the entry speed: more than the
 robot needs to brake from its top speed."""
-
-
-@dataclass(frozen=True)
-class RobotState:
-    """Where the robot is and how it moves: x, y in metres, theta in radians, v in m/s (along
-    its heading, >= 0 for a replan at speed), omega in rad/s."""
-
-    x: float
-    y: float
-    theta: float
-    v: float = 0.0
-    omega: float = 0.0
-
-
-@dataclass(frozen=True)
-class Progress:
-    """How far the mission is: ``next_gate`` the index (from 0, in the scenario's order) of the
-    next gate to pass, ``lap`` the lap it belongs to (from 1). ``next_gate`` equal to the number
-    of gates means the lap's gates are all passed (the next lap's first gate, or the goal after
-    the last lap)."""
-
-    next_gate: int = 0
-    lap: int = 1
 
 
 def plan_from_state(

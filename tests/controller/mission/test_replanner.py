@@ -4,27 +4,27 @@ its planning time has passed in simulated time, as a service's answer would be."
 
 from __future__ import annotations
 
+import json
 import time
 
 import numpy as np
 
-from balancebot.controller.mission.gates_task import PLAN_MARGIN
 from balancebot.controller.mission.guard import MissionGuard
+from balancebot.controller.mission.options import TaskOptions, task_robot
 from balancebot.controller.mission.replan import Replanner
 from balancebot.controller.mission.report import MissionMetrics
 from balancebot.controller.mission.runner import (
     MissionRunner,
     MissionState,
-    plan_trajectory,
-    plan_waypoints,
 )
-from balancebot.controller.mission.options import task_robot
-from balancebot.controller.mission.tasks import TaskOptions
 from balancebot.controller.node.process import make_rig
 from balancebot.controller.sim.dynamics import X, Y
 from balancebot.errors import BalanceBotError
+from balancebot.evaluation.gates_task import PLAN_MARGIN
+from balancebot.interface import plan_request as wire
+from balancebot.interface.plan_check import decode_plan
 from balancebot.planner_service.mission.planner import plan_mission
-from balancebot.planner_service.service import wire
+from balancebot.planner_service.service import intake
 from balancebot.scenario.loader import load_scenario
 
 SCENARIO = "seed-gates-x10"
@@ -34,12 +34,10 @@ class LocalFetch:
     """A replan answered in process, ready once its planning time has passed in robot time."""
 
     def __init__(self, rig, request: dict) -> None:
-        import json
-
         from balancebot.planner_service.mission.replan import plan_from_state
 
         decoded = wire.decode_request(json.dumps(request).encode())
-        scenario, options = decoded.resolve()
+        scenario, options = intake.resolve(decoded)
         began = time.perf_counter()
         self.plan, self.error = None, None
         try:
@@ -60,12 +58,15 @@ class LocalFetch:
 def _drive(shove_m: float, at_s: float = 3.0):
     scenario = load_scenario(SCENARIO)
     base = wire.build_request(SCENARIO, objective="time", clearance_m=PLAN_MARGIN)
-    plan = plan_mission(*wire.decode_request(__import__("json").dumps(base).encode()).resolve())
+    plan = plan_mission(
+        *intake.resolve(wire.decode_request(__import__("json").dumps(base).encode()))
+    )
     plan = plan.to_json()
     options = TaskOptions(plant="dynamic", tracker="trajectory", robot=task_robot())
     rig = make_rig("dynamic", scenario, options)  # as `balancebot control` makes it
     runner = MissionRunner(rig, options, guard=MissionGuard(scenario))
-    runner.set_plan(plan_waypoints(plan), plan_trajectory(plan))
+    decoded, trajectory = decode_plan(plan)
+    runner.set_plan(list(decoded.waypoints), trajectory.rows())
     replanner = Replanner(
         runner, base, lambda req, _now: LocalFetch(rig, req), len(scenario.gates), scenario.laps
     )

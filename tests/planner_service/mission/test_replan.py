@@ -11,13 +11,13 @@ import pytest
 
 from balancebot.errors import BalanceBotError, ErrorCode
 from balancebot.geometry.cspace import ConfigurationSpace
-from balancebot.planner_service.api import PlanOptions
+from balancebot.interface import plan_request as wire
+from balancebot.interface.plan import PlanOptions
+from balancebot.interface.trajectory import from_wire
 from balancebot.planner_service.mission import course, replan, shaping
 from balancebot.planner_service.mission.planner import plan_mission
 from balancebot.planner_service.mission.replan import Progress, RobotState, plan_from_state
-from balancebot.planner_service.service import wire
 from balancebot.planner_service.trajectory.checks import check
-from balancebot.planner_service.trajectory.model import from_wire
 from balancebot.scenario.loader import load_scenario
 from balancebot.scenario.model import CircleObstacle
 

@@ -21,12 +21,13 @@ from zenoh_fixtures import new_namespace, start_service
 from balancebot.cli.main import main
 from balancebot.errors import BalanceBotError, ErrorCode
 from balancebot.geometry.gates import make_gate
+from balancebot.interface import plan_request
+from balancebot.interface.keys import plan_key
 from balancebot.planner_service.mission.planner import plan_mission
-from balancebot.planner_service.service import wire
-from balancebot.planner_service.service.client import NoReply, PlannerClient
-from balancebot.planner_service.service.node import plan_key
+from balancebot.planner_service.service import intake
 from balancebot.scenario.loader import load_scenario
 from balancebot.transport import zconfig
+from balancebot.transport.planner_client import NoReply, PlannerClient
 
 
 def children_of(pid: int) -> list[int]:
@@ -46,11 +47,11 @@ def children_of(pid: int) -> list[int]:
 
 
 def test_plan_by_name_is_the_real_planners_plan(planning_service, planner_client):
-    request = wire.build_request("seed-gates-x10", planner="astar", time_limit_s=5.0)
+    request = plan_request.build_request("seed-gates-x10", planner="astar", time_limit_s=5.0)
     handle = planner_client.plan(request)
     plan = handle.result()
     assert handle.instance == planning_service.instance
-    scenario, options = wire.decode_request(json.dumps(request).encode()).resolve()
+    scenario, options = intake.resolve(plan_request.decode_request(json.dumps(request).encode()))
     assert plan["waypoints"] == plan_mission(scenario, options).to_json()["waypoints"]
     kinds = [w["kind"] for w in plan["waypoints"]]
     assert kinds[0] == "start" and kinds[-1] == "goal"
@@ -62,7 +63,7 @@ def test_plan_by_name_is_the_real_planners_plan(planning_service, planner_client
 
 def test_a_replan_comes_from_the_service_and_a_bad_state_is_refused(planner_client):
     state = {"x": 0.0, "y": 0.0, "theta": 0.0, "v": 0.0}
-    request = wire.build_request("seed-gates-x10", objective="time", state=state)
+    request = plan_request.build_request("seed-gates-x10", objective="time", state=state)
     plan = planner_client.plan(request).result()
     assert plan["replan"]["lap"] == 1 and plan["waypoints"][0]["kind"] == "start"
     assert [w["gate"] for w in plan["waypoints"] if w["kind"] == "cross"] == [
@@ -74,7 +75,7 @@ def test_a_replan_comes_from_the_service_and_a_bad_state_is_refused(planner_clie
     post = {"x": 0.62, "y": -0.01, "theta": 0.0, "v": 0.5}  # g1's right post
     with pytest.raises(BalanceBotError) as caught:
         planner_client.plan(
-            wire.build_request("seed-gates-x10", objective="time", state=post)
+            plan_request.build_request("seed-gates-x10", objective="time", state=post)
         ).result()
     assert caught.value.code == ErrorCode.START_OCCUPIED
 
@@ -84,14 +85,14 @@ def test_the_service_plans_with_the_arena_the_operator_changed(
 ):
     """``balancebot arena`` puts a box down on seed-gates-x10's course: the service's plans of
     that scenario go round it (and say which update they used); other scenarios' do not."""
-    request = wire.build_request("seed-gates-x10", objective="time", time_limit_s=5.0)
+    request = plan_request.build_request("seed-gates-x10", objective="time", time_limit_s=5.0)
     before = planner_client.plan(request).result()
     assert "arena_seq" not in before
     scenario = load_scenario("seed-gates-x10")
     marks = [p for g in scenario.gates for p in (g.left, g.right)]
     gates = [make_gate(g, scenario.robot.radius) for g in scenario.gates]
     marks += [p for g in gates for p in (g.enter, g.exit)] + [scenario.start.xy, scenario.goal.xy]
-    from balancebot.planner_service.trajectory.model import from_wire
+    from balancebot.interface.trajectory import from_wire
 
     xy = from_wire(before["trajectory"]).rows()[:, 1:3]
     spot = next(p for p in xy if min(math.dist(p, m) for m in marks) > 0.28)
@@ -107,7 +108,7 @@ def test_the_service_plans_with_the_arena_the_operator_changed(
     assert after["arena_seq"] == 7
     xy = from_wire(after["trajectory"]).rows()[:, 1:3]
     assert min(math.dist(p, (row["x"], row["y"])) for p in xy) > 0.05 + 0.1225
-    other = planner_client.plan(wire.build_request("slalom", time_limit_s=5.0)).result()
+    other = planner_client.plan(plan_request.build_request("slalom", time_limit_s=5.0)).result()
     assert "arena_seq" not in other
 
 
@@ -118,9 +119,9 @@ def test_an_arena_update_nobody_hears_is_not_called_sent(router_endpoint, capsys
 
 
 def test_plan_by_mapping_equals_plan_by_name(planning_service, planner_client):
-    by_name = planner_client.plan(wire.build_request("seed-gates-x10", time_limit_s=5.0))
+    by_name = planner_client.plan(plan_request.build_request("seed-gates-x10", time_limit_s=5.0))
     mapping = load_scenario("seed-gates-x10").to_mapping()
-    by_mapping = planner_client.plan(wire.build_request(mapping, time_limit_s=5.0))
+    by_mapping = planner_client.plan(plan_request.build_request(mapping, time_limit_s=5.0))
     assert by_mapping.result()["waypoints"] == by_name.result()["waypoints"]
 
 
@@ -151,7 +152,7 @@ MALFORMED = {
         ErrorCode.INVALID_REQUEST,
         None,
     ),
-    "huge": (b" " * (wire.MAX_PAYLOAD_BYTES + 1), ErrorCode.LIMIT_EXCEEDED, None),
+    "huge": (b" " * (plan_request.MAX_PAYLOAD_BYTES + 1), ErrorCode.LIMIT_EXCEEDED, None),
     "deeply nested": (
         b'{"version": 1, "options": ' + b"[" * 5000 + b"]" * 5000 + b"}",
         ErrorCode.LIMIT_EXCEEDED,
