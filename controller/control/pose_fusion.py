@@ -196,6 +196,10 @@ class PoseFusion:
         self._last_fix = -math.inf
         self._rejected_run = 0
         self.stats = FusionStats()
+        self.disagreement_m: float | None = None
+        """How far the last sample was from the estimate (at its time), m; None before one."""
+        self.disagrees = False
+        """The last sample was rejected: the pose steered by disagrees with capture."""
 
     # ----- reading ------------------------------------------------------------------------------
 
@@ -274,11 +278,14 @@ class PoseFusion:
         S_inv = _inverse(_add(entry.P, self._R))
         w = _apply(S_inv, nu)
         d2 = nu[0] * w[0] + nu[1] * w[1] + nu[2] * w[2]
-        if d2 > self.params.gate:
+        self.disagreement_m = math.hypot(nu[0], nu[1])
+        self.disagrees = d2 > self.params.gate
+        if self.disagrees:
             self.stats.rejected += 1
             self._rejected_run += 1
             if self._rejected_run < self.params.reacquire_after:
                 return False
+            self.disagrees = False  # a real jump (a skid, a shove): capture is believed
             entry.x, entry.P = (x[0] + nu[0], x[1] + nu[1], x[2] + nu[2]), self._R
             self.stats.reacquired += 1
         else:

@@ -46,10 +46,14 @@ def pose_fields(rig) -> dict:
     """Telemetry: the odometry pose, the pose the controller uses, and its source."""
     ox, oy, otheta = odometry_pose(rig)
     x, y, theta = rig.pose
+    fusion = getattr(getattr(rig, "estimator", None), "fusion", None)
     return {
         "pose_odom": {"x": ox, "y": oy, "theta": otheta},
         "pose": {"x": x, "y": y, "theta": theta},
         "pose_source": pose_source(rig),
+        # A sideways skid turns no wheel: only capture sees it, and says so here.
+        "capture_disagreement_m": None if fusion is None else fusion.disagreement_m,
+        "capture_disagrees": False if fusion is None else fusion.disagrees,
     }
 
 

@@ -244,3 +244,20 @@ def test_history_is_bounded():
 def test_bad_parameters_are_refused(field, value):
     with pytest.raises(ValueError, match=field):
         FusionParams(**{field: value})
+
+
+def test_a_real_jump_is_told_then_believed():
+    """A skid the encoders never see: capture disagrees (said), then after a run of
+    ``reacquire_after`` consistent samples the estimate jumps to it (said no longer)."""
+    fusion = PoseFusion(pose=(0.0, 0.0, 0.0))
+    fusion.advance(0.0, (0.0, 0.0, 0.0))
+    assert fusion.disagreement_m is None and not fusion.disagrees
+    told = []
+    for k in range(1, fusion.params.reacquire_after + 1):
+        t = k * DT
+        fusion.advance(t, (0.0, 0.0, 0.0))  # the wheels did not turn
+        fusion.add(MocapSample(t, 0.0, 0.3, 0.0))  # the robot is 0.3 m to the side
+        told.append(fusion.disagrees)
+    assert all(told[:-1]) and not told[-1]
+    assert fusion.pose[1] == pytest.approx(0.3, abs=1e-3)
+    assert fusion.disagreement_m == pytest.approx(0.3, abs=1e-3)
