@@ -71,3 +71,51 @@ def test_no_second_replan_while_one_is_out():
 def test_time_behind_counts_as_straying():
     policy = ReplanPolicy()
     assert policy.due(0.0, 0.0, 1.5) == "1.5 s behind the trajectory"
+
+
+class _Rig:
+    def __init__(self) -> None:
+        self.t, self.pose, self.speed, self.ready = 0.0, (0.1, 0.2, 0.3), 0.4, True
+
+
+class _Tracker:
+    tau, cross_track_m = 0.0, 0.0
+
+
+class _Runner:
+    """What a Replanner reads of a MissionRunner."""
+
+    def __init__(self) -> None:
+        self.rig, self.state, self.tracker = _Rig(), "holding", _Tracker()
+        self.gates_passed, self.started_at, self.adopted = 5, 0.0, []
+
+    def adopt_plan(self, waypoints, rows, tau) -> None:
+        self.adopted.append((len(waypoints), len(rows), tau))
+
+
+class _Refused:
+    def poll(self, _now):
+        from balancebot.errors import BalanceBotError, ErrorCode
+
+        raise BalanceBotError.of(ErrorCode.NO_VALID_PATH, "no way back")
+
+
+def test_the_end_of_a_hold_asks_for_a_replan_from_where_the_robot_is():
+    from balancebot.controller.mission.replan import Replanner
+
+    runner, asked = _Runner(), []
+    replanner = Replanner(
+        runner, {"version": 1}, lambda req, now: asked.append(req) or _Refused(), 4, 3, say=str
+    )
+    replanner.step(0.0)  # holding: nothing
+    runner.state = "driving"
+    runner.rig.t = 0.01
+    replanner.step(0.01)
+    assert len(asked) == 1
+    assert asked[0]["state"] == {"x": 0.1, "y": 0.2, "theta": 0.3, "v": 0.4}
+    assert asked[0]["progress"] == {"next_gate": 1, "lap": 2}  # 5 gates of 4 a lap passed
+    assert asked[0]["objective"] == "time"
+    assert replanner.policy.log.records[0].reason == "after hold"
+    replanner.step(0.02)  # the answer: refused; the robot drives on, nothing swapped
+    assert runner.adopted == [] and "NO_VALID_PATH" in replanner.telemetry()["last_error"]
+    assert replanner.policy.log.summary()["replans_used"] == 0

@@ -9,6 +9,7 @@ import time
 
 import numpy as np
 
+from balancebot.controller.mission.fused_pose import FusedPose
 from balancebot.controller.mission.guard import MissionGuard
 from balancebot.controller.mission.options import TaskOptions, task_robot
 from balancebot.controller.mission.replan import Replanner
@@ -19,6 +20,7 @@ from balancebot.controller.mission.runner import (
 )
 from balancebot.controller.node.process import make_rig
 from balancebot.controller.sim.dynamics import X, Y
+from balancebot.controller.sim.mocap import MocapFaults
 from balancebot.errors import BalanceBotError
 from balancebot.evaluation.gates_task import PLAN_MARGIN
 from balancebot.interface import plan_request as wire
@@ -55,15 +57,19 @@ class LocalFetch:
         return self.plan
 
 
-def _drive(shove_m: float, at_s: float = 3.0):
-    scenario = load_scenario(SCENARIO)
-    base = wire.build_request(SCENARIO, objective="time", clearance_m=PLAN_MARGIN)
-    plan = plan_mission(
-        *intake.resolve(wire.decode_request(__import__("json").dumps(base).encode()))
-    )
-    plan = plan.to_json()
+def _drive(shove_m: float, at_s: float = 3.0, *, mocap: bool = False, scenario_name=SCENARIO):
+    """Drive ``scenario_name``'s time plan; ``at_s`` into it the robot skids ``shove_m``
+    sideways: the plant is moved, no wheel turns (the encoders see nothing). With ``mocap``
+    the simulated capture system sees it; without, the robot is told (its odometry moved too),
+    as if its pose came from capture exactly."""
+    scenario = load_scenario(scenario_name)
+    base = wire.build_request(scenario_name, objective="time", clearance_m=PLAN_MARGIN)
+    decoded = wire.decode_request(json.dumps(base).encode())
+    plan = plan_mission(*intake.resolve(decoded)).to_json()
     options = TaskOptions(plant="dynamic", tracker="trajectory", robot=task_robot())
     rig = make_rig("dynamic", scenario, options)  # as `balancebot control` makes it
+    if mocap:
+        rig.estimator = FusedPose.simulated(MocapFaults(dropout_every_s=0.0), seed=1)
     runner = MissionRunner(rig, options, guard=MissionGuard(scenario))
     decoded, trajectory = decode_plan(plan)
     runner.set_plan(list(decoded.waypoints), trajectory.rows())
@@ -73,15 +79,16 @@ def _drive(shove_m: float, at_s: float = 3.0):
     metrics = MissionMetrics(scenario)
     rig.start()
     shoved = False
-    while not runner.finished and rig.t < 40.0:
+    while not runner.finished and rig.t < 60.0:
         if not shoved and runner.started_at is not None and rig.t - runner.started_at >= at_s:
             shoved = True
             theta = rig.pose[2]
             side = np.array([-np.sin(theta), np.cos(theta)]) * shove_m
             rig.plant._state[[X, Y]] += side
-            rig.odometry.x += side[0]
-            rig.odometry.y += side[1]
-            rig.estimator.reset((rig.odometry.x, rig.odometry.y, theta), rig.t)
+            if not mocap:
+                rig.odometry.x += side[0]
+                rig.odometry.y += side[1]
+                rig.estimator.reset((rig.odometry.x, rig.odometry.y, theta), rig.t)
         replanner.step(rig.t)
         runner.step(rig.t)
         metrics.add(rig)
@@ -97,6 +104,21 @@ def test_a_known_sideways_displacement_is_replanned_and_the_mission_finishes():
     assert log["replans"] >= 1 and log["replans_used"] >= 1
     assert "strayed" in log["replan_reasons"][0]
     assert runner.gates_passed == calm.gates_passed
+    assert not metrics.contact
+    lost = (runner.finished_at - runner.started_at) - (calm.finished_at - calm.started_at)
+    assert lost < 2.0
+
+
+def test_a_skid_seen_only_by_capture_is_replanned_without_contact():
+    """0.3 m sideways, no wheel turning: the fusion rejects capture for a few samples (telling
+    it), then believes it; the robot has strayed, replans and finishes clear of the posts
+    (without replanning the same skid ends in contact: see the report of issue 25)."""
+    calm, _, _ = _drive(0.0, mocap=True)
+    runner, replanner, metrics = _drive(0.3, mocap=True)
+    assert runner.state == MissionState.DONE, runner.message
+    assert replanner.policy.log.summary()["replans_used"] >= 1
+    assert runner.guard.scorer.gates_passed == calm.guard.scorer.gates_passed
+    assert metrics.summary()["laps_completed"] == 1
     assert not metrics.contact
     lost = (runner.finished_at - runner.started_at) - (calm.finished_at - calm.started_at)
     assert lost < 2.0
