@@ -167,6 +167,12 @@ class MissionGuard:
         self._monitor = self._guards["manual"].monitor
         self.scorer.move_gates([make_gate(g, scenario.robot.radius) for g in scenario.gates])
 
+    def path_clear(self, points) -> bool:
+        """Whether the footprint along ``points`` ((n, 2) m) clears every post, obstacle and wall
+        (bars open: a planned path may cross gates the rule opens on the way)."""
+        bars = np.zeros(len(self.scorer.gates), dtype=bool)
+        return all(self._monitor.clearances(x, y, bars).min() > 0.0 for x, y in points)
+
     @property
     def verdict(self):
         return self._guards[self.kind].verdict

@@ -20,6 +20,8 @@ from __future__ import annotations
 import logging
 from dataclasses import dataclass, field
 
+import numpy as np
+
 _log = logging.getLogger(__name__)
 
 
@@ -73,6 +75,41 @@ class ReplanLog:
             "replan_took_s": took,
             "replan_reasons": [r.reason for r in self.records],
         }
+
+
+BLOCKED_LOOK_S = 2.0
+"""Seconds of the trajectory ahead checked against a changed arena."""
+STOP_DECEL_MPS2 = 0.6
+"""Braking of a stop on the path, m/s^2 (gentle: the balancer must lean back first)."""
+STOP_HOLD_S = 10.0
+"""Seconds a stop on the path stands at its end, waiting for a replan."""
+
+
+def stop_on_path(rows: np.ndarray, tau: float, v0: float, decel: float, dt: float) -> np.ndarray:
+    """Rows (t, x, y, theta, v, omega) braking from ``v0`` m/s at ``decel`` m/s^2 along the
+    path of trajectory ``rows`` from its time ``tau``, then standing :data:`STOP_HOLD_S`."""
+    t = rows[:, 0] - rows[0, 0]
+    i = min(int(np.searchsorted(t, tau)), len(rows) - 1)
+    xy, theta = rows[i:, 1:3], np.unwrap(rows[i:, 3])
+    s = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(xy, axis=0).T))])
+    brake_s = v0 / decel if v0 > 0.0 else 0.0
+    tk = np.arange(0.0, brake_s + dt, dt)
+    along = np.minimum(v0 * tk - 0.5 * decel * tk**2, s[-1])
+    v = np.maximum(v0 - decel * tk, 0.0)
+    v[-1] = 0.0
+    x, y = np.interp(along, s, xy[:, 0]), np.interp(along, s, xy[:, 1])
+    th = np.interp(along, s, theta)
+    omega = np.gradient(th, dt) if len(th) > 1 else np.zeros(1)
+    omega[-1] = 0.0
+    stand = np.arange(1, int(STOP_HOLD_S / dt) + 1)
+    moving = np.column_stack([tk, x, y, th, v, omega])
+    still = np.column_stack(
+        [
+            tk[-1] + stand * dt,
+            *[np.full(len(stand), c) for c in (x[-1], y[-1], th[-1], 0.0, 0.0)],
+        ]
+    )
+    return np.vstack([moving, still])
 
 
 class ReplanPolicy:
@@ -168,6 +205,10 @@ class Replanner:
         self._ready = True
         self._tracker = None
         self._since = 0.0
+        self._answer = None  # a replan's (plan, decoded, trajectory) not swapped in yet
+        self._stop: tuple[tuple[float, float, float], float] | None = None
+        """A stop on the path: its end pose and the robot time it comes to rest there; the
+        replan is asked from there, at rest, and swapped in once the robot stands."""
 
     def step(self, now: float) -> None:
         """Once a period, before the runner's step: note interruptions, take an answer, ask."""
@@ -193,11 +234,35 @@ class Replanner:
         if reason is not None:
             self._send(now, reason)
 
+    def world_changed(self, reason: str) -> None:
+        """The arena changed: replan, and if the trajectory ahead now runs into something,
+        brake to rest along it (and stand) until the replan comes."""
+        self.policy.invalidate(reason)
+        runner = self.runner
+        tracker = runner.tracker
+        if runner.guard is None or not hasattr(tracker, "ahead") or runner.trajectory is None:
+            return
+        if runner.guard.path_clear(tracker.ahead(runner.rig.pose, BLOCKED_LOOK_S)):
+            return
+        from balancebot.interface.plan import Waypoint
+
+        v = max(0.0, float(getattr(runner.rig, "speed", 0.0) or 0.0))
+        rows = stop_on_path(runner.trajectory, tracker.tau, v, STOP_DECEL_MPS2, runner.rig.dt)
+        ends = [Waypoint(*rows[0, 1:3], kind="start"), Waypoint(*rows[-1, 1:3])]
+        runner.adopt_plan(ends, rows, tau=0.0)
+        rest = float(rows[np.flatnonzero(rows[:, 4] > 0.0)[-1] + 1, 0]) if v > 0.0 else 0.0
+        end = (float(rows[-1, 1]), float(rows[-1, 2]), float(rows[-1, 3]))
+        self._stop = (end, runner.rig.t + rest)
+        self._tracker = None
+        self.say(f"the way ahead is blocked ({reason}): stopping on it until the replan comes")
+
     def request(self) -> dict:
         """The replan request for where the robot is now."""
         runner, rig = self.runner, self.runner.rig
         x, y, theta = rig.pose
         v = max(0.0, float(getattr(rig, "speed", 0.0) or 0.0))
+        if self._stop is not None:  # stopping: the replan starts where the stop ends, at rest
+            (x, y, theta), v = self._stop[0], 0.0
         lap, gate = divmod(runner.gates_passed, max(1, self.gates))
         if lap >= self.laps:
             lap, gate = self.laps - 1, self.gates
@@ -220,28 +285,31 @@ class Replanner:
         from balancebot.interface.plan_check import decode_plan
 
         runner, t = self.runner, self.runner.rig.t
-        try:
-            plan = self._fetch.poll(now)
-            decoded = None if plan is None else decode_plan(plan)
-        except BalanceBotError as exc:
-            self._fetch = None
-            self.last_error = f"{exc.code}: {exc.message}"
-            self.policy.answered(t, used=False)
-            self.say(f"the replan was refused ({self.last_error}); driving on")
+        if self._answer is None:
+            try:
+                plan = self._fetch.poll(now)
+                self._answer = None if plan is None else (plan, *decode_plan(plan))
+            except BalanceBotError as exc:
+                self._fetch, self._stop = None, None
+                self.last_error = f"{exc.code}: {exc.message}"
+                self.policy.answered(t, used=False)
+                self.say(f"the replan was refused ({self.last_error}); driving on")
+                return
+        if self._answer is None:
             return
-        if decoded is None:
-            return
-        self._fetch = None
-        waypoints, trajectory = decoded
+        if self._stop is not None and t < self._stop[1]:
+            return  # swapped in once the robot stands where the replan starts
+        (plan, decoded, trajectory), at_rest = self._answer, self._stop is not None
+        self._fetch, self._stop, self._answer = None, None, None
         used = runner.state == MissionState.DRIVING and trajectory is not None
         if used:
-            runner.adopt_plan(list(waypoints.waypoints), trajectory.rows(), tau=t - self._asked_at)
+            age = 0.0 if at_rest else t - self._asked_at
+            runner.adopt_plan(list(decoded.waypoints), trajectory.rows(), tau=age)
             self._tracker = None
             if self.on_adopt is not None:
                 self.on_adopt(plan)
         self.policy.answered(t, used=used)
-        took = t - self._asked_at
-        self.say(f"replan {'driven' if used else 'not used'} after {took:.2f} s")
+        self.say(f"replan {'driven' if used else 'not used'} after {t - self._asked_at:.2f} s")
 
     def telemetry(self) -> dict:
         """What the telemetry says of replanning: count, outstanding, the last reason."""

@@ -247,11 +247,13 @@ class ControlLoop:
         logger.info("balancebot control: the arena changed (update %d)", self.arena.seq)
         if self.runner.guard is not None:
             self.runner.guard.update_world(world)
+        if hasattr(self.metrics, "update_world"):  # the simulators score against the truth
+            self.metrics.update_world(world)
         if self._share is not None:
             self._share.scenario = world
             self._share.publish(self._share.message.get("plan"), self.rig.t)
         if self.replanner is not None:
-            self.replanner.policy.invalidate(f"the arena changed (update {self.arena.seq})")
+            self.replanner.world_changed(f"the arena changed (update {self.arena.seq})")
 
     def _got_plan(self, link: ControlLink, plan: dict, attempts: int) -> None:
         self.plan = plan

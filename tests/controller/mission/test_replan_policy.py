@@ -119,3 +119,50 @@ def test_the_end_of_a_hold_asks_for_a_replan_from_where_the_robot_is():
     replanner.step(0.02)  # the answer: refused; the robot drives on, nothing swapped
     assert runner.adopted == [] and "NO_VALID_PATH" in replanner.telemetry()["last_error"]
     assert replanner.policy.log.summary()["replans_used"] == 0
+
+
+def test_a_stop_on_the_path_brakes_along_it_then_stands():
+    import numpy as np
+
+    from balancebot.controller.mission.replan import STOP_HOLD_S, stop_on_path
+
+    rows = np.array([[k * 0.02, k * 0.02, 0.0, 0.0, 1.0, 0.0] for k in range(200)])
+    stop = stop_on_path(rows, 1.0, 1.0, 0.5, 0.01)
+    assert stop[0, 1] == 1.0 and stop[0, 4] == 1.0  # from where the reference is, at its speed
+    assert np.all(np.diff(stop[:, 4]) <= 1e-12)  # braking only
+    assert np.max(-np.diff(stop[:, 4]) / 0.01) <= 0.5 + 1e-9
+    moving = stop[stop[:, 4] > 0.0]
+    assert moving[-1, 1] - 1.0 <= 1.0**2 / (2 * 0.5) + 1e-9  # stopped within v^2 / 2a, on the path
+    assert np.all(stop[:, 2] == 0.0)
+    assert stop[-1, 0] - moving[-1, 0] >= STOP_HOLD_S - 0.02
+
+
+def test_a_blocked_way_ahead_stops_the_robot_until_the_replan_comes():
+    import numpy as np
+
+    from balancebot.controller.mission.replan import Replanner
+
+    class Guard:
+        def path_clear(self, points):
+            return False  # a box was put down on the path
+
+    class Tracker(_Tracker):
+        tau = 0.5
+
+        def ahead(self, pose, seconds):
+            return np.zeros((3, 2))
+
+    runner = _Runner()
+    runner.state, runner.tracker, runner.guard = "driving", Tracker(), Guard()
+    runner.trajectory = np.array([[k * 0.02, k * 0.02, 0.0, 0.0, 1.0, 0.0] for k in range(200)])
+    runner.rig.dt = 0.01
+    asked = []
+    replanner = Replanner(
+        runner, {}, lambda req, now: asked.append(req) or _Refused(), 4, 3, say=str
+    )
+    replanner.world_changed("the arena changed (update 1)")
+    assert len(runner.adopted) == 1 and runner.adopted[0][2] == 0.0
+    replanner.step(0.0)
+    assert asked[0]["state"]["v"] == 0.0  # asked from where the stop ends, at rest
+    assert asked[0]["state"]["x"] > 0.5
+    assert replanner.policy.log.records[0].reason == "the arena changed (update 1)"
