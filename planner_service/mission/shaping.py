@@ -87,9 +87,25 @@ def _obstacles(scenario: Scenario) -> Obstacles:
     return Obstacles.build(shapes.disks, (), shapes.polygons, shapes.box)
 
 
+_SHAPED: dict = {}
+"""The last few shapes, by scenario, route parts and limits: a time plan's shape is what a
+replan of the same world rejoins (:mod:`.course`), so it is not computed twice."""
+SHAPED_KEPT = 8
+
+
 def shape_route(scenario: Scenario, parts, spaces, limits: DriveLimits) -> Shaped:
     """The first verified shape of ``parts`` over :data:`TURN_RADII_M` (the lap's, or the whole
-    one-lap mission's), or the route itself when none passes or the route is faster."""
+    one-lap mission's), or the route itself when none passes or the route is faster (kept for
+    the same scenario, parts and limits: :data:`SHAPED_KEPT` of them)."""
+    key = (scenario, parts, limits)
+    if key not in _SHAPED:
+        _SHAPED[key] = _shape_route(scenario, parts, spaces, limits)
+        while len(_SHAPED) > SHAPED_KEPT:
+            del _SHAPED[next(iter(_SHAPED))]
+    return _SHAPED[key]
+
+
+def _shape_route(scenario: Scenario, parts, spaces, limits: DriveLimits) -> Shaped:
     sets, obstacles = _Sets(scenario), _obstacles(scenario)
     closed = parts.lap is not None
     main = parts.lap if closed else _concat(parts.first, parts.last)
