@@ -121,6 +121,7 @@ class ControlLoop:
         self._request = None
         self.arena = ArenaState()
         """The arena updates of this scenario heard on NS/arena/update."""
+        self._mocap_link: MocapLink | None = None
 
     def run(
         self, *, config, listen, namespace: str, request, plan_timeout_s: float, log_path
@@ -139,6 +140,7 @@ class ControlLoop:
                 resources.callback(self._share.close)
             mocap = MocapLink(session, namespace, simulated=self.simulated, standin=self.mocap)
             resources.callback(mocap.close)
+            self._mocap_link = mocap
             logger.info(
                 f"balancebot control: telemetry on {telemetry_key(namespace)} "
                 f"(listen: {', '.join(listen) or 'Zenoh default'}; "
@@ -220,6 +222,8 @@ class ControlLoop:
         command = link.inbox.take_command()
         if command is not None:
             runner.command(*command)
+        if link.inbox.take_resume():
+            runner.resume()
         if fetch is not None and not runner.waypoints:  # also while an operator has taken over
             plan = fetch.poll(now)
             if plan is not None:
@@ -290,6 +294,8 @@ class ControlLoop:
         message["loop"] = self.timing.telemetry()
         if self.replanner is not None:
             message["replan"] = self.replanner.telemetry()
+        if self._mocap_link is not None:
+            message.update(self._mocap_link.telemetry())
         link.publish(encode_message(message))
         if log is not None:
             log.write(message, max(0.0, t))
