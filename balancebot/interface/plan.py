@@ -22,6 +22,10 @@ PLANNER_IDS: tuple[str, ...] = (
 )
 
 WAYPOINT_KINDS = ("start", "enter", "exit", "turn", "goal", "cross")
+BATTERY_V_RANGE = (6.0, 13.0)
+"""Battery voltages, V, a plan may be asked to assume (``PlanOptions.battery_v``, the wire's
+``options.battery_v``): a 3-cell LiPo under load down to well past its 9 V cut-off, up to just
+above its 12.6 V full charge."""
 MAX_CLEARANCE_M = 0.5
 """Largest clearance a request may ask for, in metres."""
 OBJECTIVES = ("length", "time")
@@ -42,6 +46,8 @@ class PlanOptions:
         (planned for a footprint this much wider; see ``planner_service/clearance.py``); 0 =
         the true footprint, the shortest path.
     objective: one of OBJECTIVES.
+    battery_v: the battery voltage, V, the trajectory's drive limits are derived for
+        (``controller/limits.py``); None = the nominal 11.1 V.
     """
 
     planner: str = "astar"
@@ -50,6 +56,7 @@ class PlanOptions:
     resolution_m: float = 0.01
     clearance_m: float = 0.0
     objective: str = "length"
+    battery_v: float | None = None
 
 
 @dataclass(frozen=True)

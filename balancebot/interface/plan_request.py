@@ -22,7 +22,13 @@ from typing import Any
 
 from balancebot.errors import BalanceBotError, ErrorCode, Problem
 from balancebot.interface import replan_request, strict_json
-from balancebot.interface.plan import MAX_CLEARANCE_M, OBJECTIVES, PLANNER_IDS, PlanOptions
+from balancebot.interface.plan import (
+    BATTERY_V_RANGE,
+    MAX_CLEARANCE_M,
+    OBJECTIVES,
+    PLANNER_IDS,
+    PlanOptions,
+)
 from balancebot.scenario import catalog
 from balancebot.scenario.model import Scenario
 
@@ -49,7 +55,7 @@ REQUEST_KEYS = (
     "progress",
     "obstacles",
 )
-OPTION_KEYS = ("resolution_m", "clearance_m", "objective")
+OPTION_KEYS = ("resolution_m", "clearance_m", "objective", "battery_v")
 
 
 @dataclass(frozen=True)
@@ -69,6 +75,7 @@ class PlanRequest:
     resolution_m: float = PlanOptions.resolution_m
     clearance_m: float = PlanOptions.clearance_m
     objective: str = PlanOptions.objective
+    battery_v: float | None = None
     scenario_name: str | None = None
     scenario: dict | None = field(default=None, hash=False)
     state: tuple[float, float, float, float, float] | None = None
@@ -136,6 +143,7 @@ def build_request(
     resolution_m: float | None = None,
     clearance_m: float | None = None,
     objective: str | None = None,
+    battery_v: float | None = None,
     state: dict | None = None,
     progress: dict | None = None,
     obstacles: list | None = None,
@@ -155,7 +163,7 @@ def build_request(
         request["scenario_name"] = scenario
     else:
         request["scenario"] = scenario
-    options = {"resolution_m": resolution_m, "clearance_m": clearance_m}
+    options = {"resolution_m": resolution_m, "clearance_m": clearance_m, "battery_v": battery_v}
     request["options"] = {k: v for k, v in options.items() if v is not None}
     for key, value in (("state", state), ("progress", progress), ("obstacles", obstacles)):
         if value is not None:
@@ -257,6 +265,14 @@ def _read_options(data: dict) -> dict:
                 "options.clearance_m",
             )
         read["clearance_m"] = float(value)
+    if "battery_v" in options:
+        value, (lo, hi) = options["battery_v"], BATTERY_V_RANGE
+        if not _is_number(value) or not lo <= value <= hi:
+            raise _invalid(
+                f"battery_v must be between {lo:g} and {hi:g} volts, got {_shown(value)}",
+                "options.battery_v",
+            )
+        read["battery_v"] = float(value)
     return read
 
 

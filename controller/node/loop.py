@@ -263,7 +263,8 @@ class ControlLoop:
         self.plan = plan
         decoded, trajectory = decode_plan(plan)
         rows = None if trajectory is None else trajectory.rows()
-        self.runner.set_plan(list(decoded.waypoints), rows)
+        limits = None if trajectory is None else trajectory.limits
+        self.runner.set_plan(list(decoded.waypoints), rows, limits)
         if self._share is not None:
             self._share.publish(plan, self.rig.t)
         logger.info(

@@ -37,7 +37,7 @@ from balancebot.errors import BalanceBotError, ErrorCode
 from balancebot.geometry.cspace import ConfigurationSpace
 from balancebot.interface.plan import Plan, PlanOptions, Waypoint
 from balancebot.interface.replan_request import Progress, RobotState
-from balancebot.model.limits import DriveLimits, default_limits
+from balancebot.model.limits import DriveLimits, derive_limits
 from balancebot.planner_service.mission import shaping
 from balancebot.planner_service.mission.course import (
     NOT_CLEAR,
@@ -81,7 +81,8 @@ def plan_from_state(
 ) -> Plan:
     """The rest of the mission from ``state`` (module docstring); BalanceBotError when refused."""
     began = time.perf_counter()
-    limits = limits if limits is not None else default_limits()
+    # The plan's own limits: those of the battery voltage it was asked for (as time plans).
+    limits = limits if limits is not None else derive_limits(voltage=options.battery_v)
     if scenario.waypoints:
         raise BalanceBotError.of(
             ErrorCode.INVALID_REQUEST,

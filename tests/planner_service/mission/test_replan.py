@@ -14,6 +14,7 @@ from balancebot.geometry.cspace import ConfigurationSpace
 from balancebot.interface import plan_request as wire
 from balancebot.interface.plan import PlanOptions
 from balancebot.interface.trajectory import from_wire
+from balancebot.model.limits import default_limits
 from balancebot.planner_service.mission import course, replan, shaping
 from balancebot.planner_service.mission.planner import plan_mission
 from balancebot.planner_service.mission.replan import Progress, RobotState, plan_from_state
@@ -211,10 +212,10 @@ def test_no_curve_back_round_a_post_takes_a_detour_by_the_leg_planner(v):
     with pytest.raises(BalanceBotError):
         replan.from_state(
             scenario,
-            course.shaped_course(scenario, TIME, replan.default_limits()),
+            course.shaped_course(scenario, TIME, default_limits()),
             state,
             Progress(0, 1),
-            replan.default_limits(),
+            default_limits(),
         )
     plan = plan_from_state(scenario, TIME, state, Progress(0, 1))
     assert plan.extra["replan"]["kind"] == "detour"
