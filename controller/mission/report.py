@@ -79,18 +79,6 @@ class MissionMetrics:
         self._last_xy: tuple[float, float] | None = None
         self._last_sample = -math.inf
 
-    def update_world(self, scenario) -> None:
-        """The arena changed (docs/interface.md, "Arena updates"): the path so far was scored
-        against the old one; from now on clearance and laps are against ``scenario``."""
-        from balancebot.controller.mission.path_metrics import ClearanceField
-        from balancebot.geometry.gates import make_gate
-
-        self._flush()
-        self.scenario = scenario
-        self._clearance = ClearanceField(scenario)
-        if self._laps is not None:
-            self._laps.move_gates([make_gate(g, scenario.robot.radius) for g in scenario.gates])
-
     def add(self, rig) -> None:
         truth = rig.truth
         odom = odometry_pose(rig)
@@ -115,10 +103,13 @@ class MissionMetrics:
         """From now on the true world is ``scenario`` (an obstacle appeared, a gate moved):
         the path so far is scored against the old one, the rest against this."""
         from balancebot.controller.mission.path_metrics import ClearanceField
+        from balancebot.geometry.gates import make_gate
 
         self._flush()
         self.scenario = scenario
         self._clearance = ClearanceField(scenario)
+        if self._laps is not None:  # a moved gate counts where it is now
+            self._laps.move_gates([make_gate(g, scenario.robot.radius) for g in scenario.gates])
 
     def _flush(self) -> None:
         if self._batch:

@@ -237,8 +237,7 @@ class ControlLoop:
         return fetch
 
     def _arena_updates(self, link: ControlLink) -> None:
-        """Arena updates of our scenario: the guard sees the world now, the viewers get it on
-        NS/robot/plan, and the mission replans (its trajectory was planned without them)."""
+        """Arena updates of our scenario (NS/arena/update)."""
         name = None if self.scenario is None else self.scenario.name
         changed = [u for u in link.inbox.take_arena() if u.scenario == name]
         if not any([self.arena.apply(u) for u in changed]):
@@ -248,16 +247,25 @@ class ControlLoop:
         except BalanceBotError as exc:
             logger.warning("balancebot control: an arena update was refused: %s", exc.message)
             return
-        logger.info("balancebot control: the arena changed (update %d)", self.arena.seq)
+        self.world_is(world, f"the arena changed (update {self.arena.seq})")
+        if hasattr(self.metrics, "world_changed"):  # the simulators score against the truth
+            self.metrics.world_changed(world)
+
+    def world_is(self, world, reason: str) -> None:
+        """The controller learns the arena is ``world`` now (an arena update, or the
+        simulator's own event, as if published): the guard sees it, the viewers get it on
+        NS/robot/plan, and the mission replans (its trajectory was planned without it)."""
+        logger.info("balancebot control: %s", reason)
         if self.runner.guard is not None:
             self.runner.guard.update_world(world)
-        if hasattr(self.metrics, "update_world"):  # the simulators score against the truth
-            self.metrics.update_world(world)
         if self._share is not None:
             self._share.scenario = world
             self._share.publish(self._share.message.get("plan"), self.rig.t)
         if self.replanner is not None:
-            self.replanner.world_changed(f"the arena changed (update {self.arena.seq})")
+            # The replans carry the obstacles the controller knows of (the service may not).
+            known = world.to_mapping()["obstacles"][len(self.scenario.obstacles) :]
+            self.replanner.base = {**self.replanner.base, "obstacles": known}
+            self.replanner.world_changed(reason)
 
     def _got_plan(self, link: ControlLink, plan: dict, attempts: int) -> None:
         self.plan = plan

@@ -92,7 +92,14 @@ def run_controller(
     if options.world is not None and setup.plant != "robot":
         from balancebot.controller.sim.world import WorldEvents
 
-        runner.world = WorldEvents(options.world, scenario, on_change=metrics.world_changed)
+        told = []  # the loop, once made: the simulator's events reach the controller too
+
+        def changed(world: Scenario) -> None:
+            metrics.world_changed(world)
+            if told:
+                told[0].world_is(world, "the world changed (a simulator event)")
+
+        runner.world = WorldEvents(options.world, scenario, on_change=changed)
     request = with_battery(request, battery_reading(rig))
     loop = ControlLoop(
         rig=rig,
@@ -105,6 +112,8 @@ def run_controller(
         scenario=scenario,
         mocap=None if setup.mocap is None else MocapStandIn(setup.mocap, options.seed),
     )
+    if options.world is not None and setup.plant != "robot":
+        told.append(loop)
     began = time.monotonic()
     try:
         loop.run(

@@ -41,7 +41,7 @@ from balancebot.controller.sim.dynamics import (
 )
 from balancebot.controller.sim.sensors import EncoderModel, ImuModel
 from balancebot.model.motor import motor_torque, saturate_duty
-from balancebot.model.params import RobotParams, default_robot
+from balancebot.model.params import GRAVITY, RobotParams, default_robot
 
 
 class PoseLike(Protocol):
@@ -139,6 +139,11 @@ def initial_state(pose: PoseInput, pitch: float) -> np.ndarray:
     return state
 
 
+SKID_FRICTION = 0.6
+"""Kinetic friction coefficient of the wheels sliding sideways on the floor (rubber on a hard
+floor, about 0.5 to 0.8): a sideways push's skid stops after v^2 / (2 mu g)."""
+
+
 class DynamicPlant:
     """The balancing robot simulated with full nonlinear dynamics."""
 
@@ -170,6 +175,7 @@ class DynamicPlant:
         self._armed = True
         self._fallen = False
         self._resting = False
+        self._skid = 0.0  # sideways skid speed, m/s (+ to the left)
         self._inputs[:] = 0.0
         self._encoders.reset(self._state)
         self._imu.reset()
@@ -230,7 +236,10 @@ class DynamicPlant:
         The forward part ``J cos(direction)`` acts on the forward speed and the pitch rate
         through the same mass matrix as ``dynamics.py`` (the point at height h moves forward at
         ``v + h cos(ψ) ψ̇``, so its generalised impulse is ``(J_f, J_f h cos ψ)``). The model has
-        no roll and its wheels do not slide sideways, so the sideways part goes into the floor.
+        no roll; the sideways part ``J sin(direction)`` makes the whole robot skid sideways at
+        ``J_s / m`` (m its whole mass), slowed by kinetic friction (:data:`SKID_FRICTION`) to a
+        stop after ``v_s^2 / (2 mu g)``: no wheel turns, so the encoders never see it (only a
+        capture system does).
         """
         for name, value in (("impulse_ns", impulse_ns), ("height_m", height_m)):
             if not (math.isfinite(value) and value >= 0.0):
@@ -250,6 +259,18 @@ class DynamicPlant:
         det = m_vv * m_pp - m_vp**2
         self._state[V] += (m_pp * p_v - m_vp * p_p) / det
         self._state[PITCH_RATE] += (m_vv * p_p - m_vp * p_v) / det
+        self._skid += impulse_ns * math.sin(direction_rad) / (b.body_mass + 2.0 * b.wheel_mass)
+
+    def _slide(self, dt: float) -> None:
+        """The sideways skid of a push: the robot slides to its left (negative: right), slowing
+        at ``SKID_FRICTION g``; the wheels do not turn."""
+        v, a = abs(self._skid), SKID_FRICTION * GRAVITY
+        t = min(dt, v / a)
+        d = math.copysign(v * t - 0.5 * a * t * t, self._skid)
+        yaw = self._state[YAW]
+        self._state[X] -= d * math.sin(yaw)
+        self._state[Y] += d * math.cos(yaw)
+        self._skid = 0.0 if t < dt else math.copysign(v - a * dt, self._skid)
 
     def drive_torques(self) -> tuple[float, float]:
         """Electrical (K·i) torque of each motor now, N·m; exactly zero when disarmed.
@@ -290,6 +311,8 @@ class DynamicPlant:
                 self._fallen = True
                 self._armed = False
             self._resting = status == STEP_RESTING
+        if self._skid != 0.0:
+            self._slide(dt)
         self._t += dt
         return self._read()
 
