@@ -77,6 +77,9 @@ class ReplanLog:
         }
 
 
+MAX_FRUITLESS = 3
+"""Replans for straying in a row that pass no gate after which straying asks for no more
+until a gate is passed (a robot stuck behind an obstacle would otherwise replan for ever)."""
 BLOCKED_LOOK_S = 2.0
 """Seconds of the trajectory ahead checked against a changed arena."""
 STOP_DECEL_MPS2 = 0.6
@@ -165,6 +168,11 @@ class ReplanPolicy:
         self._out = ReplanRecord(reason, t)
         self.log.records.append(self._out)
 
+    def skip(self, t: float) -> None:
+        """A replan that was due is not asked (at robot time ``t``): throttled and re-armed
+        as if it had been."""
+        self._pending, self._armed, self._last_asked = None, False, t
+
     def answered(self, t: float, used: bool) -> None:
         """The replan's answer came at robot time ``t``; ``used``: its plan was swapped in."""
         if self._out is None:
@@ -206,6 +214,7 @@ class Replanner:
         self._tracker = None
         self._since = 0.0
         self._answer = None  # a replan's (plan, decoded, trajectory) not swapped in yet
+        self._gates_at_stray, self._fruitless = -1, 0
         self._stop: tuple[tuple[float, float, float], float] | None = None
         """A stop on the path: its end pose and the robot time it comes to rest there; the
         replan is asked from there, at rest, and swapped in once the robot stands."""
@@ -231,8 +240,20 @@ class Replanner:
             self._tracker, self._since = tracker, rig.t - tracker.tau
         behind = (rig.t - self._since) - tracker.tau
         reason = self.policy.due(rig.t, tracker.cross_track_m, behind)
-        if reason is not None:
-            self._send(now, reason)
+        if reason is None:
+            return
+        strayed = reason.startswith(("strayed", f"{behind:.1f} s behind"))
+        if strayed and runner.gates_passed == self._gates_at_stray:
+            self._fruitless += 1
+        elif strayed:
+            self._gates_at_stray, self._fruitless = runner.gates_passed, 0
+        if strayed and self._fruitless >= MAX_FRUITLESS:
+            if self._fruitless == MAX_FRUITLESS:
+                self.say(f"{MAX_FRUITLESS} replans passed no gate: no more until one is passed")
+                self._fruitless += 1
+            self.policy.skip(rig.t)
+            return
+        self._send(now, reason)
 
     def world_changed(self, reason: str) -> None:
         """The arena changed: replan, and if the trajectory ahead now runs into something,

@@ -166,3 +166,24 @@ def test_a_blocked_way_ahead_stops_the_robot_until_the_replan_comes():
     assert asked[0]["state"]["v"] == 0.0  # asked from where the stop ends, at rest
     assert asked[0]["state"]["x"] > 0.5
     assert replanner.policy.log.records[0].reason == "the arena changed (update 1)"
+
+
+def test_replans_that_pass_no_gate_stop_after_three():
+    from balancebot.controller.mission.replan import MAX_FRUITLESS, Replanner
+
+    class Answered:
+        def poll(self, _now):
+            return None
+
+    runner, asked = _Runner(), []
+    runner.state, runner.tracker = "driving", _Tracker()
+    replanner = Replanner(runner, {}, lambda req, now: asked.append(req) or Answered(), 4, 3)
+    for k in range(3000):  # 30 s stuck (the reference never advances), no gate passed
+        runner.rig.t = k * 0.01
+        before = len(asked)
+        replanner.step(runner.rig.t)
+        if len(asked) > before:  # answered and swapped in at once: a new tracker, as stuck
+            replanner._fetch, replanner.policy._out = None, None
+            runner.tracker = _Tracker()
+    assert len(asked) == MAX_FRUITLESS
+    assert all("behind" in r.reason for r in replanner.policy.log.records)
