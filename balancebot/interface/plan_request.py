@@ -54,6 +54,7 @@ REQUEST_KEYS = (
     "state",
     "progress",
     "obstacles",
+    "gates",
 )
 OPTION_KEYS = ("resolution_m", "clearance_m", "objective", "battery_v")
 
@@ -84,6 +85,8 @@ class PlanRequest:
     """A replan's (next gate index, lap)."""
     obstacles: list | None = field(default=None, hash=False)
     """A replan's extra obstacles, as the scenario schema writes them (checked by resolve)."""
+    moved_gates: tuple = ()
+    """A replan's gates moved since the scenario was written: ``(name, left, right)``."""
     arena: object = field(default=None, hash=False, compare=False)
     """The service's :class:`~balancebot.scenario.arena_update.ArenaState` of this scenario
     (obstacles put down, gates moved), applied by the service's intake; None: as it is."""

@@ -43,7 +43,7 @@ def read_state(data: dict) -> dict:
     from balancebot.interface.plan_request import _kind, _shown
 
     if "state" not in data:
-        for key in ("progress", "obstacles"):
+        for key in ("progress", "obstacles", "gates"):
             if key in data:
                 raise _invalid(f"{key} is for a plan from a state: send state too", key)
         return {}
@@ -66,10 +66,13 @@ def read_state(data: dict) -> dict:
     obstacles = data.get("obstacles", [])
     if not isinstance(obstacles, list):
         raise _invalid(f"obstacles must be an array, got {_kind(obstacles)}", "obstacles")
+    from balancebot.scenario.arena_update import parse_moved_gates
+
     return {
         "state": tuple(float(state.get(k, 0.0)) for k in STATE_KEYS),
         "progress": (progress.get("next_gate", 0), progress.get("lap", 1)),
         "obstacles": obstacles,
+        "moved_gates": parse_moved_gates(data.get("gates", [])),
     }
 
 

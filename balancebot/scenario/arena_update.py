@@ -152,6 +152,11 @@ def _removed(value: object) -> tuple[str, ...]:
     return tuple(_id(v, f"remove[{i}]") for i, v in enumerate(_list(value, "remove")))
 
 
+def parse_moved_gates(value: object):
+    """Moved gates as an update (or a replan request) writes them: ``(name, left, right)``."""
+    return _gates(value)
+
+
 def _gates(value: object):
     out = []
     for i, item in enumerate(_list(value, "gates")):

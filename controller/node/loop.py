@@ -264,7 +264,12 @@ class ControlLoop:
         if self.replanner is not None:
             # The replans carry the obstacles the controller knows of (the service may not).
             known = world.to_mapping()["obstacles"][len(self.scenario.obstacles) :]
-            self.replanner.base = {**self.replanner.base, "obstacles": known}
+            gates = [
+                {"name": g.name, "left": list(g.left), "right": list(g.right)}
+                for g, old in zip(world.gates, self.scenario.gates, strict=True)
+                if g != old
+            ]
+            self.replanner.base = {**self.replanner.base, "obstacles": known, "gates": gates}
             self.replanner.world_changed(reason)
 
     def _got_plan(self, link: ControlLink, plan: dict, attempts: int) -> None:

@@ -28,6 +28,8 @@ def resolve(request: PlanRequest) -> tuple[Scenario, PlanOptions]:
     scenario = request.scenario_value()
     if request.arena is not None:  # the service's arena updates (docs/interface.md)
         scenario = request.arena.world(scenario)
+    if request.moved_gates:  # a replan's own knowledge of moved gates
+        scenario = moved(scenario, request.moved_gates)
     options = PlanOptions(
         planner=request.planner,
         time_limit_s=leg_time_limit(scenario, request.time_limit_s),
@@ -40,6 +42,27 @@ def resolve(request: PlanRequest) -> tuple[Scenario, PlanOptions]:
     if options.planner == "astar":
         check_grid(scenario, options.resolution_m)
     return scenario, options
+
+
+def moved(scenario: Scenario, gates) -> Scenario:
+    """``scenario`` with ``gates`` (``(name, left, right)``) moved; INVALID_REQUEST naming
+    ``gates`` for a gate it has not."""
+    from dataclasses import replace
+
+    where = {name: (left, right) for name, left, right in gates}
+    unknown = set(where) - {g.name for g in scenario.gates}
+    if unknown:
+        raise BalanceBotError.of(
+            ErrorCode.INVALID_REQUEST, f"gates: {scenario.name} has no gate {sorted(unknown)[0]!r}",
+            "gates",
+        )
+    return replace(
+        scenario,
+        gates=tuple(
+            replace(g, left=where[g.name][0], right=where[g.name][1]) if g.name in where else g
+            for g in scenario.gates
+        ),
+    )
 
 
 def parse_request(payload: bytes | None) -> tuple[Scenario, PlanOptions]:

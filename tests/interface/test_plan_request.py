@@ -230,6 +230,7 @@ LIKELY = {
     ),
     "progress": st.fixed_dictionaries({}, optional={"next_gate": st.integers(-1, 5)}),
     "obstacles": st.just([{"circle": {"center": [0, 0], "radius": 0.1}}]),
+    "gates": st.just([{"name": "g1", "left": [0, 0], "right": [0, 1]}]),
 }
 TOP = st.fixed_dictionaries(
     {"version": st.just(1)},

@@ -24,7 +24,7 @@ def test_a_push_from_the_right_skids_the_robot_left_unseen_by_the_encoders():
     mass = b.body_mass + 2.0 * b.wheel_mass
     impulse = math.sqrt(2.0 * SKID_FRICTION * GRAVITY * 0.3) * mass
     pushed, seen = _pushed(math.pi / 2, impulse)
-    still, unseen = _pushed(0.0, 0.0)
+    _, unseen = _pushed(0.0, 0.0)
     assert pushed.truth.y == pytest.approx(0.3, abs=1e-6)
     assert abs(pushed.truth.x) < 1e-9
     assert (seen.enc_left, seen.enc_right) == (unseen.enc_left, unseen.enc_right)

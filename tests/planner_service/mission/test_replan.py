@@ -161,6 +161,8 @@ def test_the_wire_carries_state_progress_and_obstacles():
         ({"state": {"x": 0, "y": 0, "theta": 0}, "progress": {"lap": 0}}, "progress.lap"),
         ({"progress": {"lap": 1}}, "progress"),
         ({"state": {"x": 0, "y": 0, "theta": 0}, "obstacles": {}}, "obstacles"),
+        ({"gates": []}, "gates"),
+        ({"state": {"x": 0, "y": 0, "theta": 0}, "gates": [{"name": "g1"}]}, "gates[0].left"),
     ],
 )
 def test_bad_replan_fields_are_named(extra, field):
@@ -224,3 +226,18 @@ def test_no_curve_back_round_a_post_takes_a_detour_by_the_leg_planner(v):
     assert rows[0, 4] == pytest.approx(v, abs=1e-3)
     space = ConfigurationSpace(scenario).with_closed_gates(())
     assert space.clearances(rows[:, 1:3]).min() > 0.0
+
+
+def test_a_replan_passes_a_moved_gate_where_it_is_now():
+    from balancebot.planner_service.service.worker_process import run_job
+
+    state = {"x": 0.0, "y": 0.0, "theta": 0.0, "v": 0.0}
+    moved = [{"name": "g3", "left": [-0.44, -0.61], "right": [-1.01, -0.63]}]  # 0.2 m in x
+    request = wire.build_request("task4-gates-3laps", objective="time", state=state)
+    status, body = run_job(
+        plan_mission, wire.decode_request(json.dumps({**request, "gates": moved}).encode())
+    )
+    assert status == "ok", body
+    g3 = [w for w in body["waypoints"] if w["kind"] == "cross" and w["gate"] == "g3"]
+    assert len(g3) == 3
+    assert all(-1.01 < w["x"] < -0.44 and abs(w["y"] + 0.62) < 0.02 for w in g3)
