@@ -170,7 +170,13 @@ def make_rig(plant_name: str, scenario: Scenario, options: TaskOptions):
         except RcpyUnavailable as exc:
             raise BalanceBotError.of(ErrorCode.INVALID_REQUEST, str(exc), "--plant") from None
         odometry = nominal_odometry(options.robot, options.heading)
-        return RobotRig(plant, odometry, start_pose=start, estimator=FusedPose())
+        return RobotRig(
+            plant,
+            odometry,
+            start_pose=start,
+            estimator=FusedPose(),
+            controller=options.controller,
+        )
     from balancebot.controller.sim.rig import SimRig
 
     return SimRig(
@@ -182,6 +188,7 @@ def make_rig(plant_name: str, scenario: Scenario, options: TaskOptions):
         start_pose=start,
         record=False,
         estimator=FusedPose(),  # odometry alone until NS/robot/mocap brings poses
+        controller=options.controller,
     )
 
 
