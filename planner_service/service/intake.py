@@ -53,7 +53,8 @@ def moved(scenario: Scenario, gates) -> Scenario:
     unknown = set(where) - {g.name for g in scenario.gates}
     if unknown:
         raise BalanceBotError.of(
-            ErrorCode.INVALID_REQUEST, f"gates: {scenario.name} has no gate {sorted(unknown)[0]!r}",
+            ErrorCode.INVALID_REQUEST,
+            f"gates: {scenario.name} has no gate {sorted(unknown)[0]!r}",
             "gates",
         )
     return replace(
