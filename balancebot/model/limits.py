@@ -40,17 +40,22 @@ so we take the low end), of which the tangential acceleration takes its share (f
 ``h`` the height of the whole robot's centre of mass (wheels included) above the floor, 0.112 m:
 9.25 m/s². Well before it tips, the inner wheel loses the load it needs for traction and for
 the balancing torque; keeping ``inner_load_share`` = half its static load allows half of that,
-4.63 m/s². What binds is the robot's own turning, though: ``turn_tracking_mps2`` = 2.0 m/s²,
-the lateral acceleration its cascade follows within the plan's margin (measured at the nominal
-11.1 V; see :class:`LimitMargins`). The turning loop gets the duty balancing leaves, so below
-the nominal voltage this bound shrinks as the rim speed bound does, with the volts beyond the
-balancing reserve (1.75 m/s² at 9.9 V); above it, it stays as measured.
+4.63 m/s². The robot's own turning follows that at the nominal 11.1 V (``turn_tracking_mps2``
+= 4.6 m/s², measured with the yaw acceleration bounded; see :class:`LimitMargins`), and the
+wheel bound keeps ``|v ω| ≤ v_w² / (2 b)`` = 4.0 m/s² on any turn. The turning loop gets the
+duty balancing leaves, so below the nominal voltage this bound (and the yaw acceleration's)
+shrinks as the rim speed bound does, with the volts beyond the balancing reserve; above it,
+it stays as measured.
 
 **Yaw rate**: spinning in place, each wheel's rim speed is ``ω b/2``, so ``ω ≤ v_w / (b/2)``
 = 12.3 rad/s (the wheel bound implies it; it is stated for the in-place rotations). Checked on
 the simulator: a yaw-rate reference ramped to it at the yaw acceleration below is followed.
-In-place rotations also bound each wheel's rim acceleration by ``accel_mps2``, so the yaw
-acceleration is ``accel / (b/2)`` = 13.8 rad/s² (:attr:`DriveLimits.yaw_accel_rps2`).
+**Yaw acceleration** ``|dω/dt|``, in place and along a path (``dω/dt = κ' v² + κ dv/dt``, a
+constraint of the timing): the weaker motor's torque at the rim speed bound, less what the
+forward acceleration takes, pushes the wheels opposite ways against the yaw inertia (body,
+wheels at ``b/2``, spin reflected): :func:`yaw_acceleration`, 32.0 rad/s²; a trajectory asks
+at most ``turn_accel_rps2`` = 25 rad/s² of it, which keeps its samples consistent to 0.01 rad
+(:class:`LimitMargins`; checked on the simulator).
 """
 
 from __future__ import annotations
@@ -78,6 +83,8 @@ class DriveLimits:
     """Bound on ``|ω|``, rad/s."""
     wheel_base_m: float
     """Track ``b`` between the wheels' contact points, m (the wheel bound needs it)."""
+    yaw_accel_rps2: float
+    """Bound on the yaw acceleration ``|dω/dt|``, rad/s², in place and along a path."""
     battery_v: float = NOMINAL_BATTERY_V
     """The battery voltage the limits were derived for, V (wire key ``battery_v``)."""
 
@@ -86,11 +93,6 @@ class DriveLimits:
             value = getattr(self, name)
             if not (isinstance(value, int | float) and math.isfinite(value) and value > 0.0):
                 raise ValueError(f"{name} must be a positive finite number, got {value!r}")
-
-    @property
-    def yaw_accel_rps2(self) -> float:
-        """Yaw acceleration of an in-place rotation, rad/s²: each rim within ``accel_mps2``."""
-        return self.accel_mps2 / (0.5 * self.wheel_base_m)
 
     def as_dict(self) -> dict[str, float]:
         """The interface's ``limits`` object (the wheel base is the robot's, not a limit), with
@@ -107,6 +109,7 @@ class DriveLimits:
             other.accel_mps2 / self.accel_mps2,
             other.decel_mps2 / self.decel_mps2,
             other.lateral_accel_mps2 / self.lateral_accel_mps2,
+            other.yaw_accel_rps2 / self.yaw_accel_rps2,
         )
         return min(1.0, speed, accel**0.5)
 
@@ -117,6 +120,7 @@ WIRE_KEYS: tuple[str, ...] = (
     "decel_mps2",
     "lateral_accel_mps2",
     "yaw_rate_rps",
+    "yaw_accel_rps2",
 )
 """The keys of :meth:`DriveLimits.as_dict`, in the interface's order."""
 
@@ -138,12 +142,18 @@ class LimitMargins:
     """Tyre-floor friction coefficient μ, dimensionless (assumed)."""
     inner_load_share: float = 0.5
     """Share of its static load the inner wheel keeps in a turn, dimensionless."""
-    turn_tracking_mps2: float = 2.0
-    """Lateral acceleration the cascade's turning loop follows closely, m/s² (measured on the
-    dynamic simulator with the trajectory tracker: at the physical 4.6 m/s² the footprint ran
-    9 cm off its path in cluttered-field's hairpins, more than the plan's 5 cm margin; at 2.0
-    within 4 cm on every shipped scenario). A balancing robot turns by differential duty taken
-    from what balancing leaves, so its yaw response, not its tyres, binds first."""
+    turn_tracking_mps2: float = 4.6
+    """Lateral acceleration the cascade's turning loop follows, m/s² (measured on the dynamic
+    simulator with the trajectory tracker). At 2.0 it had been cut to: without a yaw
+    acceleration bound omega jumped at hairpins and the footprint ran 9 cm off its path at 4.6.
+    With ``turn_accel_rps2`` in the timing, a steady turn at 3.95 m/s² is held (duty 0.95) and
+    every shipped course is driven within 2.3 cm of its plan at 4.0 and above; the wheel bound
+    caps ``|v ω|`` at ``v_w² / (2 b)`` = 4.0 m/s² anyway, so the tyres' 4.6 is stated."""
+    turn_accel_rps2: float = 25.0
+    """Yaw acceleration a trajectory may ask of the turning loop, rad/s² (followed on the dynamic
+    simulator: tests/controller/test_limits.py). It keeps a trajectory's heading within 0.01 rad
+    of one 0.02 s step's integration of its own yaw rate: ``α dt²`` = 0.01 rad in the worst
+    case, a step that spans two of the timed path's curvature steps."""
 
 
 def rim_no_load_speed(robot: RobotParams, volts: float | None = None) -> float:
@@ -179,6 +189,31 @@ def motor_acceleration(robot: RobotParams, speed_mps: float, volts: float | None
     volts = robot.sim.battery_voltage if volts is None else volts
     weakest = min(motor_torque(volts, omega, m) for m in (robot.left, robot.right))
     return 2.0 * weakest / (translational_mass(robot) * robot.body.wheel_radius)
+
+
+def yaw_inertia(robot: RobotParams) -> float:
+    """Inertia about the vertical axis through the axle's middle, kg·m²: the body, the wheels
+    (mass at ``b/2``, diametral inertia) and the wheels' and gears' spin reflected as the rims
+    turn opposite ways (``(J_w + J_g) (b/2)² / R²`` each)."""
+    b = robot.body
+    half = 0.5 * b.wheel_base
+    spin = (b.wheel_spin_inertia + b.gear_inertia) * half**2 / b.wheel_radius**2
+    return b.yaw_inertia + 2.0 * (b.wheel_mass * half**2 + b.wheel_diametral_inertia + spin)
+
+
+def yaw_acceleration(
+    robot: RobotParams, accel_mps2: float, speed_mps: float, volts: float | None = None
+) -> float:
+    """Yaw acceleration, rad/s², that the weaker motor's torque from ``volts`` (default: the
+    robot's battery voltage) at ``speed_mps`` gives beyond what the forward ``accel_mps2`` takes
+    of it (the wheels push opposite ways)."""
+    omega = speed_mps / robot.body.wheel_radius
+    volts = robot.sim.battery_voltage if volts is None else volts
+    torque = min(motor_torque(volts, omega, m) for m in (robot.left, robot.right))
+    forward = 0.5 * translational_mass(robot) * robot.body.wheel_radius * accel_mps2
+    spare = max(torque - forward, 0.0)
+    half = 0.5 * robot.body.wheel_base
+    return 2.0 * spare * half / (robot.body.wheel_radius * yaw_inertia(robot))
 
 
 def com_height_above_floor(robot: RobotParams) -> float:
@@ -223,6 +258,10 @@ def derive_limits(
         lateral_accel_mps2=lateral,
         yaw_rate_rps=wheel_speed / half_base,
         wheel_base_m=robot.body.wheel_base,
+        yaw_accel_rps2=min(
+            yaw_acceleration(robot, accel, wheel_speed, volts),
+            margins.turn_accel_rps2 * max(authority, 0.05),
+        ),
         battery_v=volts,
     )
 

@@ -63,6 +63,9 @@ TANGENT_FACTORS = (0.4, 0.6, 0.25)
 """Bezier handle lengths tried, as fractions of the chord to the join."""
 ENTRY_RETRIES = (1.0 - 1e-6, 0.97, 0.9, 0.8)
 """Fractions of the bounded entry speed tried in turn when timing the whole path."""
+PASSAGE_RADII = 2.0
+"""A robot within this many footprint radii (plus the shaping's approach) of a gate's crossing
+along the course is in its passage: the gate's bar is open to it, as the gate rule says."""
 HEADING_SLACK_RAD = 0.15
 """A robot heading this close to the course's tangent may start along the tangent, rad (the
 tracker takes the difference out)."""
@@ -191,7 +194,7 @@ def _space(course, world, progress, state, lo, hi) -> ConfigurationSpace:
     passage (where the gate rule opens them)."""
     closed = _closed(world, progress)
     n = len(world.gates)
-    reach = shaping.WINDOW_SCALE * (world.robot.radius + shaping.MARGIN_M)
+    reach = PASSAGE_RADII * world.robot.radius + shaping.APPROACH_M
     near = _nearest(course.xy, state, lo, hi)
     if progress.next_gate < n and polyline_length(course.xy[near : hi + 1]) <= reach:
         closed = closed - {world.gates[progress.next_gate].name}
@@ -361,5 +364,7 @@ def _simplified(xy: np.ndarray) -> list[Waypoint]:
 
     if len(xy) < 3:
         return []
-    line = shapely.simplify(shapely.LineString(xy), shaping.WAYPOINT_TOLERANCE_M)
+    from balancebot.planner_service.mission.shaped_waypoints import WAYPOINT_TOLERANCE_M
+
+    line = shapely.simplify(shapely.LineString(xy), WAYPOINT_TOLERANCE_M)
     return [Waypoint(float(x), float(y)) for x, y in list(line.coords)[1:-1]]

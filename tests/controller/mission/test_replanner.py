@@ -57,7 +57,7 @@ class LocalFetch:
         return self.plan
 
 
-def _drive(shove_m: float, at_s: float = 3.0, *, mocap: bool = False, scenario_name=SCENARIO):
+def _drive(shove_m: float, at_s: float = 2.0, *, mocap: bool = False, scenario_name=SCENARIO):
     """Drive ``scenario_name``'s time plan; ``at_s`` into it the robot skids ``shove_m``
     sideways: the plant is moved, no wheel turns (the encoders see nothing). With ``mocap``
     the simulated capture system sees it; without, the robot is told (its odometry moved too),

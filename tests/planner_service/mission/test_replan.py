@@ -14,7 +14,6 @@ from balancebot.geometry.cspace import ConfigurationSpace
 from balancebot.interface import plan_request as wire
 from balancebot.interface.plan import PlanOptions
 from balancebot.interface.trajectory import from_wire
-from balancebot.model.limits import default_limits
 from balancebot.planner_service.mission import course, replan, shaping
 from balancebot.planner_service.mission.planner import plan_mission
 from balancebot.planner_service.mission.replan import Progress, RobotState, plan_from_state
@@ -205,22 +204,25 @@ def test_a_worker_answers_a_replan_request(task4):
 
 
 @pytest.mark.parametrize("v", [0.0, 0.8])
-def test_no_curve_back_round_a_post_takes_a_detour_by_the_leg_planner(v):
-    # Shoved out of g1's passage round its right post (0.62, -0.01): no curve rejoins the
-    # course before the gate; the leg planner leads round the post to g1's enter point (a
-    # moving robot first brakes straight ahead).
+def test_with_no_curve_back_a_detour_is_led_by_the_leg_planner(v, monkeypatch):
+    # Out of g1's passage round its right post (0.62, -0.01). Where no curve rejoins the
+    # course from the robot (forced here: the first rejoin asked fails), the leg planner leads
+    # it round the post to g1's enter point (a moving robot first brakes straight ahead) and
+    # it rejoins from there.
     scenario = load_scenario("seed-gates-x10")
     state = RobotState(0.644, 0.151, 1.57, v)
-    with pytest.raises(BalanceBotError):
-        replan.from_state(
-            scenario,
-            course.shaped_course(scenario, TIME, default_limits()),
-            state,
-            Progress(0, 1),
-            default_limits(),
-        )
+    real, calls = replan._rejoin, []
+
+    def first_fails(*args):
+        calls.append(args[4])
+        if len(calls) == 1:
+            raise BalanceBotError.of(ErrorCode.NO_VALID_PATH, "no way back (forced)", "state")
+        return real(*args)
+
+    monkeypatch.setattr(replan, "_rejoin", first_fails)
     plan = plan_from_state(scenario, TIME, state, Progress(0, 1))
     assert plan.extra["replan"]["kind"] == "detour"
+    assert calls[1].v == 0.0  # the rejoin after the detour starts at rest
     assert _crossed(plan) == ["g1", "g2", "g3", "g4"]
     rows = from_wire(plan.extra["trajectory"]).rows()
     assert rows[0, 4] == pytest.approx(v, abs=1e-3)
