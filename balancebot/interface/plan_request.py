@@ -21,7 +21,7 @@ from functools import lru_cache
 from typing import Any
 
 from balancebot.errors import BalanceBotError, ErrorCode, Problem
-from balancebot.interface import strict_json
+from balancebot.interface import replan_request, strict_json
 from balancebot.interface.plan import (
     BATTERY_V_RANGE,
     MAX_CLEARANCE_M,
@@ -51,6 +51,10 @@ REQUEST_KEYS = (
     "seed",
     "objective",
     "options",
+    "state",
+    "progress",
+    "obstacles",
+    "gates",
 )
 OPTION_KEYS = ("resolution_m", "clearance_m", "objective", "battery_v")
 
@@ -75,6 +79,26 @@ class PlanRequest:
     battery_v: float | None = None
     scenario_name: str | None = None
     scenario: dict | None = field(default=None, hash=False)
+    state: tuple[float, float, float, float, float] | None = None
+    """A replan's robot state (x, y, theta, v, omega), or None for a plan from the start."""
+    progress: tuple[int, int] = (0, 1)
+    """A replan's (next gate index, lap)."""
+    obstacles: list | None = field(default=None, hash=False)
+    """A replan's extra obstacles, as the scenario schema writes them (checked by resolve)."""
+    moved_gates: tuple = ()
+    """A replan's gates moved since the scenario was written: ``(name, left, right)``."""
+    arena: object = field(default=None, hash=False, compare=False)
+    """The service's :class:`~balancebot.scenario.arena_update.ArenaState` of this scenario
+    (obstacles put down, gates moved), applied by the service's intake; None: as it is."""
+
+    @property
+    def replan(self) -> bool:
+        """The request asks for the rest of the mission from a robot state."""
+        return self.state is not None
+
+    def replan_args(self) -> dict:
+        """``plan_from_state``'s keyword arguments: state, progress and extra obstacles."""
+        return replan_request.replan_args(self)
 
     def scenario_value(self) -> Scenario:
         """The validated scenario: the shipped one by name, or the mapping's; BalanceBotError."""
@@ -123,10 +147,13 @@ def build_request(
     clearance_m: float | None = None,
     objective: str | None = None,
     battery_v: float | None = None,
+    state: dict | None = None,
+    progress: dict | None = None,
+    obstacles: list | None = None,
 ) -> dict:
     """A request object: ``scenario`` is a shipped scenario's name or a scenario mapping;
     ``objective`` (``length`` or ``time``) is sent only when given (the service's default is
-    ``length``)."""
+    ``length``); ``state``, ``progress`` and ``obstacles`` make it a replan."""
     request: dict[str, Any] = {
         "version": WIRE_VERSION,
         "planner": planner,
@@ -141,6 +168,9 @@ def build_request(
         request["scenario"] = scenario
     options = {"resolution_m": resolution_m, "clearance_m": clearance_m, "battery_v": battery_v}
     request["options"] = {k: v for k, v in options.items() if v is not None}
+    for key, value in (("state", state), ("progress", progress), ("obstacles", obstacles)):
+        if value is not None:
+            request[key] = value
     return request
 
 
@@ -272,6 +302,7 @@ _READERS = (
     _read_seed,
     _read_options,
     _read_objective,
+    replan_request.read_state,
 )
 
 

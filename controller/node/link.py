@@ -25,6 +25,7 @@ from balancebot.errors import BalanceBotError, ErrorCode
 from balancebot.interface.commands import parse_cmd_vel
 from balancebot.interface.keys import cmd_vel_key, estop_key, resume_key, telemetry_key
 from balancebot.interface.plan_reply import MalformedReply
+from balancebot.scenario.arena_update import arena_key
 from balancebot.transport.planner_client import NoReply, PlannerClient
 
 RETRY_S = 1.0
@@ -47,6 +48,26 @@ class Inbox:
         """cmd_vel messages that were not valid set-points (ignored)."""
         self.last_command_at: float | None = None
         """time.monotonic() when the last valid set-point arrived (None: none yet)."""
+        self._arena: list = []
+        self.arena_refused: str | None = None
+        """What was wrong with the last arena update that was not one."""
+
+    def on_arena(self, sample: zenoh.Sample) -> None:
+        from balancebot.scenario.arena_update import decode_update
+
+        try:
+            update = decode_update(sample.payload.to_bytes())
+        except BalanceBotError as exc:
+            self.arena_refused = exc.message
+            return
+        with self._lock:
+            self._arena.append(update)
+
+    def take_arena(self) -> list:
+        """The arena updates that arrived since the last call, in order."""
+        with self._lock:
+            updates, self._arena = self._arena, []
+        return updates
 
     def on_cmd_vel(self, sample: zenoh.Sample) -> None:
         command = parse_cmd_vel(sample.payload.to_bytes())
@@ -95,6 +116,7 @@ class ControlLink:
             for key, handler in (
                 (cmd_vel_key(namespace), self.inbox.on_cmd_vel),
                 (estop_key(namespace), self.inbox.on_estop),
+                (arena_key(namespace), self.inbox.on_arena),
                 (resume_key(namespace), self.inbox.on_resume),
             ):
                 self._entities.append(session.declare_subscriber(key, handler))

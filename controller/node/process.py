@@ -92,7 +92,14 @@ def run_controller(
     if options.world is not None and setup.plant != "robot":
         from balancebot.controller.sim.world import WorldEvents
 
-        runner.world = WorldEvents(options.world, scenario, on_change=metrics.world_changed)
+        told = []  # the loop, once made: the simulator's events reach the controller too
+
+        def changed(world: Scenario) -> None:
+            metrics.world_changed(world)
+            if told:
+                told[0].world_is(world, "the world changed (a simulator event)")
+
+        runner.world = WorldEvents(options.world, scenario, on_change=changed)
     request = with_battery(request, battery_reading(rig))
     loop = ControlLoop(
         rig=rig,
@@ -105,6 +112,8 @@ def run_controller(
         scenario=scenario,
         mocap=None if setup.mocap is None else MocapStandIn(setup.mocap, options.seed),
     )
+    if options.world is not None and setup.plant != "robot":
+        told.append(loop)
     began = time.monotonic()
     try:
         loop.run(
@@ -243,6 +252,7 @@ def summary(setup: NodeSetup, scenario: Scenario, loop, wall_s: float, tracker: 
         "sim_rate": rig.t / wall_s if wall_s > 0 else None,
         "telemetry_messages": loop.published,
         "loop": loop.timing.summary(),
+        "replan": None if loop.replanner is None else loop.replanner.policy.log.summary(),
         "log": setup.log_path,
         "battery": None if runner.battery_watch is None else runner.battery_watch.summary(),
         "events": [] if runner.world is None else list(runner.world.applied),
