@@ -154,6 +154,20 @@ class MissionRunner:
         gates = [w.gate for w in self.waypoints if w.kind == self._gate_kind]
         self._gates_per_lap = len(dict.fromkeys(gates))
 
+    def adopt_plan(self, waypoints: Sequence[Waypoint], trajectory: np.ndarray, tau: float) -> None:
+        """A replan's plan (:mod:`.replan`), swapped in at this period boundary: its trajectory
+        driven from reference time ``tau`` (its age) at full rate; gates and laps counted on."""
+        self.waypoints, self.trajectory, self.reached = list(waypoints), trajectory, 1
+        self._targets = list(range(1, len(self.waypoints)))
+        times = waypoint_times(trajectory, [(w.x, w.y) for w in self.waypoints[1:]])
+        self._tracker = TrajectoryTracker(trajectory, waypoint_times=times, start_tau=tau)
+        self._tau = max(tau, 1e-9)
+
+    @property
+    def tracker(self):
+        """The tracker driving now (None before driving or after a hold)."""
+        return self._tracker
+
     def service(self, alive: bool) -> None:
         """The planning service's health: lost -> hold in place; back -> drive on."""
         self._service_alive = alive

@@ -33,6 +33,7 @@ from balancebot.errors import BalanceBotError, ErrorCode
 from balancebot.interface.keys import telemetry_key
 from balancebot.interface.plan_check import decode_plan
 from balancebot.interface.telemetry import encode_message
+from balancebot.scenario.arena_update import ArenaState
 from balancebot.transport import zconfig
 
 TELEMETRY_PERIOD_S = 0.04
@@ -41,6 +42,8 @@ IDLE_WAIT_S = 0.01
 """Seconds between passes while a simulated robot waits for its plan."""
 MAX_LAG_S = 0.25
 """A loop this far behind its pace starts afresh from now instead of sprinting to catch up."""
+REPLAN_TIMEOUT_S = 2.0
+"""Seconds a replan may take, retries included, before it counts as refused (driving on)."""
 
 logger = logging.getLogger(__name__)
 
@@ -113,6 +116,11 @@ class ControlLoop:
         self._said = ""
         self._references = (0.0, 0.0)
         self._published_state = None
+        self.replanner = None
+        """The :class:`~balancebot.controller.mission.replan.Replanner` of a timed gate plan."""
+        self._request = None
+        self.arena = ArenaState()
+        """The arena updates of this scenario heard on NS/arena/update."""
         self._mocap_link: MocapLink | None = None
 
     def run(
@@ -140,6 +148,7 @@ class ControlLoop:
             )
             try:
                 fetch = None
+                self._request = request
                 if request is not None:
                     where = ", ".join(zconfig.endpoints(config, "connect")) or "no endpoint"
                     fetch = PlanFetch(
@@ -222,7 +231,46 @@ class ControlLoop:
                 fetch = None
         if self._monitor is not None:
             runner.service(self._monitor.alive)
+        self._arena_updates(link)
+        if self.replanner is not None:
+            self.replanner.step(now)
         return fetch
+
+    def _arena_updates(self, link: ControlLink) -> None:
+        """Arena updates of our scenario (NS/arena/update)."""
+        name = None if self.scenario is None else self.scenario.name
+        changed = [u for u in link.inbox.take_arena() if u.scenario == name]
+        if not any([self.arena.apply(u) for u in changed]):
+            return
+        try:
+            world = self.arena.world(self.scenario)
+        except BalanceBotError as exc:
+            logger.warning("balancebot control: an arena update was refused: %s", exc.message)
+            return
+        self.world_is(world, f"the arena changed (update {self.arena.seq})")
+        if hasattr(self.metrics, "world_changed"):  # the simulators score against the truth
+            self.metrics.world_changed(world)
+
+    def world_is(self, world, reason: str) -> None:
+        """The controller learns the arena is ``world`` now (an arena update, or the
+        simulator's own event, as if published): the guard sees it, the viewers get it on
+        NS/robot/plan, and the mission replans (its trajectory was planned without it)."""
+        logger.info("balancebot control: %s", reason)
+        if self.runner.guard is not None:
+            self.runner.guard.update_world(world)
+        if self._share is not None:
+            self._share.scenario = world
+            self._share.publish(self._share.message.get("plan"), self.rig.t)
+        if self.replanner is not None:
+            # The replans carry the obstacles the controller knows of (the service may not).
+            known = world.to_mapping()["obstacles"][len(self.scenario.obstacles) :]
+            gates = [
+                {"name": g.name, "left": list(g.left), "right": list(g.right)}
+                for g, old in zip(world.gates, self.scenario.gates, strict=True)
+                if g != old
+            ]
+            self.replanner.base = {**self.replanner.base, "obstacles": known, "gates": gates}
+            self.replanner.world_changed(reason)
 
     def _got_plan(self, link: ControlLink, plan: dict, attempts: int) -> None:
         self.plan = plan
@@ -237,6 +285,7 @@ class ControlLoop:
             f"{len(plan['waypoints'])} waypoints (request {attempts})"
         )
         self._monitor = HealthMonitor(link.planner())
+        self.replanner = make_replanner(self, link)
 
     def _say(self) -> None:
         message = self.runner.message
@@ -257,11 +306,40 @@ class ControlLoop:
         message = telemetry_message(self.rig, self.runner, self.metrics)
         message.update(link_fields(link, self._references, now))
         message["loop"] = self.timing.telemetry()
+        if self.replanner is not None:
+            message["replan"] = self.replanner.telemetry()
         if self._mocap_link is not None:
             message.update(self._mocap_link.telemetry())
         link.publish(encode_message(message))
         if log is not None:
             log.write(message, max(0.0, t))
+
+
+def make_replanner(loop: ControlLoop, link: ControlLink):
+    """A Replanner for a timed plan of a gate course driven by the trajectory tracker, asking
+    the service over ``link``; None otherwise (docs/interface.md, "Plan request": state)."""
+    from balancebot.controller.mission.replan import Replanner
+
+    scenario, request, runner = loop.scenario, loop._request, loop.runner
+    timed = runner.trajectory is not None and runner.options.tracker == "trajectory"
+    if scenario is None or request is None or not timed or not scenario.gates:
+        return None
+    if scenario.waypoints:
+        return None
+
+    def ask(replan: dict, now: float) -> PlanFetch:
+        return PlanFetch(link.planner(), replan, REPLAN_TIMEOUT_S, now, "a replan")
+
+    def say(message: str) -> None:
+        logger.info("balancebot control: %s", message)
+
+    def adopted(plan: dict) -> None:  # the viewers draw the trajectory now driven
+        if loop._share is not None:
+            loop._share.publish(plan, loop.rig.t)
+
+    return Replanner(
+        runner, request, ask, len(scenario.gates), scenario.laps, say=say, on_adopt=adopted
+    )
 
 
 def link_fields(link: ControlLink, references: tuple[float, float], now: float) -> dict:

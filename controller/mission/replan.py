@@ -1,0 +1,346 @@
+"""When to replan: the controller's side of plans from a state (docs/interface.md, "Plan
+request": ``state``, ``progress``).
+
+Pure: no Zenoh, no clock of its own; the runner feeds it what it observes each period and asks
+:meth:`ReplanPolicy.due` whether to send a replan now, and why. A replan is due
+
+- at once when the trajectory became invalid (``invalidate``: the world changed under it, the
+  limits changed), or after a hold, a take-over or a re-arm (``after_interruption``);
+- when the robot strays: cross-track error above ``stray_m`` or time behind its reference
+  above ``behind_s``, and only again once it has come back under half of each (hysteresis: a
+  robot at the threshold does not replan over and over);
+
+never more often than ``min_interval_s`` (at most 2 a second by default) and never while one
+is out (``sent`` .. ``answered``). :class:`ReplanLog` keeps what the summary reports: each
+replan's reason, when it was asked, how long it took and whether it was used.
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass, field
+
+import numpy as np
+
+_log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class ReplanParams:
+    """Thresholds of :class:`ReplanPolicy`.
+
+    stray_m: cross-track error beyond which the robot has strayed, m.
+    behind_s: reference time lost beyond which the robot has strayed, s.
+    rearm_fraction: the robot must come back under this fraction of both thresholds before
+        straying can trigger again (hysteresis).
+    min_interval_s: the least time between two replans asked, s (0.5: at most 2 a second).
+    """
+
+    stray_m: float = 0.15
+    behind_s: float = 1.0
+    rearm_fraction: float = 0.5
+    min_interval_s: float = 0.5
+
+
+@dataclass
+class ReplanRecord:
+    """One replan: why, when it was asked (robot time, s), how long its answer took (s; None
+    while out) and whether its plan was used (None while out)."""
+
+    reason: str
+    asked_at: float
+    took_s: float | None = None
+    used: bool | None = None
+
+    def to_json(self) -> dict:
+        return {
+            "reason": self.reason,
+            "asked_at": self.asked_at,
+            "took_s": self.took_s,
+            "used": self.used,
+        }
+
+
+@dataclass
+class ReplanLog:
+    """Every replan of a run, for the summary: count, time each took, reasons."""
+
+    records: list[ReplanRecord] = field(default_factory=list)
+
+    def summary(self) -> dict:
+        took = [r.took_s for r in self.records if r.took_s is not None]
+        return {
+            "replans": len(self.records),
+            "replans_used": sum(1 for r in self.records if r.used),
+            "replan_took_s": took,
+            "replan_reasons": [r.reason for r in self.records],
+        }
+
+
+MAX_FRUITLESS = 3
+"""Replans for straying in a row that pass no gate after which straying asks for no more
+until a gate is passed (a robot stuck behind an obstacle would otherwise replan for ever)."""
+BLOCKED_LOOK_S = 2.0
+"""Seconds of the trajectory ahead checked against a changed arena."""
+STOP_DECEL_MPS2 = 0.6
+"""Braking of a stop on the path, m/s^2 (gentle: the balancer must lean back first)."""
+STOP_HOLD_S = 10.0
+"""Seconds a stop on the path stands at its end, waiting for a replan."""
+
+
+def stop_on_path(rows: np.ndarray, tau: float, v0: float, decel: float, dt: float) -> np.ndarray:
+    """Rows (t, x, y, theta, v, omega) braking from ``v0`` m/s at ``decel`` m/s^2 along the
+    path of trajectory ``rows`` from its time ``tau``, then standing :data:`STOP_HOLD_S`."""
+    t = rows[:, 0] - rows[0, 0]
+    i = min(int(np.searchsorted(t, tau)), len(rows) - 1)
+    xy, theta = rows[i:, 1:3], np.unwrap(rows[i:, 3])
+    s = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(xy, axis=0).T))])
+    brake_s = v0 / decel if v0 > 0.0 else 0.0
+    tk = np.arange(0.0, brake_s + dt, dt)
+    along = np.minimum(v0 * tk - 0.5 * decel * tk**2, s[-1])
+    v = np.maximum(v0 - decel * tk, 0.0)
+    v[-1] = 0.0
+    x, y = np.interp(along, s, xy[:, 0]), np.interp(along, s, xy[:, 1])
+    th = np.interp(along, s, theta)
+    omega = np.gradient(th, dt) if len(th) > 1 else np.zeros(1)
+    omega[-1] = 0.0
+    stand = np.arange(1, int(STOP_HOLD_S / dt) + 1)
+    moving = np.column_stack([tk, x, y, th, v, omega])
+    still = np.column_stack(
+        [
+            tk[-1] + stand * dt,
+            *[np.full(len(stand), c) for c in (x[-1], y[-1], th[-1], 0.0, 0.0)],
+        ]
+    )
+    return np.vstack([moving, still])
+
+
+class ReplanPolicy:
+    """Decides when a replan is due (module docstring)."""
+
+    def __init__(self, params: ReplanParams | None = None) -> None:
+        self.params = params if params is not None else ReplanParams()
+        self.log = ReplanLog()
+        self._pending: str | None = None  # an event's reason waiting for the throttle
+        self._armed = True
+        self._last_asked = -float("inf")
+        self._out: ReplanRecord | None = None
+
+    @property
+    def outstanding(self) -> bool:
+        """A replan was sent and has not been answered yet."""
+        return self._out is not None
+
+    def invalidate(self, reason: str) -> None:
+        """The trajectory is no longer valid (the world or the limits changed): replan."""
+        self._pending = reason
+
+    def after_interruption(self, what: str) -> None:
+        """A hold, a take-over or a re-arm ended: replan from where the robot is."""
+        self._pending = f"after {what}"
+
+    def due(self, t: float, cross_track_m: float, behind_s: float) -> str | None:
+        """The reason to send a replan now (robot time ``t``, s), or None."""
+        p = self.params
+        strayed = abs(cross_track_m) > p.stray_m or behind_s > p.behind_s
+        back = (
+            abs(cross_track_m) < p.rearm_fraction * p.stray_m
+            and behind_s < p.rearm_fraction * p.behind_s
+        )
+        if back:
+            self._armed = True
+        reason = self._pending
+        if reason is None and strayed and self._armed:
+            reason = (
+                f"strayed {abs(cross_track_m):.2f} m off the trajectory"
+                if abs(cross_track_m) > p.stray_m
+                else f"{behind_s:.1f} s behind the trajectory"
+            )
+        if reason is None or self.outstanding or t - self._last_asked < p.min_interval_s:
+            return None
+        return reason
+
+    def sent(self, t: float, reason: str) -> None:
+        """The replan for ``reason`` went out at robot time ``t``."""
+        self._pending = None
+        self._armed = False
+        self._last_asked = t
+        self._out = ReplanRecord(reason, t)
+        self.log.records.append(self._out)
+
+    def skip(self, t: float) -> None:
+        """A replan that was due is not asked (at robot time ``t``): throttled and re-armed
+        as if it had been."""
+        self._pending, self._armed, self._last_asked = None, False, t
+
+    def answered(self, t: float, used: bool) -> None:
+        """The replan's answer came at robot time ``t``; ``used``: its plan was swapped in."""
+        if self._out is None:
+            return
+        self._out.took_s = t - self._out.asked_at
+        self._out.used = used
+        self._out = None
+
+
+class Replanner:
+    """Asks for replans for a :class:`~balancebot.controller.mission.runner.MissionRunner`
+    when its :class:`ReplanPolicy` says so, and swaps each answer in at a period boundary.
+
+    ``base`` is the mission's plan request (a replan adds ``state`` and ``progress`` to it);
+    ``ask(request, now)`` starts one and returns an object whose ``poll(now)`` gives the plan
+    once it has come, None meanwhile, or raises BalanceBotError (the node's ``PlanFetch``).
+    While a replan is out the robot drives on its current trajectory. ``gates`` and ``laps``
+    are the scenario's: the progress sent is the runner's gate count.
+    """
+
+    def __init__(
+        self, runner, base: dict, ask, gates: int, laps: int, policy=None, say=None, on_adopt=None
+    ) -> None:
+        self.runner = runner
+        self.on_adopt = on_adopt
+        """Called with each plan swapped in (the node shares it with the viewers)."""
+        self.say = say if say is not None else _log.info
+        """Where the replans are told (the node: stderr)."""
+        self.base = {**base, "objective": "time"}
+        self.ask = ask
+        self.gates, self.laps = gates, laps
+        self.policy = policy if policy is not None else ReplanPolicy()
+        self.last_reason: str | None = None
+        self.last_error: str | None = None
+        self._fetch = None
+        self._asked_at = 0.0
+        self._previous = runner.state
+        self._ready = True
+        self._tracker = None
+        self._since = 0.0
+        self._answer = None  # a replan's (plan, decoded, trajectory) not swapped in yet
+        self._gates_at_stray, self._fruitless = -1, 0
+        self._stop: tuple[tuple[float, float, float], float] | None = None
+        """A stop on the path: its end pose and the robot time it comes to rest there; the
+        replan is asked from there, at rest, and swapped in once the robot stands."""
+
+    def step(self, now: float) -> None:
+        """Once a period, before the runner's step: note interruptions, take an answer, ask."""
+        from balancebot.controller.mission.runner import MissionState
+
+        runner, rig = self.runner, self.runner.rig
+        state, ready = runner.state, bool(getattr(rig, "ready", True))
+        if state == MissionState.DRIVING and self._previous in _INTERRUPTIONS:
+            self.policy.after_interruption(_INTERRUPTIONS[self._previous])
+        if ready and not self._ready and runner.started_at is not None:
+            self.policy.after_interruption("re-arm")
+        self._previous, self._ready = state, ready
+        if self._fetch is not None:
+            self._take(now)
+            return
+        tracker = runner.tracker
+        if state != MissionState.DRIVING or not hasattr(tracker, "cross_track_m"):
+            return
+        if tracker is not self._tracker:
+            self._tracker, self._since = tracker, rig.t - tracker.tau
+        behind = (rig.t - self._since) - tracker.tau
+        reason = self.policy.due(rig.t, tracker.cross_track_m, behind)
+        if reason is None:
+            return
+        strayed = reason.startswith(("strayed", f"{behind:.1f} s behind"))
+        if strayed and runner.gates_passed == self._gates_at_stray:
+            self._fruitless += 1
+        elif strayed:
+            self._gates_at_stray, self._fruitless = runner.gates_passed, 0
+        if strayed and self._fruitless >= MAX_FRUITLESS:
+            if self._fruitless == MAX_FRUITLESS:
+                self.say(f"{MAX_FRUITLESS} replans passed no gate: no more until one is passed")
+                self._fruitless += 1
+            self.policy.skip(rig.t)
+            return
+        self._send(now, reason)
+
+    def world_changed(self, reason: str) -> None:
+        """The arena changed: replan, and if the trajectory ahead now runs into something,
+        brake to rest along it (and stand) until the replan comes."""
+        self.policy.invalidate(reason)
+        runner = self.runner
+        tracker = runner.tracker
+        if runner.guard is None or not hasattr(tracker, "ahead") or runner.trajectory is None:
+            return
+        if runner.guard.path_clear(tracker.ahead(runner.rig.pose, BLOCKED_LOOK_S)):
+            return
+        from balancebot.interface.plan import Waypoint
+
+        v = max(0.0, float(getattr(runner.rig, "speed", 0.0) or 0.0))
+        rows = stop_on_path(runner.trajectory, tracker.tau, v, STOP_DECEL_MPS2, runner.rig.dt)
+        ends = [Waypoint(*rows[0, 1:3], kind="start"), Waypoint(*rows[-1, 1:3])]
+        runner.adopt_plan(ends, rows, tau=0.0)
+        rest = float(rows[np.flatnonzero(rows[:, 4] > 0.0)[-1] + 1, 0]) if v > 0.0 else 0.0
+        end = (float(rows[-1, 1]), float(rows[-1, 2]), float(rows[-1, 3]))
+        self._stop = (end, runner.rig.t + rest)
+        self._tracker = None
+        self.say(f"the way ahead is blocked ({reason}): stopping on it until the replan comes")
+
+    def request(self) -> dict:
+        """The replan request for where the robot is now."""
+        runner, rig = self.runner, self.runner.rig
+        x, y, theta = rig.pose
+        v = max(0.0, float(getattr(rig, "speed", 0.0) or 0.0))
+        if self._stop is not None:  # stopping: the replan starts where the stop ends, at rest
+            (x, y, theta), v = self._stop[0], 0.0
+        lap, gate = divmod(runner.gates_passed, max(1, self.gates))
+        if lap >= self.laps:
+            lap, gate = self.laps - 1, self.gates
+        return {
+            **self.base,
+            "state": {"x": x, "y": y, "theta": theta, "v": v},
+            "progress": {"next_gate": gate, "lap": lap + 1},
+        }
+
+    def _send(self, now: float, reason: str) -> None:
+        self._fetch = self.ask(self.request(), now)
+        self._asked_at = self.runner.rig.t
+        self.policy.sent(self._asked_at, reason)
+        self.last_reason = reason
+        self.say(f"replanning: {reason}")
+
+    def _take(self, now: float) -> None:
+        from balancebot.controller.mission.runner import MissionState
+        from balancebot.errors import BalanceBotError
+        from balancebot.interface.plan_check import decode_plan
+
+        runner, t = self.runner, self.runner.rig.t
+        if self._answer is None:
+            try:
+                plan = self._fetch.poll(now)
+                self._answer = None if plan is None else (plan, *decode_plan(plan))
+            except BalanceBotError as exc:
+                self._fetch, self._stop = None, None
+                self.last_error = f"{exc.code}: {exc.message}"
+                self.policy.answered(t, used=False)
+                self.say(f"the replan was refused ({self.last_error}); driving on")
+                return
+        if self._answer is None:
+            return
+        if self._stop is not None and t < self._stop[1]:
+            return  # swapped in once the robot stands where the replan starts
+        (plan, decoded, trajectory), at_rest = self._answer, self._stop is not None
+        self._fetch, self._stop, self._answer = None, None, None
+        used = runner.state == MissionState.DRIVING and trajectory is not None
+        if used:
+            age = 0.0 if at_rest else t - self._asked_at
+            runner.adopt_plan(list(decoded.waypoints), trajectory.rows(), tau=age)
+            self._tracker = None
+            if self.on_adopt is not None:
+                self.on_adopt(plan)
+        self.policy.answered(t, used=used)
+        self.say(f"replan {'driven' if used else 'not used'} after {t - self._asked_at:.2f} s")
+
+    def telemetry(self) -> dict:
+        """What the telemetry says of replanning: count, outstanding, the last reason."""
+        return {
+            "count": len(self.policy.log.records),
+            "outstanding": self.policy.outstanding,
+            "last_reason": self.last_reason,
+            "last_error": self.last_error,
+        }
+
+
+_INTERRUPTIONS = {"holding": "hold", "released": "take-over", "manual": "take-over"}
+"""States whose end back into driving asks for a replan, and what to call them."""
