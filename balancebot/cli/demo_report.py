@@ -112,7 +112,7 @@ def write_speed_png(scenario: Scenario, plan: dict | None, log: Path, out: Path)
     """The true path coloured by speed, and speed against time, planned and driven."""
     import numpy as np
 
-    from balancebot.controller.mission.runner import plan_trajectory
+    from balancebot.controller.mission.plan_intake import plan_trajectory
     from balancebot.geometry.speed_plot import save_speed_plot
 
     messages = [

@@ -135,6 +135,7 @@ class MissionGuard:
         plan: MonitorParams = PLAN_MONITOR,
     ) -> None:
         self.modes = modes if modes is not None else GuardModes()
+        self.scenario = scenario
         self.scorer = GateScorer.for_scenario(scenario)
         obstacles = monitor_obstacles(scenario)
         self._guards = {
@@ -155,6 +156,13 @@ class MissionGuard:
         self._kept_open: set[int] = set()
         """Gates closed again by a new lap whose bar the footprint still overlaps: open until
         it is off them (the pass of a lap's last gate ends on its bar)."""
+
+    def restart(self) -> None:
+        """Score the mission from its start again (the robot was re-armed at the start pose:
+        the jump there is no path driven)."""
+        self.scorer = GateScorer.for_scenario(self.scenario)
+        self.stopped_at = None
+        self._kept_open = set()
 
     @property
     def verdict(self):

@@ -18,7 +18,7 @@ from balancebot.controller.tracking.rtr import RtrParams, RtrTracker
 from balancebot.controller.tracking.trajectory import (
     TrajectoryParams,
     TrajectoryTracker,
-    waypoint_times,
+    prepare_track,
 )
 from balancebot.errors import BalanceBotError, ErrorCode
 
@@ -73,8 +73,7 @@ def make_tracker(
                 "plan of a current service)",
                 "tracker",
             )
-        times = waypoint_times(trajectory, waypoints)
-        return TrajectoryTracker(trajectory, TrajectoryParams(), waypoint_times=times)
+        return TrajectoryTracker(prepare_track(trajectory, waypoints), TrajectoryParams())
     if options.tracker == "rtr":
         params = RtrParams(
             max_speed=options.speed, final_heading=final_heading, max_accel=max_accel

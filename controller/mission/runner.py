@@ -28,8 +28,11 @@ runner given a :class:`~balancebot.controller.mission.guard.MissionGuard` also s
 from the pose in every state (the telemetry's ``gates_passed`` and ``laps`` are then those, the
 plan's are ``plan_gates_passed`` and ``plan_laps``) and passes every command, by hand or from
 the tracker, through its collision monitor on the way to the cascade.
-References always go through slew limiters, so a change of state never steps the cascade's
-set-points (a balancer must lean before it accelerates).
+Every command, whoever made it, is clamped to the drive limits and slew-limited
+(:class:`~balancebot.controller.mission.command_bound.CommandBound`), so a change of state or a
+resume never steps the cascade's set-points (a balancer must lean before it accelerates). On
+the robot, a pause and re-arm mid-mission restarts the odometry at the start pose
+(``controller/robot/rig.py``), so the mission starts over from there, scoring too.
 """
 
 from __future__ import annotations
@@ -41,11 +44,13 @@ from enum import StrEnum
 
 import numpy as np
 
-from balancebot.controller.control.pid import SlewLimiter
+from balancebot.controller.limits import DriveLimits, derive_limits
+from balancebot.controller.mission.command_bound import CommandBound, SlewRates, plan_rates
 from balancebot.controller.mission.guard import guarded_step
 from balancebot.controller.mission.holds import Deadman, PoseHold
 from balancebot.controller.mission.options import TaskOptions, make_tracker
-from balancebot.controller.tracking.trajectory import TrajectoryTracker, waypoint_times
+from balancebot.controller.mission.plan_intake import distinct_targets
+from balancebot.controller.tracking.trajectory import TimedTrack, TrajectoryTracker, prepare_track
 from balancebot.planner_service.api import Waypoint
 
 
@@ -87,24 +92,6 @@ class MissionParams:
     release_hold_s: float = 1.0
 
 
-def plan_waypoints(plan: dict) -> list[Waypoint]:
-    """The waypoints of a contract plan object (``{"waypoints": [{"x", "y", "kind", "gate"}]}``)."""
-    return [
-        Waypoint(float(w["x"]), float(w["y"]), str(w.get("kind", "turn")), w.get("gate"))
-        for w in plan["waypoints"]
-    ]
-
-
-def plan_trajectory(plan: dict) -> np.ndarray | None:
-    """The rows (t, x, y, theta, v, omega) of a plan's ``trajectory``, expanded; None when the
-    plan has none (a service older than CONTRACT section 6)."""
-    if "trajectory" not in plan:
-        return None
-    from balancebot.planner_service.trajectory.model import from_wire
-
-    return from_wire(plan["trajectory"]).rows()
-
-
 class MissionRunner:
     """Drives ``rig`` through a plan, or by manual set-points; see the module docstring."""
 
@@ -116,12 +103,15 @@ class MissionRunner:
         *,
         manual: bool = False,
         guard=None,
+        limits: DriveLimits | None = None,
     ):
         self.rig = rig
         self.guard = guard
         """A :class:`~balancebot.controller.mission.guard.MissionGuard`, or None."""
         self.options = options if options is not None else TaskOptions()
         self.params = params if params is not None else MissionParams()
+        self.limits = limits if limits is not None else derive_limits(self.options.robot)
+        """The robot's drive limits: every command is clamped to them, a plan checked."""
         self.deadman = Deadman(self.params.deadman_s)
         self.manual = manual
         self.state = MissionState.MANUAL if manual else MissionState.WAITING_FOR_PLAN
@@ -138,25 +128,32 @@ class MissionRunner:
         """Rig time when driving began (None before)."""
         self.finished_at: float | None = None
         self._gates_per_lap = 0
-        self._targets: list[int] = []
+        self._targets: Sequence[int] = []
         self._tracker = None
-        self.trajectory: np.ndarray | None = None
-        """The plan's timed trajectory (rows t, x, y, theta, v, omega), if it has one."""
+        self.track: TimedTrack | None = None
+        """The plan's timed trajectory prepared for tracking, if it has one."""
         self._tau = 0.0
         self._hold = PoseHold(self.options)
-        self._v = SlewLimiter(self.params.max_accel)
-        self._omega = SlewLimiter(self.params.max_turn_accel)
+        p = self.params
+        self._bound = CommandBound(self.limits, SlewRates(p.max_accel, p.max_turn_accel))
+        self._plan_rates = plan_rates(self.limits)
+        self._rearmed = False
         self._service_alive = True
 
     # ----- inputs ------------------------------------------------------------------------------
 
-    def set_plan(self, waypoints: Sequence[Waypoint], trajectory: np.ndarray | None = None) -> None:
+    def set_plan(
+        self, waypoints: Sequence[Waypoint], trajectory: TimedTrack | np.ndarray | None = None
+    ) -> None:
         """The plan to drive (its first waypoint is the start), with its timed trajectory when
-        it has one (the trajectory tracker needs it). Ignored once one is set."""
+        it has one (the trajectory tracker needs it): prepared off the loop
+        (``plan_intake.prepare_plan``), or rows prepared here. Ignored once one is set."""
         if self.waypoints or len(waypoints) < 2:
             return
         self.waypoints = list(waypoints)
-        self.trajectory = trajectory
+        if trajectory is not None and not isinstance(trajectory, TimedTrack):
+            trajectory = prepare_track(trajectory, [(w.x, w.y) for w in self.waypoints[1:]])
+        self.track = trajectory
         self.reached = 1
         if self.state == MissionState.WAITING_FOR_PLAN:
             self.message = "plan received: waiting for the robot to balance"
@@ -241,25 +238,40 @@ class MissionRunner:
             # Not balancing yet (the robot waits for its arming gesture): references zero, and
             # the hold restarts wherever it is, so nothing winds up while it is carried about.
             self._hold = PoseHold(self.options)
-            self._v.reset()
-            self._omega.reset()
+            self._bound.reset()
+            self._rearmed = self._rearmed or self._under_way()
             return 0.0, 0.0
+        if self._rearmed:
+            self._start_over()
         self._hand_over(now)
         if self.state == MissionState.WAITING_FOR_PLAN and self.waypoints:
             self._begin_driving()
         dt = self.rig.dt
+        rates = None
         if self.state == MissionState.DRIVING:
             v, omega = self._drive(dt)
-            if self._timed:
-                # The trajectory is within the robot's limits already, and its tracker ramps
-                # its own rate up on a resume: slew limiting would only make it lag.
-                self._v.value, self._omega.value = v, omega
-                return v, omega
+            rates = self._plan_rates if self._lean_applies() else None
         elif self.state == MissionState.MANUAL:
             v, omega = self.deadman.setpoint(now)
         else:
             v, omega = self._hold.step(dt, self.rig.pose)
-        return self._v.step(dt, v), self._omega.step(dt, omega)
+        return self._bound.step(dt, v, omega, rates)
+
+    def _under_way(self) -> bool:
+        """A plan is being driven (not yet done): a re-arm now must start it over."""
+        idle = (*FINAL_STATES, MissionState.DONE, MissionState.WAITING_FOR_PLAN)
+        return bool(self.waypoints) and self.started_at is not None and self.state not in idle
+
+    def _start_over(self) -> None:
+        """Re-armed mid-mission: the odometry restarted at the start pose (the operator put the
+        robot there); the old tracker and counts are void, the plan and its scoring restart."""
+        self._rearmed = False
+        self.reached, self.gates_passed, self.laps, self.lap_times = 1, 0, 0, []
+        self._tracker, self._tau, self.finished_at = None, 0.0, None
+        self.state = self._resume = MissionState.WAITING_FOR_PLAN
+        if self.guard is not None:
+            self.guard.restart()
+        self._begin_driving("re-armed at the start pose: the plan starts over")
 
     def _hand_over(self, now: float) -> None:
         """The take-over's ends: released when the set-points stop, back once stopped."""
@@ -283,10 +295,10 @@ class MissionRunner:
     def _ready(self) -> bool:
         return bool(getattr(self.rig, "ready", True))
 
-    def _begin_driving(self) -> None:
+    def _begin_driving(self, message: str = "driving the plan") -> None:
         self.started_at = self.rig.t
         self.state = MissionState.DRIVING
-        self.message = "driving the plan"
+        self.message = message
         if not self._service_alive:
             self._enter_hold("planning service lost: holding position at ({:.2f}, {:.2f})")
 
@@ -312,40 +324,24 @@ class MissionRunner:
         """A tracker over the waypoints still ahead, from the current pose."""
         pose = self.rig.pose
         if self.options.tracker == "trajectory":
-            if self.trajectory is not None:
+            if self.track is not None:
                 self._build_trajectory_tracker(pose)
                 return
             # A plan without timing (an older service): follow its waypoints smoothly instead.
             self.options = replace(self.options, tracker="pursuit")
             self.message = "the plan has no trajectory: driving its waypoints by pure pursuit"
-        targets, points, last = [], [], pose[:2]
-        for i in range(self.reached, len(self.waypoints)):
-            xy = (self.waypoints[i].x, self.waypoints[i].y)
-            if math.dist(xy, last) <= 1e-9:
-                if targets:
-                    targets[-1] = i  # a repeated point stands for every copy of it
-                continue
-            targets.append(i)
-            points.append(xy)
-            last = xy
-        self._targets = targets
+        self._targets, points = distinct_targets(self.waypoints, self.reached, pose)
         self._tracker = make_tracker(self.options, points, pose) if points else None
 
     def _build_trajectory_tracker(self, pose: tuple[float, float, float]) -> None:
-        """The trajectory tracker: from its start the first time, else resumed where the robot
-        stands (after a hold), from rest."""
-        ahead = list(range(self.reached, len(self.waypoints)))
-        times = waypoint_times(
-            self.trajectory, [(self.waypoints[i].x, self.waypoints[i].y) for i in ahead]
-        )
+        """The trajectory tracker: from its start the first time, else resumed from rest where
+        the robot stands (searched a lap on from where it was). The track's times are every
+        waypoint's after the start: a resumed tracker counts only what its reference passed."""
         if self._tau == 0.0:
-            tracker = TrajectoryTracker(self.trajectory, waypoint_times=times)
+            self._tracker = TrajectoryTracker(self.track)
         else:
-            tracker = TrajectoryTracker.resumed_at(
-                self.trajectory, pose, self._tau, waypoint_times=times
-            )
-        self._targets = ahead
-        self._tracker = tracker
+            self._tracker = TrajectoryTracker.resumed_at(self.track, pose, self._tau)
+        self._targets = range(1, len(self.waypoints))
 
     def _drive(self, dt: float) -> tuple[float, float]:
         if self._tracker is None:

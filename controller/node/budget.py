@@ -37,7 +37,8 @@ from pathlib import Path
 import zenoh
 
 from balancebot.controller.mission.options import TaskOptions, nominal_odometry
-from balancebot.controller.mission.runner import MissionRunner, plan_waypoints
+from balancebot.controller.mission.plan_intake import plan_waypoints
+from balancebot.controller.mission.runner import MissionRunner
 from balancebot.controller.node.link import telemetry_key
 from balancebot.controller.node.loop import ControlLoop
 from balancebot.controller.node.timing import LoopTiming

@@ -6,7 +6,11 @@ the service's health, none of which ever blocks the control loop.
   leave the latest set-point (with its arrival time) and the estop flag for the loop to take.
 - :class:`PlanFetch` asks for the plan and re-asks, :data:`RETRY_S` apart, while requests end
   without a reply (no service yet, or one that died) or with a malformed one (said, then asked
-  again), until its deadline; an error reply (a bad scenario, no path) ends it at once.
+  again), until its deadline; an error reply (a bad scenario, no path) ends it at once. A reply
+  is read on a thread of its own, not the loop's: decoded, checked and handed to ``prepare``
+  (the controller's: the trajectory decoded, checked against the robot's limits and prepared
+  for tracking, ``controller/mission/plan_intake.py``); a plan that ``prepare`` refuses is a
+  malformed reply too, so a balancing robot keeps balancing while it asks again.
 - :class:`HealthMonitor` queries ``NS/planner/health`` every :data:`HEALTH_PERIOD_S` on its own
   thread; the service counts as lost when a query gets no reply within
   :data:`HEALTH_TIMEOUT_S`.
@@ -16,12 +20,14 @@ from __future__ import annotations
 
 import threading
 import time
+from collections.abc import Callable
 
 import zenoh
 
 from balancebot.cli.common import info
 from balancebot.errors import BalanceBotError, ErrorCode
 from balancebot.planner_service.service.client import NoReply, PlannerClient
+from balancebot.planner_service.service.plan_check import malformed
 from balancebot.planner_service.service.replies import MalformedReply
 from balancebot.transport.payload import versioned_numbers
 
@@ -127,7 +133,8 @@ class ControlLink:
 
 
 class PlanFetch:
-    """A plan request that is re-sent while it gets no reply, polled without blocking."""
+    """A plan request that is re-sent while it gets no reply, polled without blocking; a reply
+    is read and given to ``prepare`` (default: the plan itself) on a thread of its own."""
 
     def __init__(
         self,
@@ -136,8 +143,10 @@ class PlanFetch:
         timeout_s: float,
         now: float,
         where: str,
+        prepare: Callable[[dict], object] | None = None,
     ) -> None:
         self.client = client
+        self.prepare = prepare if prepare is not None else (lambda plan: plan)
         self.request = request
         self.deadline = now + timeout_s
         self.timeout_s = timeout_s
@@ -147,10 +156,14 @@ class PlanFetch:
         """What was wrong with the last malformed reply, if one came."""
         self._handle = None
         self._next_try = now
+        self._reading: threading.Thread | None = None
+        self._read: tuple[object, BalanceBotError | None] = (None, None)
 
-    def poll(self, now: float) -> dict | None:
-        """The plan once it has come; None meanwhile. Raises BalanceBotError when the service
-        answered with an error, or TIMEOUT when nobody answered by the deadline."""
+    def poll(self, now: float) -> object | None:
+        """The prepared plan once it has come; None meanwhile. Raises BalanceBotError when the
+        service answered with an error, or TIMEOUT when nobody answered by the deadline."""
+        if self._reading is not None:
+            return self._take_read(now)
         if self._handle is None:
             if now < self._next_try:
                 return None
@@ -163,16 +176,48 @@ class PlanFetch:
         if not self._handle.done():
             return None
         handle, self._handle = self._handle, None
+        self._reading = threading.Thread(
+            target=self._read_reply, args=(handle,), name="plan-read", daemon=True
+        )
+        self._reading.start()
+        return None
+
+    def wait_read(self, timeout: float | None = None) -> None:
+        """Wait (at most ``timeout`` s) until a reply being read is read (for shutdown, tests)."""
+        if self._reading is not None:
+            self._reading.join(timeout)
+
+    def _read_reply(self, handle) -> None:
+        """On the reading thread: the reply decoded and prepared, or what stopped it."""
         try:
-            return handle.result(timeout=0.0)
-        except NoReply:
+            plan = handle.result(timeout=0.0)
+        except BalanceBotError as exc:  # NoReply, MalformedReply, or the service's error
+            self._read = (None, exc)
+            return
+        try:
+            self._read = (self.prepare(plan), None)
+        except (BalanceBotError, ValueError) as exc:  # a plan this controller must not drive
+            where = f"plan.{exc.field}" if getattr(exc, "field", None) else "plan.trajectory"
+            message = getattr(exc, "message", str(exc))
+            self._read = (None, malformed(where, message))
+
+    def _take_read(self, now: float) -> object | None:
+        if self._reading.is_alive():
+            return None
+        self._reading = None
+        prepared, error = self._read
+        self._read = (None, None)
+        if isinstance(error, NoReply):
             self._next_try = now + RETRY_S
             return None
-        except MalformedReply as exc:  # not an answer: say so, keep balancing, ask again
-            self.malformed = exc.message
-            info(f"balancebot control: {exc.message}; asking again in {RETRY_S:g} s")
+        if isinstance(error, MalformedReply):  # not an answer: say so, keep balancing, ask again
+            self.malformed = error.message
+            info(f"balancebot control: {error.message}; asking again in {RETRY_S:g} s")
             self._next_try = now + RETRY_S
             return None
+        if error is not None:
+            raise error
+        return prepared
 
     def _gave_up(self) -> BalanceBotError:
         ns = self.client.namespace

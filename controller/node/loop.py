@@ -21,9 +21,10 @@ from pathlib import Path
 import zenoh
 
 from balancebot.cli.common import info
+from balancebot.controller.mission.plan_intake import PreparedPlan, prepare_plan
 from balancebot.controller.mission.pose_score import PoseScore
 from balancebot.controller.mission.report import telemetry_message
-from balancebot.controller.mission.runner import MissionState, plan_trajectory, plan_waypoints
+from balancebot.controller.mission.runner import MissionState
 from balancebot.controller.node.link import ControlLink, HealthMonitor, PlanFetch, telemetry_key
 from balancebot.controller.node.mocap_link import MocapLink
 from balancebot.controller.node.plan_share import PlanShare
@@ -136,7 +137,12 @@ class ControlLoop:
                 if request is not None:
                     where = ", ".join(zconfig.endpoints(config, "connect")) or "no endpoint"
                     fetch = PlanFetch(
-                        link.planner(), request, plan_timeout_s, time.monotonic(), where
+                        link.planner(),
+                        request,
+                        plan_timeout_s,
+                        time.monotonic(),
+                        where,
+                        prepare=self.prepare,
                     )
                 self._drive(link, log, fetch, mocap)
             finally:
@@ -213,11 +219,18 @@ class ControlLoop:
             runner.service(self._monitor.alive)
         return fetch
 
-    def _got_plan(self, link: ControlLink, plan: dict, attempts: int) -> None:
-        self.plan = plan
-        self.runner.set_plan(plan_waypoints(plan), plan_trajectory(plan))
+    def prepare(self, plan: dict) -> PreparedPlan:
+        """A plan as it arrives, on the plan fetch's thread (all of this grows with the plan,
+        none of it may cost the loop a period): decoded, checked against the robot's limits,
+        prepared for the tracker, then shared with viewers and the log."""
+        prepared = prepare_plan(plan, self.runner.limits)
         if self._share is not None:
-            self._share.publish(plan, self.rig.t)
+            self._share.publish(plan, max(0.0, self.rig.t))
+        return prepared
+
+    def _got_plan(self, link: ControlLink, prepared: PreparedPlan, attempts: int) -> None:
+        self.plan = plan = prepared.plan
+        self.runner.set_plan(prepared.waypoints, prepared.track)
         info(
             f"balancebot control: plan by {plan.get('planner')}: {plan.get('length_m', 0):.2f} m, "
             f"{len(plan['waypoints'])} waypoints (request {attempts})"

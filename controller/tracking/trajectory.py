@@ -31,6 +31,10 @@ import numpy as np
 from balancebot.controller.control.odometry import wrap_angle
 
 GRAVITY = 9.81
+RESUME_WINDOW_S = 5.0
+"""Seconds of a trajectory without a repeat block that a resume searches for the robot."""
+WAYPOINT_NEAR_M = 0.05
+"""A waypoint lies this close to its trajectory: nearer than any other lap's pass of it."""
 AHEAD_S = 2.0
 """Seconds of the trajectory ahead handed to the collision monitor: more than any braking
 takes from the robot's top speed (1.3 m/s at 1.45 m/s^2, after 0.3 s of reaction: 1.2 s)."""
@@ -54,6 +58,8 @@ class TrajectoryParams:
     goal_tolerance_m: the trajectory is done when its time has run out and the robot is this
         close to its end, metres (or ``overtime_s`` after its end, wherever it is).
     overtime_s: seconds after the trajectory's end at which it is done regardless.
+    max_correction_mps: bound on the along-track feedback ``k_x e_x``, m/s (a robot resumed
+        0.5 m off its path would otherwise be sent 1 m/s at once; the runner slews it too).
     """
 
     k_x: float = 2.0
@@ -67,33 +73,87 @@ class TrajectoryParams:
     max_lean_rad: float = 0.3
     goal_tolerance_m: float = 0.03
     overtime_s: float = 3.0
+    max_correction_mps: float = 0.5
+
+
+@dataclass(frozen=True, eq=False)
+class TimedTrack:
+    """A trajectory prepared for tracking, once, off the control loop (its arrays are shared
+    by every tracker built on it, so building one after a hold costs nothing that grows with
+    the plan). Build it with :func:`prepare_track`.
+
+    t: sample times from 0, s. xy: positions, m. theta: headings unwrapped, rad. v, omega:
+    speeds, m/s and rad/s. accel: planned acceleration, m/s^2. waypoint_times: the plan
+    waypoints' times on it in driving order, s. search_rows: how many rows a resume searches
+    for the robot (one lap of the repeat block, else ``RESUME_WINDOW_S`` of samples).
+    """
+
+    t: np.ndarray
+    xy: np.ndarray
+    theta: np.ndarray
+    v: np.ndarray
+    omega: np.ndarray
+    accel: np.ndarray
+    waypoint_times: np.ndarray
+    search_rows: int
+
+    @property
+    def duration(self) -> float:
+        return float(self.t[-1])
+
+
+def prepare_track(
+    samples: np.ndarray,
+    waypoints: Sequence[tuple[float, float]] = (),
+    *,
+    lap_rows: int | None = None,
+    times: Sequence[float] | None = None,
+) -> TimedTrack:
+    """The :class:`TimedTrack` of rows ``t, x, y, theta, v, omega`` (evenly timed): the times
+    of ``waypoints`` on it (:func:`waypoint_times`, searched a lap of ``lap_rows`` at a time),
+    or ``times`` as given. Work that grows with the plan: call it off the control loop."""
+    rows = np.asarray(samples, dtype=float)
+    if rows.ndim != 2 or rows.shape[1] != 6 or len(rows) < 2:
+        raise ValueError("a trajectory needs at least two rows of t, x, y, theta, v, omega")
+    t = rows[:, 0] - rows[0, 0]
+    if times is None:
+        times = waypoint_times(rows, waypoints, window_rows=lap_rows)
+    dt = float(t[1] - t[0])
+    window = lap_rows if lap_rows else math.ceil(RESUME_WINDOW_S / dt)
+    return TimedTrack(
+        t=t,
+        xy=rows[:, 1:3].copy(),
+        theta=np.unwrap(rows[:, 3]),
+        v=rows[:, 4].copy(),
+        omega=rows[:, 5].copy(),
+        accel=np.gradient(rows[:, 4], t),
+        waypoint_times=np.asarray(times, dtype=float),
+        search_rows=int(min(len(t), window)),
+    )
 
 
 class TrajectoryTracker:
-    """Follows samples ``t, x, y, theta, v, omega`` (rows, evenly timed) from reference time
-    ``start_tau``; ``waypoint_times`` are the plan waypoints' times on it, for ``reached``."""
+    """Follows a :class:`TimedTrack` (or samples ``t, x, y, theta, v, omega``, rows evenly
+    timed, prepared here) from reference time ``start_tau``; the track's waypoint times give
+    ``reached``."""
 
     def __init__(
         self,
-        samples: np.ndarray,
+        track: TimedTrack | np.ndarray,
         params: TrajectoryParams | None = None,
         *,
         waypoint_times: Sequence[float] = (),
         start_tau: float = 0.0,
         start_rate: float = 1.0,
     ) -> None:
-        rows = np.asarray(samples, dtype=float)
-        if rows.ndim != 2 or rows.shape[1] != 6 or len(rows) < 2:
-            raise ValueError("a trajectory needs at least two rows of t, x, y, theta, v, omega")
+        if not isinstance(track, TimedTrack):
+            track = prepare_track(track, times=waypoint_times)
+        self.track = track
         self.params = params if params is not None else TrajectoryParams()
-        self._t = rows[:, 0] - rows[0, 0]
-        self._xy = rows[:, 1:3]
-        self._theta = np.unwrap(rows[:, 3])
-        self._v = rows[:, 4]
-        self._omega = rows[:, 5]
-        self._accel = np.gradient(self._v, self._t)
-        self._waypoint_times = np.asarray(waypoint_times, dtype=float)
-        self.duration = float(self._t[-1])
+        self._t, self._xy, self._theta = track.t, track.xy, track.theta
+        self._v, self._omega, self._accel = track.v, track.omega, track.accel
+        self._waypoint_times = track.waypoint_times
+        self.duration = track.duration
         self.tau = float(start_tau)
         self.rate = float(start_rate)
         self.pitch_offset = 0.0
@@ -107,23 +167,24 @@ class TrajectoryTracker:
     @classmethod
     def resumed_at(
         cls,
-        samples: np.ndarray,
+        track: TimedTrack | np.ndarray,
         pose: PoseTuple,
         after_tau: float,
         params: TrajectoryParams | None = None,
         *,
         waypoint_times: Sequence[float] = (),
-        window_s: float = 5.0,
     ) -> TrajectoryTracker:
-        """A tracker that picks the trajectory up where ``pose`` is nearest to it (searched in
-        ``window_s`` after ``after_tau``), starting at rest and ramping up (after a hold)."""
-        rows = np.asarray(samples, dtype=float)
-        t = rows[:, 0] - rows[0, 0]
-        window = (t >= after_tau - 1e-9) & (t <= after_tau + window_s)
-        candidates = np.flatnonzero(window) if window.any() else np.arange(len(rows))
-        d = np.hypot(rows[candidates, 1] - pose[0], rows[candidates, 2] - pose[1])
-        tau = float(t[candidates[int(np.argmin(d))]])
-        return cls(rows, params, waypoint_times=waypoint_times, start_tau=tau, start_rate=0.0)
+        """A tracker that picks the trajectory up where ``pose`` is nearest to it, searched in
+        the track's ``search_rows`` from ``after_tau`` on (one lap: bounded however long the
+        plan), starting at rest and ramping up (after a hold)."""
+        if not isinstance(track, TimedTrack):
+            track = prepare_track(track, times=waypoint_times)
+        t, xy = track.t, track.xy
+        lo = min(int(np.searchsorted(t, after_tau - 1e-9)), len(t) - 1)
+        hi = min(len(t), lo + track.search_rows + 1)
+        d = np.hypot(xy[lo:hi, 0] - pose[0], xy[lo:hi, 1] - pose[1])
+        tau = float(t[lo + int(np.argmin(d))])
+        return cls(track, params, start_tau=tau, start_rate=0.0)
 
     @property
     def reached(self) -> int:
@@ -173,11 +234,13 @@ class TrajectoryTracker:
         self.lag_m, self.cross_track_m = ex, ey
         self._advance(dt, ex, (x, y))
         vr, wr = vr * self.rate, wr * self.rate
-        v = vr * math.cos(eth) + p.k_x * ex
+        bound = p.max_correction_mps
+        correction = max(-bound, min(bound, p.k_x * ex))
+        v = vr * math.cos(eth) + correction
         omega = wr + vr * (p.k_y * ey + p.k_theta * math.sin(eth))
         self.pitch_offset = self._lean(self.tau + p.lean_lead_s)
         if self.done:
-            v, omega, self.pitch_offset = p.k_x * ex, p.k_theta * math.sin(eth), 0.0
+            v, omega, self.pitch_offset = correction, p.k_theta * math.sin(eth), 0.0
         return v, omega
 
     def _advance(self, dt: float, lag: float, xy: tuple[float, float]) -> None:
@@ -204,21 +267,38 @@ class TrajectoryTracker:
 
 
 def waypoint_times(
-    samples: np.ndarray, waypoints: Sequence[tuple[float, float]], after_s: float = 0.0
+    samples: np.ndarray,
+    waypoints: Sequence[tuple[float, float]],
+    after_s: float = 0.0,
+    window_rows: int | None = None,
 ) -> list[float]:
-    """Each waypoint's time on the trajectory, from ``after_s`` on: the nearest sample at or
-    after the previous waypoint's (waypoints come in driving order, so a path that crosses
-    itself, or a lap driven again, is no trouble)."""
+    """Each waypoint's time on the trajectory, from ``after_s`` on: the first approach to it
+    at or after the previous waypoint's (waypoints come in driving order, so a path that
+    crosses itself, or a lap driven again, is no trouble). With ``window_rows`` (a lap) each
+    waypoint is looked for in that many rows on from the previous one's, a monotone window
+    (widened to the rest only when nothing in it comes within ``WAYPOINT_NEAR_M``)."""
     rows = np.asarray(samples, dtype=float)
     t, xy = rows[:, 0] - rows[0, 0], rows[:, 1:3]
-    times, start = [], int(np.searchsorted(t, after_s - 1e-9))
-    for wx, wy in waypoints:
-        d = np.hypot(xy[start:, 0] - wx, xy[start:, 1] - wy)
-        # The first approach, not the global nearest: a later lap passes the same point.
-        near = np.flatnonzero(d <= d.min() + 0.02)
-        i = int(near[0]) if len(near) else 0
-        while i + 1 < len(d) and d[i + 1] <= d[i]:
-            i += 1
-        start += i
+    times, start = [], min(int(np.searchsorted(t, after_s - 1e-9)), len(t) - 1)
+    for point in waypoints:
+        start = _first_approach(xy, start, point, window_rows)
         times.append(float(t[start]))
     return times
+
+
+def _first_approach(xy: np.ndarray, start: int, point, window: int | None) -> int:
+    """Index, from ``start`` on, of the first approach to ``point``: the first local minimum
+    of the distance within 2 cm of the least one (in ``window`` rows, if that finds it)."""
+    n = len(xy)
+    stop = n if window is None else min(n, start + window + 1)
+    d = np.hypot(xy[start:stop, 0] - point[0], xy[start:stop, 1] - point[1])
+    if stop < n and d.min() > WAYPOINT_NEAR_M:
+        return _first_approach(xy, start, point, None)
+    i = int(np.flatnonzero(d <= d.min() + 0.02)[0])
+    while start + i + 1 < n:
+        if i + 1 >= len(d):  # still closing in at the window's end: look on
+            d = np.hypot(xy[start:, 0] - point[0], xy[start:, 1] - point[1])
+        if d[i + 1] > d[i]:
+            break
+        i += 1
+    return start + i

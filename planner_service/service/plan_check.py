@@ -95,6 +95,11 @@ def _shown(obj: dict, key: str) -> str:
     return text if len(text) <= 40 else text[:37] + "..."
 
 
+def malformed(field_path: str, message: str) -> MalformedReply:
+    """The MalformedReply for ``field_path`` (e.g. ``plan.trajectory.dt_s``) and ``message``."""
+    return _bad(field_path, message)
+
+
 def _bad(field_path: str, message: str) -> MalformedReply:
     return MalformedReply.of(
         ErrorCode.INTERNAL, f"the service sent a malformed plan: {field_path} {message}", field_path

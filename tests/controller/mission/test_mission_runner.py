@@ -14,13 +14,13 @@ from repo_paths import FAKE_RCPY
 
 from balancebot.controller.control.cascade import ZERO_DUTY, ControllerState
 from balancebot.controller.mission.experiments import Rig, nominal_odometry
+from balancebot.controller.mission.plan_intake import plan_waypoints
 from balancebot.controller.mission.report import MissionMetrics, telemetry_message
 from balancebot.controller.mission.runner import (
     Deadman,
     MissionParams,
     MissionRunner,
     MissionState,
-    plan_waypoints,
 )
 from balancebot.controller.mission.tasks import TaskOptions, min_clearance
 from balancebot.controller.node.telemetry_log import TELEMETRY_SCHEMA, encode_message

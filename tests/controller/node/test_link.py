@@ -46,15 +46,22 @@ def _malformed() -> MalformedReply:
     )
 
 
+def _read(fetch: PlanFetch, now: float):
+    """Poll once the reply that came is read (on the fetch's own thread)."""
+    assert fetch.poll(now) is None  # the reply came: reading it starts, the loop goes on
+    fetch.wait_read(5.0)
+    return fetch.poll(now)
+
+
 def test_a_malformed_plan_reply_is_said_and_asked_again(capsys):
     client = _Client([_malformed(), PLAN])
     fetch = PlanFetch(client, {"version": 1}, 30.0, 0.0, "here")
     assert fetch.poll(0.0) is None  # sent
-    assert fetch.poll(0.1) is None  # the malformed reply: no plan, no error raised
+    assert _read(fetch, 0.1) is None  # the malformed reply: no plan, no error raised
     assert "plan.waypoints[1].kind" in capsys.readouterr().err
     assert fetch.poll(0.5) is None and client.sent == 1  # waits RETRY_S before asking again
     assert fetch.poll(1.2) is None and client.sent == 2
-    assert fetch.poll(1.3) == PLAN and fetch.attempts == 2
+    assert _read(fetch, 1.3) == PLAN and fetch.attempts == 2
 
 
 def test_only_malformed_replies_end_in_a_timeout_that_says_so():
@@ -63,8 +70,41 @@ def test_only_malformed_replies_end_in_a_timeout_that_says_so():
     with pytest.raises(BalanceBotError) as caught:
         while True:
             fetch.poll(now)
+            fetch.wait_read(5.0)
             now += 0.25
     assert caught.value.code == ErrorCode.TIMEOUT and "malformed" in caught.value.message
+
+
+def test_a_plan_is_prepared_off_the_polling_thread_and_a_refused_one_is_asked_again(capsys):
+    """``prepare`` (the controller's: decode and check the trajectory) runs on the fetch's
+    thread; a plan it refuses is a malformed reply: said, asked again, nothing raised."""
+    ran_on = []
+
+    def prepare(plan):
+        ran_on.append(threading.current_thread())
+        if plan.get("bad"):
+            raise BalanceBotError.of(
+                ErrorCode.INVALID_REQUEST, "unknown key 'frame'", "trajectory.frame"
+            )
+        return ("prepared", plan)
+
+    client = _Client([{**PLAN, "bad": True}, PLAN])
+    fetch = PlanFetch(client, {"version": 1}, 30.0, 0.0, "here", prepare=prepare)
+    assert fetch.poll(0.0) is None
+    assert _read(fetch, 0.1) is None
+    assert "malformed plan: plan.trajectory.frame unknown key 'frame'" in capsys.readouterr().err
+    assert fetch.poll(1.2) is None and client.sent == 2
+    assert _read(fetch, 1.3) == ("prepared", PLAN)
+    assert ran_on and threading.main_thread() not in ran_on
+
+
+def test_an_error_reply_still_ends_the_fetch():
+    error = BalanceBotError.of(ErrorCode.NO_VALID_PATH, "no path", "scenario")
+    fetch = PlanFetch(_Client([error]), {"version": 1}, 30.0, 0.0, "here")
+    fetch.poll(0.0)
+    with pytest.raises(BalanceBotError) as caught:
+        _read(fetch, 0.1)
+    assert caught.value.code == ErrorCode.NO_VALID_PATH
 
 
 class _Health:
