@@ -216,8 +216,9 @@ class CollisionMonitor:
 
         ``bars_closed``: one flag per gate, True where its bar is an obstacle (None: all).
         ``ahead``: the path the robot is about to drive, ``(n, 2)`` m, when it follows one (a
-        timed trajectory): swept instead of the commanded arc, which on a bend heads straight
-        at what the path turns away from.
+        timed trajectory): swept as well as the commanded arc, and the stricter verdict kept
+        (the arc on a bend heads straight at what the path turns away from; the path says
+        nothing of a command that leaves it, such as reversing).
         """
         p = self.params
         mask = self._open_mask(bars_closed)
@@ -229,13 +230,21 @@ class CollisionMonitor:
         reach = p.braking_distance(speed)
         if now >= reach + p.stop_margin_m:
             return Verdict("clear", 1.0, None, now, reach)
+        curvature = omega / v
+        s, sag = self._arc_stations(reach, curvature)
+        points = arc_points(pose, math.copysign(1.0, v), curvature, s)
+        verdict = self._sweep(speed, reach, c0, mask, s, points, sag)
         if ahead is not None and len(ahead):
             s, points = _along(pose, ahead, reach)
-            sag = 0.0
-        else:
-            curvature = omega / v
-            s, sag = self._arc_stations(reach, curvature)
-            points = arc_points(pose, math.copysign(1.0, v), curvature, s)
+            path = self._sweep(speed, reach, c0, mask, s, points, 0.0)
+            verdict = min(verdict, path, key=_leniency)
+        return verdict
+
+    def _sweep(self, speed, reach, c0, mask, s, points, sag) -> Verdict:
+        """The verdict on driving ``points`` (arc lengths ``s``, chords within ``sag`` of the
+        path) at ``speed`` (braking within ``reach``) from clearances ``c0``."""
+        p = self.params
+        now = float(c0.min())
         floor = np.minimum(p.stop_margin_m, c0 - sag - ROUNDING_M)
         blocked = self._blocked(points, floor + sag + self._reach - mask)
         rows = blocked.any(axis=1)
@@ -299,6 +308,11 @@ class CollisionMonitor:
         squared = np.concatenate((to_chord[:, :nc], segments), axis=1)
         # A limit at or below zero (or -inf: an open bar) blocks nothing.
         return squared < np.where(limit > 0.0, limit * limit, -1.0)
+
+
+def _leniency(verdict: Verdict) -> tuple[float, float]:
+    """Orders verdicts from the strictest: the smaller scale, then the shorter free run."""
+    return verdict.scale, verdict.free_m
 
 
 def _along(pose, ahead: np.ndarray, reach: float) -> tuple[np.ndarray, np.ndarray]:

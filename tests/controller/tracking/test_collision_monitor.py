@@ -184,6 +184,32 @@ def test_a_turn_on_the_spot_is_never_blocked():
     assert m.check(touching, -0.5, 0.0).state == "clear"  # backing away
 
 
+def test_reversing_toward_a_post_behind_is_refused_whatever_the_path_ahead():
+    """The path ahead (a trajectory's) leads away from the post; the command backs into it,
+    12.7 cm behind, at 0.6 m/s: the commanded arc is checked as well, the stricter kept."""
+    m = monitor(ONE_POST)
+    gap = 0.127
+    pose = (0.05 + R + gap, 0.0, 0.0)  # facing +x, the post behind
+    ahead = np.column_stack([np.linspace(pose[0] + 0.02, 2.0, 60), np.zeros(60)])
+    verdict = m.check(pose, -0.6, 0.0, ahead=ahead)
+    assert verdict.state != "clear" and verdict.obstacle == "obstacles[0]"
+    assert verdict.scale * 0.6 <= PARAMS.allowed_speed(gap - PARAMS.stop_margin_m) + 1e-9
+    assert m.check(pose, 0.6, 0.0, ahead=ahead).state == "clear"  # driving the path is
+
+
+def test_a_path_ahead_that_bends_into_a_post_slows_a_clear_straight_command():
+    """The other way round: the commanded arc (straight on) passes the post, the path the
+    robot is about to drive turns into it; the path's verdict is the stricter, and kept."""
+    m = monitor(ONE_POST)
+    pose = (-0.5, -0.5, 0.0)
+    a = np.linspace(0.0, math.pi / 2, 40)[1:]
+    ahead = np.column_stack([-0.5 + 0.5 * np.sin(a), -0.5 + 0.5 * (1.0 - np.cos(a))])
+    assert m.check(pose, 1.0, 0.0).state == "clear"
+    bent = m.check(pose, 1.0, 0.0, ahead=ahead)
+    assert bent.state in ("slow", "stop") and bent.obstacle == "obstacles[0]"
+    assert bent.free_m < PARAMS.braking_distance(1.0)
+
+
 @given(
     st.floats(0.0, 2.0 * math.pi),
     st.floats(-math.pi / 2 + 0.01, math.pi / 2 - 0.01),
