@@ -127,6 +127,7 @@ class MissionRunner:
         self.started_at: float | None = None
         """Rig time when driving began (None before)."""
         self.finished_at: float | None = None
+        self.at_goal = True  # False: the trajectory ran out short of its goal (a failure)
         self._gates_per_lap = 0
         self._targets: Sequence[int] = []
         self._tracker = None
@@ -359,6 +360,9 @@ class MissionRunner:
         if tracker.done:
             self._advance_to(len(self.waypoints))
             self._finish_plan()
+            if self._timed and not tracker.at_goal:
+                self.at_goal = False
+                self.message = "the trajectory ran out short of its goal: mission failed"
         return v, omega
 
     def _advance_to(self, reached: int) -> None:

@@ -205,7 +205,7 @@ def summary(setup: NodeSetup, scenario: Scenario, loop, wall_s: float, tracker: 
     }
     if setup.plant == "robot":
         result["odometry_drift_m"] = None
-    result["ok"] = _succeeded(result, setup.manual, bool(scenario.gates))
+    result["ok"] = _succeeded(result, setup.manual, bool(scenario.gates), runner.at_goal)
     return result
 
 
@@ -216,17 +216,16 @@ def _mission_time(runner: MissionRunner) -> float | None:
     return runner.finished_at - runner.started_at
 
 
-def _succeeded(result: dict, manual: bool, gates: bool) -> bool:
-    """Every lap driven (by the plan and by the true path where there is one; laps are counted
-    at the gates), at the goal, with no fall, estop, contact, time-out or interruption; by
-    hand: no fall, estop or contact."""
+def _succeeded(result: dict, manual: bool, gates: bool, at_goal: bool = True) -> bool:
+    """Every lap driven as observed (laps counted at the gates: the true path's on the
+    simulators, the pose scorer's on the robot, never the plan's own progress), the goal
+    reached (not a trajectory run out ``overtime_s`` short of it), with no fall, estop,
+    contact, time-out or interruption; by hand: no fall, estop or contact."""
     failed = result["fell"] or result["estopped"] or result["contact"]
     if manual:
         return not failed
     laps = result["laps_requested"] if gates else 0
-    laps_done = result["laps_by_plan"] >= laps and (
-        result["odometry_drift_m"] is None or result["laps_completed"] >= laps
-    )
-    done = result["state"] == str(MissionState.DONE)
+    laps_done = result["laps_completed"] >= laps
+    done = result["state"] == str(MissionState.DONE) and at_goal
     stopped = result["timed_out"] or result["interrupted"]
     return laps_done and done and not failed and not stopped

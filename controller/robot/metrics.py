@@ -3,7 +3,9 @@
 The simulators' :class:`~balancebot.controller.mission.report.MissionMetrics` scores the true
 path against the scenario (clearance with shapely, laps by gate crossings); the robot has
 neither truth nor shapely, so its summary carries the odometry's driven length, the
-controller's largest |pitch| and the laps by plan progress, with clearance and drift unknown.
+controller's largest |pitch| and the laps its pose scorer saw the robot drive (the mission
+guard's, from the pose it steers by: never the plan's own progress), with clearance and drift
+unknown.
 """
 
 from __future__ import annotations
@@ -29,10 +31,14 @@ class RobotMetrics:
         self._last_xy = xy
         self.max_abs_pitch = max(self.max_abs_pitch, abs(rig.controller.pitch))
 
+    def _observed_laps(self) -> int:
+        guard = self.runner.guard
+        return 0 if guard is None else guard.scorer.laps
+
     def summary(self) -> dict:
         """The keys of ``MissionMetrics.summary``: clearance and drift are None (no truth)."""
         return {
-            "laps_completed": self.runner.laps,
+            "laps_completed": self._observed_laps(),
             "driven_length_m": self.driven_length_m,
             "min_clearance_m": None,
             "max_abs_pitch": self.max_abs_pitch,

@@ -163,6 +163,8 @@ class TrajectoryTracker:
         self.cross_track_m = 0.0
         self._overtime = 0.0
         self.done = False
+        self.at_goal = False
+        """Done within ``goal_tolerance_m`` of the end (not merely by ``overtime_s``)."""
 
     @classmethod
     def resumed_at(
@@ -254,6 +256,7 @@ class TrajectoryTracker:
             self._overtime += dt
             end = self._xy[-1]
             close = math.hypot(xy[0] - end[0], xy[1] - end[1]) <= p.goal_tolerance_m
+            self.at_goal = self.at_goal or (close and not self.done)
             self.done = self.done or close or self._overtime >= p.overtime_s
 
     def _lean(self, tau: float) -> float:

@@ -7,15 +7,22 @@ operator or a push would: what is checked is what the runner hands the cascade."
 from __future__ import annotations
 
 import math
+from types import SimpleNamespace
 
 import numpy as np
 
 from balancebot.controller.limits import default_limits
 from balancebot.controller.mission.command_bound import plan_rates
+from balancebot.controller.mission.guard import MissionGuard
 from balancebot.controller.mission.options import TaskOptions
+from balancebot.controller.mission.pose_score import PoseScore
 from balancebot.controller.mission.runner import MissionRunner, MissionState
+from balancebot.controller.node.process import NodeSetup, summary
+from balancebot.controller.node.timing import LoopTiming
+from balancebot.controller.robot.metrics import RobotMetrics
 from balancebot.planner_service.api import Waypoint
 from balancebot.planner_service.trajectory.timing import time_path
+from balancebot.scenario.model import Arena, GateSpec, Pose, RobotSpec, Scenario
 
 LIMITS = default_limits()
 DT = 0.01
@@ -28,9 +35,9 @@ class UnicycleRig:
     """Drives exactly the commanded ``(v, omega)``; ``ready`` and ``pose`` may be set."""
 
     kind = "kinematic"
-    truth = None
 
     def __init__(self, pose=(0.0, 0.0, 0.0)) -> None:
+        self.truth = SimpleNamespace(v=0.0)
         self.pose = tuple(pose)
         self.t = 0.0
         self.dt = DT
@@ -40,6 +47,7 @@ class UnicycleRig:
 
     def step(self, v: float, omega: float, pitch_offset: float = 0.0) -> None:
         self.commands.append((v, omega))
+        self.truth.v = v
         x, y, theta = self.pose
         self.pose = (x + v * math.cos(theta) * DT, y + v * math.sin(theta) * DT, theta + omega * DT)
         self.t += DT
@@ -167,3 +175,83 @@ def test_a_re_arm_mid_mission_starts_the_plan_over_from_the_start_pose():
     run(runner, rig, lambda: runner.state == MissionState.DONE, 60.0)
     assert (runner.gates_passed, runner.laps) == (4, 2)
     assert_bounded(rig.commands)
+
+
+# ----- success is what the robot observes --------------------------------------------------
+
+
+class BlockedRig(UnicycleRig):
+    """Stops dead 5 cm short of ``goal`` once ``after`` s have passed (a chair leg there at
+    the end): the trajectory's time runs out."""
+
+    realtime_factor = 1.0
+
+    def __init__(self, goal, after: float) -> None:
+        super().__init__()
+        self.goal, self.after = goal, after
+
+    def step(self, v: float, omega: float, pitch_offset: float = 0.0) -> None:
+        if self.t > self.after and math.dist(self.pose[:2], self.goal) < 0.05:
+            v = 0.0
+        super().step(v, omega, pitch_offset)
+
+
+def robot_summary(scenario: Scenario, runner: MissionRunner, rig) -> dict:
+    """The summary ``balancebot control --plant robot`` prints for this run."""
+    setup = NodeSetup("robot", 1.0, None, False, (), "test", 1.0, None)
+    loop = SimpleNamespace(
+        runner=runner,
+        rig=rig,
+        plan={"planner": "test", "length_m": 1.0},
+        metrics=RobotMetrics(runner),
+        interrupted=False,
+        timed_out=False,
+        pose_score=PoseScore(),
+        mocap_stats={},
+        published=0,
+        timing=LoopTiming(DT, 1.0),
+    )
+    return summary(setup, scenario, loop, 1.0, "trajectory")
+
+
+def scenario_with(gates=()) -> Scenario:
+    return Scenario(
+        name="laps",
+        arena=Arena(-1.0, 3.0, -1.0, 3.0),
+        robot=RobotSpec(0.245),
+        start=Pose(0.0, 0.0),
+        goal=Pose(1.6, 0.6),
+        gates=tuple(gates),
+    )
+
+
+def test_a_trajectory_run_out_short_of_its_goal_is_a_failed_mission():
+    waypoints, rows = timed_plan(laps=1)
+    rig = BlockedRig(goal=tuple(rows[-1, 1:3]), after=rows[-1, 0] - 2.0)
+    scenario = scenario_with()
+    runner = MissionRunner(rig, TaskOptions(tracker="trajectory"), guard=MissionGuard(scenario))
+    runner.set_plan(waypoints, rows)
+    run(runner, rig, lambda: runner.finished, 40.0)
+    assert runner.state == MissionState.DONE and not runner.at_goal
+    assert math.dist(rig.pose[:2], rows[-1, 1:3]) > 0.03
+    result = robot_summary(scenario, runner, rig)
+    assert result["laps_by_plan"] == 1  # the plan's progress says all is done
+    assert result["ok"] is False  # main said ok
+
+
+def test_on_the_robot_ok_needs_the_laps_its_pose_drove_not_the_plan_s():
+    """The plan's gates are not where the scenario's are (a stale plan, a bad map): the plan
+    counts its lap, the pose scorer none; the robot's summary must not say ok."""
+    waypoints, rows = timed_plan(laps=1)
+    rig = UnicycleRig()
+    rig.realtime_factor = 1.0
+    far = GateSpec("g1", left=(2.6, 2.4), right=(2.6, 2.8), post_radius=0.02)
+    scenario = scenario_with([far])
+    runner = MissionRunner(rig, TaskOptions(tracker="trajectory"), guard=MissionGuard(scenario))
+    runner.set_plan(waypoints, rows)
+    run(runner, rig, lambda: runner.finished, 40.0)
+    assert runner.state == MissionState.DONE and runner.at_goal
+    result = robot_summary(scenario, runner, rig)
+    assert result["laps_by_plan"] == 1 and result["laps"] == 0
+    assert result["laps_completed"] == 0
+    assert result["ok"] is False  # main said ok
