@@ -13,7 +13,7 @@ not slow down. Fails (exit 1) if anything outside the robot's install was import
 
 from __future__ import annotations
 
-from balancebot.cli.common import add_json_flag, bounded_float, emit_json, formatter
+from balancebot.cli.common import add_json_flag, bounded_float, bounded_int, emit_json, formatter
 from balancebot.controller.node.budget import LINKS, TRACKERS, BudgetOptions, run_budget
 from balancebot.errors import BalanceBotError, ErrorCode
 
@@ -40,6 +40,14 @@ def register(sub) -> None:
         help="pace the loop at 100 Hz as the robot's DMP does (default: as fast as it goes)",
     )
     parser.add_argument("--no-log", action="store_true", help="do not write the MCAP log")
+    parser.add_argument(
+        "--plan-laps",
+        type=bounded_int(4, 1000),
+        default=None,
+        metavar="N",
+        help="a timed plan of N laps arrives once the robot balances (the trajectory tracker "
+        "drives it): its period is reported",
+    )
     add_json_flag(parser)
     parser.set_defaults(func=run)
 
@@ -55,6 +63,7 @@ def run(args) -> int:
         tracker=args.tracker,
         realtime=args.realtime,
         log=not args.no_log,
+        plan_laps=args.plan_laps,
     )
     result = run_budget(options)
     if args.json:
@@ -62,6 +71,10 @@ def run(args) -> int:
     else:
         print(text_report(result))
     return 0 if result["ok"] else 1
+
+
+def _ms(value: float | None) -> str:
+    return "-" if value is None else f"{value:.3f}"
 
 
 def _row(name: str, stats: dict | None) -> str:
@@ -89,6 +102,14 @@ def text_report(result: dict) -> str:
         f"  telemetry: {telemetry['published']} published, {telemetry['received']} received; "
         f"missed periods {result['missed_periods']}; state {result['state']}"
     )
+    arrival = result.get("plan_arrival")
+    if arrival is not None:
+        lines.append(
+            f"  a {arrival['laps']}-lap plan ({arrival['rows']} rows) arrived: that period "
+            f"CPU {_ms(arrival['period_cpu_ms'])} ms, wall {_ms(arrival['period_wall_ms'])} ms; "
+            f"around it max CPU {arrival['around_max_cpu_ms']:.3f} ms, "
+            f"wall {arrival['around_max_wall_ms']:.3f} ms"
+        )
     if result["laptop_imports"]:
         lines.append(f"  FAILED: imported {', '.join(result['laptop_imports'])}")
     return "\n".join(lines)

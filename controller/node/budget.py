@@ -39,6 +39,7 @@ import zenoh
 from balancebot.controller.mission.options import TaskOptions, nominal_odometry
 from balancebot.controller.mission.plan_intake import plan_waypoints
 from balancebot.controller.mission.runner import MissionRunner
+from balancebot.controller.node.arrival import ArrivingPlan, circle_plan
 from balancebot.controller.node.link import telemetry_key
 from balancebot.controller.node.loop import ControlLoop
 from balancebot.controller.node.timing import LoopTiming
@@ -69,6 +70,8 @@ class BudgetOptions:
     link: ``ok``, ``stalled`` or ``none``.
     tracker: the mission's tracker. realtime: pace the stand-in at the DMP's 100 Hz (else as
     fast as the loop goes). log: write the MCAP telemetry log (to a temporary file).
+    plan_laps: instead of the square, a timed plan of this many laps arrives through the plan
+    fetch once the robot balances (:mod:`.arrival`), driven by the trajectory tracker.
     """
 
     seconds: float = 30.0
@@ -76,6 +79,7 @@ class BudgetOptions:
     tracker: str = "rtr"
     realtime: bool = False
     log: bool = True
+    plan_laps: int | None = None
 
 
 def percentiles(values: list[float]) -> dict:
@@ -114,8 +118,8 @@ def run_budget(options: BudgetOptions) -> dict:
                     config=config,
                     listen=[],
                     namespace=namespace,
-                    request=None,
-                    plan_timeout_s=1.0,
+                    request=None if options.plan_laps is None else {"version": 1},
+                    plan_timeout_s=LINK_TIMEOUT_S,
                     log_path=log_path,
                 )
             finally:
@@ -131,10 +135,16 @@ def _build_loop(options: BudgetOptions) -> ControlLoop:
     cape = StandInCape(robot, params, realtime=options.realtime)
     plant = RobotPlant(params, rcpy=cape.modules())
     rig = RobotRig(plant, nominal_odometry(robot, "gyro"))
-    task = TaskOptions(tracker=options.tracker, heading="gyro", robot=robot)
+    tracker = options.tracker if options.plan_laps is None else "trajectory"
+    task = TaskOptions(tracker=tracker, heading="gyro", robot=robot)
     runner = MissionRunner(rig, task)
-    runner.set_plan(square_plan(laps=math.ceil(options.seconds / LAP_S) + 1))
+    planner = None
+    if options.plan_laps is None:
+        runner.set_plan(square_plan(laps=math.ceil(options.seconds / LAP_S) + 1))
+    else:
+        planner = ArrivingPlan(circle_plan(options.plan_laps, runner.limits), lambda: rig.ready)
     return ControlLoop(
+        planner=planner,
         rig=rig,
         runner=runner,
         metrics=RobotMetrics(runner),
@@ -158,7 +168,7 @@ def _report(options: BudgetOptions, loop: ControlLoop, received: int, stalled_at
         "period_wall_ms": percentiles([wall for _, wall in samples]),
         "periods": len(samples),
         "link": options.link,
-        "tracker": options.tracker,
+        "tracker": runner.options.tracker,
         "realtime": options.realtime,
         "log": options.log,
         "telemetry": {"published": loop.published, "received": received},
@@ -170,6 +180,8 @@ def _report(options: BudgetOptions, loop: ControlLoop, received: int, stalled_at
         "python": sys.version.split()[0],
         "machine": os.uname().machine,
     }
+    if options.plan_laps is not None:
+        result["plan_arrival"] = _arrival(options.plan_laps, loop, samples)
     if stalled_at is not None:
         stalled = samples[stalled_at:]
         result["stalled"] = {
@@ -178,6 +190,24 @@ def _report(options: BudgetOptions, loop: ControlLoop, received: int, stalled_at
             "period_wall_ms": percentiles([wall for _, wall in stalled]) if stalled else None,
         }
     return result
+
+
+def _arrival(laps: int, loop: ControlLoop, samples: list) -> dict:
+    """The period the plan arrived in (its CPU and wall time, ms), and the worst CPU and wall
+    time from the half second before it (the fetch's thread reads the reply then) to a second
+    after (the tracker's first periods)."""
+    k = loop.plan_period
+    track = loop.runner.track
+    arrived = samples[k] if k is not None and k < len(samples) else None
+    around = samples[max(0, k - 50) : k + 100] if arrived is not None else []
+    return {
+        "laps": laps,
+        "rows": None if track is None else len(track.t),
+        "period_cpu_ms": None if arrived is None else arrived[0] * 1e3,
+        "period_wall_ms": None if arrived is None else arrived[1] * 1e3,
+        "around_max_cpu_ms": max((c for c, _ in around), default=0.0) * 1e3,
+        "around_max_wall_ms": max((w for _, w in around), default=0.0) * 1e3,
+    }
 
 
 class _Counter:

@@ -82,8 +82,13 @@ class ControlLoop:
         scenario=None,
         mocap=None,
         timing: LoopTiming | None = None,
+        planner=None,
     ) -> None:
         self.rig = rig
+        self.planner = planner
+        """The planning service's client; None: the link's (a stand-in for benchmarks)."""
+        self.plan_period: int | None = None
+        """The recorded period (``timing.samples`` index) in which the plan arrived."""
         self.scenario = scenario
         """The Scenario driven, shared with viewers on NS/robot/plan (None: not shared)."""
         self._share: PlanShare | None = None
@@ -137,7 +142,7 @@ class ControlLoop:
                 if request is not None:
                     where = ", ".join(zconfig.endpoints(config, "connect")) or "no endpoint"
                     fetch = PlanFetch(
-                        link.planner(),
+                        self.planner or link.planner(),
                         request,
                         plan_timeout_s,
                         time.monotonic(),
@@ -230,12 +235,13 @@ class ControlLoop:
 
     def _got_plan(self, link: ControlLink, prepared: PreparedPlan, attempts: int) -> None:
         self.plan = plan = prepared.plan
+        self.plan_period = len(self.timing.samples or ())
         self.runner.set_plan(prepared.waypoints, prepared.track)
         info(
             f"balancebot control: plan by {plan.get('planner')}: {plan.get('length_m', 0):.2f} m, "
             f"{len(plan['waypoints'])} waypoints (request {attempts})"
         )
-        self._monitor = HealthMonitor(link.planner())
+        self._monitor = HealthMonitor(self.planner or link.planner())
 
     def _say(self) -> None:
         message = self.runner.message

@@ -283,10 +283,25 @@ def waypoint_times(
     rows = np.asarray(samples, dtype=float)
     t, xy = rows[:, 0] - rows[0, 0], rows[:, 1:3]
     times, start = [], min(int(np.searchsorted(t, after_s - 1e-9)), len(t) - 1)
+    previous = None
     for point in waypoints:
+        if previous is not None and math.dist(point, previous) < WAYPOINT_NEAR_M:
+            start = _leave(xy, start, point, window_rows)  # the same point again: a lap later
         start = _first_approach(xy, start, point, window_rows)
         times.append(float(t[start]))
+        previous = point
     return times
+
+
+def _leave(xy: np.ndarray, start: int, point, window: int | None) -> int:
+    """The first index from ``start`` on where the path is ``WAYPOINT_NEAR_M`` from ``point``
+    (``start`` if it never gets that far again)."""
+    stop = len(xy) if window is None else min(len(xy), start + window + 1)
+    d = np.hypot(xy[start:stop, 0] - point[0], xy[start:stop, 1] - point[1])
+    away = np.flatnonzero(d > WAYPOINT_NEAR_M)
+    if len(away):
+        return start + int(away[0])
+    return start if stop == len(xy) else _leave(xy, start, point, None)
 
 
 def _first_approach(xy: np.ndarray, start: int, point, window: int | None) -> int:

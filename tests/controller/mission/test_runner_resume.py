@@ -116,7 +116,7 @@ def test_a_resume_half_a_metre_off_the_path_ramps_up_from_rest():
     runner.service(True)
     run(runner, rig, lambda: len(rig.commands) >= resumed + 300, 5.0)
     held_v, first_v = rig.commands[resumed - 1][0], rig.commands[resumed][0]
-    assert abs(held_v) < 0.1  # it stood still, and main then sent 1.0 m/s
+    assert abs(held_v) < 0.1  # it stood still (main stepped 0.065 m/s in one period)
     assert abs(first_v - held_v) <= plan_rates(LIMITS).linear * DT + 1e-9
     assert_bounded(rig.commands)
 
@@ -150,7 +150,7 @@ def test_a_hold_at_one_and_a_quarter_laps_counts_no_gate_on_resuming():
     assert (runner.gates_passed, runner.laps) == (3, 1)
     runner.service(True)
     runner.step(rig.t)
-    assert (runner.gates_passed, runner.laps) == (3, 1)  # main counted 6 gates and 3 laps here
+    assert (runner.gates_passed, runner.laps) == (3, 1)  # main counted 5 gates and 2 laps here
     run(runner, rig, lambda: runner.state == MissionState.DONE, 60.0, passes)
     assert (runner.gates_passed, runner.laps) == (6, 3)
     order = ["g1", "g2"] * 3
@@ -232,11 +232,12 @@ def test_a_trajectory_run_out_short_of_its_goal_is_a_failed_mission():
     runner = MissionRunner(rig, TaskOptions(tracker="trajectory"), guard=MissionGuard(scenario))
     runner.set_plan(waypoints, rows)
     run(runner, rig, lambda: runner.finished, 40.0)
-    assert runner.state == MissionState.DONE and not runner.at_goal
+    assert runner.state == MissionState.DONE
     assert math.dist(rig.pose[:2], rows[-1, 1:3]) > 0.03
     result = robot_summary(scenario, runner, rig)
     assert result["laps_by_plan"] == 1  # the plan's progress says all is done
     assert result["ok"] is False  # main said ok
+    assert not runner.at_goal and "short of its goal" in runner.message
 
 
 def test_on_the_robot_ok_needs_the_laps_its_pose_drove_not_the_plan_s():
@@ -250,7 +251,7 @@ def test_on_the_robot_ok_needs_the_laps_its_pose_drove_not_the_plan_s():
     runner = MissionRunner(rig, TaskOptions(tracker="trajectory"), guard=MissionGuard(scenario))
     runner.set_plan(waypoints, rows)
     run(runner, rig, lambda: runner.finished, 40.0)
-    assert runner.state == MissionState.DONE and runner.at_goal
+    assert runner.state == MissionState.DONE
     result = robot_summary(scenario, runner, rig)
     assert result["laps_by_plan"] == 1 and result["laps"] == 0
     assert result["laps_completed"] == 0

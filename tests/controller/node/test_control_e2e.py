@@ -299,9 +299,13 @@ def test_service_lost_holds_then_resumes(procs, listeners, tmp_path):
     listener = listeners(ns)
     control = procs.start(
         *control_args(ns, SCENARIO, connect=(service_ep, listener.endpoint)),
-        *("--plant", "kinematic", "--laps", "3", "--log", str(log), "--json"),
+        *("--plant", "kinematic", "--laps", "3", "--log", str(log), "--json", "--rate", "3"),
     )
+    # Held at 1.25 laps: a resume must not count the gates ahead as passed.
     listener.wait_for(lambda m: m["state"] == "driving")
+    listener.wait_for(
+        lambda m: m["gates_passed"] >= 5 and m["plan_gates_passed"] >= 5, timeout=30.0
+    )
     procs.signal(service, signal.SIGKILL)
     service.wait()
     wait_until(lambda: not group_alive(service.pid), 10.0, "the service's workers to stop")
@@ -313,11 +317,21 @@ def test_service_lost_holds_then_resumes(procs, listeners, tmp_path):
     holding = listener.messages[still:resumed]
     assert all(m["state"] == "holding" for m in holding)
     assert all(abs(m["pose_odom"]["x"] - pose["x"]) < 0.01 for m in holding)
-    listener.wait_for(lambda m: m["v"] > 0.1, timeout=10.0, since=resumed)
+    moving = listener.wait_for(lambda m: m["v"] > 0.1, timeout=10.0, since=resumed)
+    # The plan counts no gate the robot has not passed (it may have passed one braking into
+    # the hold, which its resumed reference then counts); main counted the next lap's.
+    at_hold, going = listener.messages[still], listener.messages[moving]
+    assert at_hold["plan_gates_passed"] <= going["plan_gates_passed"] <= at_hold["gates_passed"]
+    assert going["plan_laps"] <= at_hold["laps"] and going["laps"] == at_hold["laps"]
+    passed = at_hold["gates_passed"]
+    listener.wait_for(lambda m: m["gates_passed"] > passed, timeout=20.0, since=moving)
     procs.signal(control, signal.SIGINT)
     assert procs.finish(control) == 0
     summary = summary_of(procs, control)
     assert summary["interrupted"] and summary["state"] == "driving"
+    # The plan counts a gate as its reference passes it, the pose as the robot does: together.
+    assert abs(summary["gates_by_plan"] - summary["gates_passed"]) <= 1
+    assert summary["laps_by_plan"] <= summary["laps"] + 1
     states = [m["state"] for m in read_telemetry(log)]
     assert states.index("holding") < len(states) - 1 - states[::-1].index("driving")
 

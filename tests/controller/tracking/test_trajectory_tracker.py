@@ -13,6 +13,7 @@ from balancebot.controller.mission.experiments import Rig
 from balancebot.controller.tracking.trajectory import (
     TrajectoryParams,
     TrajectoryTracker,
+    prepare_track,
     waypoint_times,
 )
 from balancebot.planner_service.trajectory.timing import time_path
@@ -105,15 +106,40 @@ def test_a_resumed_tracker_starts_where_the_robot_stands_and_at_rest(circle_rows
     assert abs(v) < 0.05  # ramps up from rest, not at the planned speed
 
 
-def test_waypoint_times_follow_the_driving_order_over_repeated_laps(circle_rows):
-    loop = circle_path(turns=2.0)
-    rows = rows_of(loop)
+@pytest.mark.parametrize("facing", [1.0, -1.0])
+def test_a_tracker_resumed_off_the_path_is_not_sent_off_at_speed(circle_rows, facing):
+    """Half a metre beside the path after a take-over, facing it (or away): the nearest point
+    is picked up, and the along-track feedback is bounded (k_x e_x alone was 1 m/s)."""
+    mid = len(circle_rows) // 2
+    x, y, theta = circle_rows[mid, 1:4]
+    off = (x - 0.5 * math.sin(theta), y + 0.5 * math.cos(theta))  # 0.5 m to the left
+    heading = theta - math.pi / 2 if facing > 0 else theta + math.pi / 2
+    pose = (*off, heading)
+    tracker = TrajectoryTracker.resumed_at(circle_rows, pose, after_tau=circle_rows[mid - 50, 0])
+    nearest = np.hypot(circle_rows[:, 1] - off[0], circle_rows[:, 2] - off[1])
+    window = (circle_rows[:, 0] >= circle_rows[mid - 50, 0]) & (circle_rows[:, 0] <= tracker.tau)
+    assert nearest[window].min() >= nearest[np.searchsorted(circle_rows[:, 0], tracker.tau)] - 1e-9
+    v, _ = tracker.step(0.01, pose)
+    assert abs(v) <= TrajectoryParams().max_correction_mps + 1e-9
+
+
+def test_waypoint_times_follow_the_driving_order_over_repeated_laps():
+    """The same points passed once per turn: each waypoint's time is its own lap's, searched a
+    lap at a time as the full search finds them, and a tracker resumed in the second turn (as
+    the runner resumes one: on the whole plan's times) counts only what lies behind it."""
+    rows = rows_of(circle_path(turns=2.0))
     top, bottom = (1.0, 1.2), (1.0, 0.0)  # passed once per turn each
-    first, _, second = waypoint_times(rows, [top, bottom, top])
-    assert first < second
-    assert second - first > 1.0  # a whole turn apart
-    (later,) = waypoint_times(rows, [top], after_s=first + 0.5)
-    assert later == pytest.approx(second)
+    points = [top, bottom, top, bottom]
+    first, _, second, _ = times = waypoint_times(rows, points)
+    assert np.all(np.diff(times) > 0.5) and second - first > 1.0  # a whole turn apart
+    lap = int(np.searchsorted(rows[:, 0], second - first))
+    assert waypoint_times(rows, points, window_rows=lap) == pytest.approx(times)
+    track = prepare_track(rows, points, lap_rows=lap)
+    tau_stood = first + 0.25 * (second - first)  # held a quarter turn past the first top
+    x, y = TrajectoryTracker(track).reference(tau_stood)[:2]
+    resumed = TrajectoryTracker.resumed_at(track, (x, y, 0.0), after_tau=tau_stood - 0.2)
+    assert resumed.tau == pytest.approx(tau_stood, abs=0.05)
+    assert resumed.reached == 1  # the first top only, not the later turn's
 
 
 def test_too_few_rows_are_refused():
