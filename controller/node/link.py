@@ -196,10 +196,14 @@ class PlanFetch:
             return
         try:
             self._read = (self.prepare(plan), None)
+        except MalformedReply as exc:
+            self._read = (None, exc)
         except (BalanceBotError, ValueError) as exc:  # a plan this controller must not drive
             where = f"plan.{exc.field}" if getattr(exc, "field", None) else "plan.trajectory"
             message = getattr(exc, "message", str(exc))
             self._read = (None, malformed(where, message))
+        except Exception as exc:  # a bug here must not end the controller: the robot balances
+            self._read = (None, malformed("plan", f"could not be prepared ({exc!r})"))
 
     def _take_read(self, now: float) -> object | None:
         if self._reading.is_alive():
