@@ -1,7 +1,7 @@
 """The last bound on every command the runner hands the cascade: the drive limits and a slew.
 
 Whatever produced a command (a tracker, ``cmd_vel``, a hold), :class:`CommandBound` clamps it
-to the robot's drive limits (``controller/limits.py``: ``|v|`` and each wheel's
+to the robot's drive limits (``balancebot/model/limits.py``: ``|v|`` and each wheel's
 ``|v +- omega b / 2|`` within the rim speed, ``|omega|`` within the yaw rate; a command beyond
 them is scaled down whole, keeping its curvature) and limits how fast each reference changes,
 so no state change, resume or tracker ever steps the cascade's set-points (a balancer must lean
@@ -18,7 +18,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from balancebot.controller.control.pid import SlewLimiter
-from balancebot.controller.limits import DriveLimits
+from balancebot.model.limits import DriveLimits
 
 
 @dataclass(frozen=True)

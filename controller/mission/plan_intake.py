@@ -2,7 +2,8 @@
 
 :func:`prepare_plan` turns the plan object of a reply (docs/interface.md, "Replies") into a
 :class:`PreparedPlan`: its waypoints, and its ``trajectory`` decoded by the one decoder
-(``from_wire``: unknown keys, bad rows, a bad repeat block refused with the field at fault),
+(``interface.plan_check.decode_plan``: unknown trajectory keys, bad rows, a bad repeat block
+refused as a malformed reply naming the field),
 checked against the controller's own drive limits (:func:`check_within`: a trajectory planned
 for a faster robot is refused, not driven), and prepared for the trajectory tracker
 (:func:`~balancebot.controller.tracking.trajectory.prepare_track`: the waypoints' times, searched
@@ -20,11 +21,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from balancebot.controller.limits import WIRE_KEYS, DriveLimits
 from balancebot.controller.tracking.trajectory import TimedTrack, prepare_track
 from balancebot.errors import BalanceBotError, ErrorCode
-from balancebot.planner_service.api import Waypoint
-from balancebot.planner_service.trajectory.model import Trajectory, from_wire
+from balancebot.interface.plan import Waypoint
+from balancebot.interface.plan_check import decode_plan
+from balancebot.interface.trajectory import Trajectory
+from balancebot.model.limits import WIRE_KEYS, DriveLimits
 
 SAMPLE_TOLERANCE = 1e-3
 """Slack on a sample's speeds against the limits (the wire rounds speeds to 1e-4), m/s, rad/s."""
@@ -38,14 +40,6 @@ class PreparedPlan:
     plan: dict
     waypoints: tuple[Waypoint, ...]
     track: TimedTrack | None
-
-
-def plan_waypoints(plan: dict) -> list[Waypoint]:
-    """The waypoints of a plan object (``{"waypoints": [{"x", "y", "kind", "gate"}]}``)."""
-    return [
-        Waypoint(float(w["x"]), float(w["y"]), str(w.get("kind", "turn")), w.get("gate"))
-        for w in plan["waypoints"]
-    ]
 
 
 def distinct_targets(
@@ -66,19 +60,14 @@ def distinct_targets(
     return targets, points
 
 
-def plan_trajectory(plan: dict) -> np.ndarray | None:
-    """The rows (t, x, y, theta, v, omega) of a plan's ``trajectory``, expanded; None when the
-    plan has none."""
-    return from_wire(plan["trajectory"]).rows() if "trajectory" in plan else None
-
-
 def prepare_plan(plan: dict, limits: DriveLimits) -> PreparedPlan:
-    """``plan`` (already read by ``check_plan``) decoded and prepared for ``limits``, the
-    controller's own. Raises BalanceBotError naming the field at fault (``trajectory...``)."""
-    waypoints = plan_waypoints(plan)
+    """``plan`` decoded by the one decoder (``interface.plan_check.decode_plan``) and prepared
+    for ``limits``, the controller's own. Raises MalformedReply or BalanceBotError naming the
+    field at fault (``plan.trajectory...``)."""
+    decoded, trajectory = decode_plan(plan, limits.wheel_base_m)
+    waypoints = decoded.waypoints
     track = None
-    if "trajectory" in plan:
-        trajectory = from_wire(plan["trajectory"], limits.wheel_base_m)
+    if trajectory is not None:
         check_within(trajectory, limits)
         lap = trajectory.repeat.rows if trajectory.repeat is not None else None
         ahead = [(w.x, w.y) for w in waypoints[1:]]
@@ -111,4 +100,4 @@ def check_within(trajectory: Trajectory, limits: DriveLimits) -> None:
 
 
 def _beyond(message: str, where: str) -> BalanceBotError:
-    return BalanceBotError.of(ErrorCode.LIMIT_EXCEEDED, message, f"trajectory.{where}")
+    return BalanceBotError.of(ErrorCode.LIMIT_EXCEEDED, message, f"plan.trajectory.{where}")

@@ -4,7 +4,7 @@ Pure: no Zenoh, no clock of its own. The process feeds it the plan, the service'
 ``cmd_vel`` set-points and the estop, each with the wall time ``now`` it happened at, and calls
 :meth:`MissionRunner.step` once per control period; the runner steps the rig (any object with
 ``step(v_ref, omega_ref)``, ``pose``, ``t``, ``dt``, ``fallen``, ``controller`` and ``plant``,
-like :class:`~balancebot.controller.mission.experiments.Rig`; a rig whose ``ready`` is False
+like :class:`~balancebot.controller.sim.rig.SimRig`; a rig whose ``ready`` is False
 is not yet balancing, and the plan waits for it).
 
 States (:class:`MissionState`):
@@ -28,11 +28,9 @@ runner given a :class:`~balancebot.controller.mission.guard.MissionGuard` also s
 from the pose in every state (the telemetry's ``gates_passed`` and ``laps`` are then those, the
 plan's are ``plan_gates_passed`` and ``plan_laps``) and passes every command, by hand or from
 the tracker, through its collision monitor on the way to the cascade.
-Every command, whoever made it, is clamped to the drive limits and slew-limited
-(:class:`~balancebot.controller.mission.command_bound.CommandBound`), so a change of state or a
-resume never steps the cascade's set-points (a balancer must lean before it accelerates). On
-the robot, a pause and re-arm mid-mission restarts the odometry at the start pose
-(``controller/robot/rig.py``), so the mission starts over from there, scoring too.
+Every command, whoever made it, is clamped to the drive limits and slewed (``CommandBound``):
+no change of state or resume steps the cascade's set-points. A re-arm mid-mission restarts the
+robot's odometry at the start pose (``controller/robot/rig.py``): the mission starts over.
 """
 
 from __future__ import annotations
@@ -44,14 +42,16 @@ from enum import StrEnum
 
 import numpy as np
 
-from balancebot.controller.limits import DriveLimits, derive_limits
 from balancebot.controller.mission.command_bound import CommandBound, SlewRates, plan_rates
 from balancebot.controller.mission.guard import guarded_step
 from balancebot.controller.mission.holds import Deadman, PoseHold
 from balancebot.controller.mission.options import TaskOptions, make_tracker
 from balancebot.controller.mission.plan_intake import distinct_targets
+from balancebot.controller.rig import Rig
 from balancebot.controller.tracking.trajectory import TimedTrack, TrajectoryTracker, prepare_track
-from balancebot.planner_service.api import Waypoint
+from balancebot.interface.plan import Waypoint
+from balancebot.model.limits import MANUAL as MANUAL_CAPS
+from balancebot.model.limits import DriveLimits, derive_limits
 
 
 class MissionState(StrEnum):
@@ -74,8 +74,9 @@ class MissionParams:
     """Limits and timings of the mission.
 
     deadman_s: a manual set-point falls back to zero this long after the last message, s.
-    max_linear: manual linear set-points are clamped to +-this, m/s.
-    max_angular: manual turning set-points are clamped to +-this, rad/s.
+    max_linear: manual linear set-points are clamped to +-this, m/s (the drive limits' manual
+        caps, :func:`balancebot.model.limits.manual_caps`).
+    max_angular: manual turning set-points are clamped to +-this, rad/s (likewise).
     max_accel: slew limit of the linear reference, m/s^2.
     max_turn_accel: slew limit of the turning reference, rad/s^2.
     settle_s: simulated seconds the robot balances at the goal before the mission counts as
@@ -84,8 +85,8 @@ class MissionParams:
     """
 
     deadman_s: float = 0.5
-    max_linear: float = 0.8
-    max_angular: float = 3.0
+    max_linear: float = MANUAL_CAPS.linear
+    max_angular: float = MANUAL_CAPS.angular
     max_accel: float = 1.0
     max_turn_accel: float = 10.0
     settle_s: float = 1.0
@@ -97,7 +98,7 @@ class MissionRunner:
 
     def __init__(
         self,
-        rig,
+        rig: Rig,
         options: TaskOptions | None = None,
         params: MissionParams | None = None,
         *,
@@ -258,8 +259,7 @@ class MissionRunner:
             v, omega = self._hold.step(dt, self.rig.pose)
         return self._bound.step(dt, v, omega, rates)
 
-    def _under_way(self) -> bool:
-        """A plan is being driven (not yet done): a re-arm now must start it over."""
+    def _under_way(self) -> bool:  # a plan is being driven: a re-arm now must start it over
         idle = (*FINAL_STATES, MissionState.DONE, MissionState.WAITING_FOR_PLAN)
         return bool(self.waypoints) and self.started_at is not None and self.state not in idle
 

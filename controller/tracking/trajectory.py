@@ -1,4 +1,5 @@
-"""Trajectory tracking: drive a timed trajectory (CONTRACT section 6) at the speed it was planned.
+"""Trajectory tracking: drive a timed trajectory (docs/interface.md, "Timed trajectories") at the
+speed it was planned.
 
 The reference comes from the trajectory at a reference time ``tau``, not from the clock: each
 period ``tau`` advances by ``dt * rate``, and ``rate`` drops below 1 when the robot falls
@@ -28,9 +29,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from balancebot.controller.control.odometry import wrap_angle
+from balancebot.geometry.angles import wrap_angle
+from balancebot.model.params import GRAVITY
 
-GRAVITY = 9.81
 RESUME_WINDOW_S = 5.0
 """Seconds of a trajectory without a repeat block that a resume searches for the robot."""
 WAYPOINT_NEAR_M = 0.05

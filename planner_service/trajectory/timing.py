@@ -1,4 +1,5 @@
-"""The time-optimal speed along a given path under the drive limits (CONTRACT section 6).
+"""The time-optimal speed along a given path under the drive limits (docs/interface.md, "Timed
+trajectories").
 
 Along a path parameterised by arc length ``s`` with curvature ``κ(s)``, the unicycle's speeds are
 ``v = ṡ`` and ``ω = κ v``, so the limits read
@@ -33,8 +34,8 @@ import math
 
 import numpy as np
 
-from balancebot.controller.limits import DriveLimits
-from balancebot.planner_service.trajectory.model import Trajectory, wrap
+from balancebot.interface.trajectory import Trajectory, wrap
+from balancebot.model.limits import DriveLimits
 from balancebot.planner_service.trajectory.path import PathGeometry, densify, path_geometry
 from balancebot.planner_service.trajectory.pieces import PathPiece, Piece, Rotation, sample_pieces
 

@@ -11,11 +11,11 @@ from functools import partial
 import numpy as np
 import pytest
 
-from balancebot.controller.limits import default_limits
 from balancebot.controller.mission.plan_intake import prepare_plan
 from balancebot.controller.node.link import PlanFetch
 from balancebot.controller.tracking.trajectory import TrajectoryTracker, waypoint_times
 from balancebot.errors import BalanceBotError, ErrorCode
+from balancebot.model.limits import default_limits
 from balancebot.planner_service.trajectory.mission import time_mission
 
 LIMITS = default_limits()
@@ -75,12 +75,12 @@ def test_a_trajectory_timed_for_a_faster_robot_is_refused(plan3):
     fast["trajectory"]["limits"]["wheel_speed_mps"] = 6.0
     error = refused(fast)
     assert error.code == ErrorCode.LIMIT_EXCEEDED
-    assert error.field == "trajectory.limits.wheel_speed_mps" and "6" in error.message
+    assert error.field == "plan.trajectory.limits.wheel_speed_mps" and "6" in error.message
     speeding = copy.deepcopy(plan3)
     k = len(speeding["trajectory"]["samples"]) // 2
     speeding["trajectory"]["samples"][k][4] = 6.0
     error = refused(speeding)
-    assert error.field == f"trajectory.samples[{k}][4]"
+    assert error.field == f"plan.trajectory.samples[{k}][4]"
 
 
 def test_unknown_trajectory_keys_are_refused_by_name(plan3):
@@ -88,7 +88,7 @@ def test_unknown_trajectory_keys_are_refused_by_name(plan3):
     (a newer service's ``frame``) could change what the samples mean."""
     newer = copy.deepcopy(plan3)
     newer["trajectory"]["frame"] = "map"
-    assert refused(newer).field == "trajectory.frame"
+    assert refused(newer).field == "plan.trajectory.frame"
     newer = copy.deepcopy(plan3)
     newer["colour"] = "red"  # the plan object may grow: passes
     assert prepare_plan(newer, LIMITS).track is not None
@@ -115,7 +115,7 @@ class _Client:
         return _Handle(self.plans.pop(0))
 
 
-def test_a_bad_trajectory_is_a_malformed_reply_asked_again(plan3, capsys):
+def test_a_bad_trajectory_is_a_malformed_reply_asked_again(plan3):
     bad = copy.deepcopy(plan3)
     bad["trajectory"]["frame"] = "map"
     fetch = PlanFetch(
@@ -125,7 +125,7 @@ def test_a_bad_trajectory_is_a_malformed_reply_asked_again(plan3, capsys):
         assert fetch.poll(now) is None
         fetch.wait_read(10.0)
     assert fetch.poll(0.2) is None
-    assert "malformed plan: plan.trajectory.frame unknown key 'frame'" in capsys.readouterr().err
+    assert "malformed plan: plan.trajectory.frame unknown key 'frame'" in fetch.malformed
     assert fetch.poll(1.2) is None  # asked again
     fetch.wait_read(10.0)
     fetch.poll(1.3)

@@ -11,7 +11,6 @@ from types import SimpleNamespace
 
 import numpy as np
 
-from balancebot.controller.limits import default_limits
 from balancebot.controller.mission.command_bound import plan_rates
 from balancebot.controller.mission.guard import MissionGuard
 from balancebot.controller.mission.options import TaskOptions
@@ -20,7 +19,8 @@ from balancebot.controller.mission.runner import MissionRunner, MissionState
 from balancebot.controller.node.process import NodeSetup, summary
 from balancebot.controller.node.timing import LoopTiming
 from balancebot.controller.robot.metrics import RobotMetrics
-from balancebot.planner_service.api import Waypoint
+from balancebot.interface.plan import Waypoint
+from balancebot.model.limits import default_limits
 from balancebot.planner_service.trajectory.timing import time_path
 from balancebot.scenario.model import Arena, GateSpec, Pose, RobotSpec, Scenario
 

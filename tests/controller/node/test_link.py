@@ -10,7 +10,7 @@ import pytest
 from balancebot.controller.node import link
 from balancebot.controller.node.link import HealthMonitor, PlanFetch
 from balancebot.errors import BalanceBotError, ErrorCode
-from balancebot.planner_service.service.replies import MalformedReply
+from balancebot.interface.plan_reply import MalformedReply
 
 PLAN = {"planner": "astar", "waypoints": []}
 
@@ -53,12 +53,12 @@ def _read(fetch: PlanFetch, now: float):
     return fetch.poll(now)
 
 
-def test_a_malformed_plan_reply_is_said_and_asked_again(capsys):
+def test_a_malformed_plan_reply_is_said_and_asked_again():
     client = _Client([_malformed(), PLAN])
     fetch = PlanFetch(client, {"version": 1}, 30.0, 0.0, "here")
     assert fetch.poll(0.0) is None  # sent
     assert _read(fetch, 0.1) is None  # the malformed reply: no plan, no error raised
-    assert "plan.waypoints[1].kind" in capsys.readouterr().err
+    assert "plan.waypoints[1].kind" in fetch.malformed  # said (logged) as this
     assert fetch.poll(0.5) is None and client.sent == 1  # waits RETRY_S before asking again
     assert fetch.poll(1.2) is None and client.sent == 2
     assert _read(fetch, 1.3) == PLAN and fetch.attempts == 2
@@ -75,7 +75,7 @@ def test_only_malformed_replies_end_in_a_timeout_that_says_so():
     assert caught.value.code == ErrorCode.TIMEOUT and "malformed" in caught.value.message
 
 
-def test_a_plan_is_prepared_off_the_polling_thread_and_a_refused_one_is_asked_again(capsys):
+def test_a_plan_is_prepared_off_the_polling_thread_and_a_refused_one_is_asked_again():
     """``prepare`` (the controller's: decode and check the trajectory) runs on the fetch's
     thread; a plan it refuses is a malformed reply: said, asked again, nothing raised."""
     ran_on = []
@@ -92,7 +92,7 @@ def test_a_plan_is_prepared_off_the_polling_thread_and_a_refused_one_is_asked_ag
     fetch = PlanFetch(client, {"version": 1}, 30.0, 0.0, "here", prepare=prepare)
     assert fetch.poll(0.0) is None
     assert _read(fetch, 0.1) is None
-    assert "malformed plan: plan.trajectory.frame unknown key 'frame'" in capsys.readouterr().err
+    assert "malformed plan: plan.trajectory.frame unknown key 'frame'" in fetch.malformed
     assert fetch.poll(1.2) is None and client.sent == 2
     assert _read(fetch, 1.3) == ("prepared", PLAN)
     assert ran_on and threading.main_thread() not in ran_on

@@ -4,7 +4,7 @@ Each client thread sends its next plan request (seed-gates-x10, astar, the real 
 as the last one has ended, with raw Zenoh queries so that every reply is counted: a query that
 ends without a reply is lost, one with two is duplicated. ``make test`` runs LOAD_SECONDS = 5 s;
 ``BALANCEBOT_FUZZ=1`` (``make fuzz``) runs the issue's 60 s and also ``balancebot bench
-service`` for the contract's figures. ``BALANCEBOT_LOAD_SECONDS`` overrides the duration.
+service`` for the interface's figures. ``BALANCEBOT_LOAD_SECONDS`` overrides the duration.
 The latency percentiles are printed, never asserted: the machine is shared.
 """
 
@@ -23,8 +23,8 @@ from fuzz_settings import FUZZ
 from zenoh.handlers import Callback
 
 from balancebot.cli.main import main
-from balancebot.planner_service.service import wire
-from balancebot.planner_service.service.node import plan_key
+from balancebot.interface import plan_request
+from balancebot.interface.keys import plan_key
 
 CLIENTS = 8
 WORKERS = 2
@@ -32,7 +32,9 @@ LOAD_SECONDS = float(os.environ.get("BALANCEBOT_LOAD_SECONDS", 60.0 if FUZZ else
 TIME_LIMIT_S = 5.0
 REPLY_MARGIN_S = 5.0
 """Seconds past a request's time limit a client waits before it counts the request as lost."""
-REQUEST = json.dumps(wire.build_request("seed-gates-x10", time_limit_s=TIME_LIMIT_S)).encode()
+REQUEST = json.dumps(
+    plan_request.build_request("seed-gates-x10", time_limit_s=TIME_LIMIT_S)
+).encode()
 
 
 @dataclass
