@@ -19,6 +19,7 @@ the service's health, none of which ever blocks the control loop.
 from __future__ import annotations
 
 import logging
+import sys
 import threading
 import time
 from collections.abc import Callable
@@ -34,6 +35,8 @@ from balancebot.transport.planner_client import NoReply, PlannerClient
 
 RETRY_S = 1.0
 """Seconds between two plan requests that got no reply."""
+READ_SWITCH_S = 0.0005
+"""Python's thread switch interval, s, while a reply is read (the loop waits at most this)."""
 HEALTH_PERIOD_S = 0.5
 HEALTH_TIMEOUT_S = 1.0
 
@@ -173,23 +176,33 @@ class PlanFetch:
             self._reading.join(timeout)
 
     def _read_reply(self, handle) -> None:
-        """On the reading thread: the reply decoded and prepared, or what stopped it."""
+        """On the reading thread: the reply decoded and prepared, or what stopped it. Python
+        hands the interpreter between threads every ``sys.getswitchinterval()`` (5 ms): while
+        this reads, the loop thread would wait that long each time it wants it back (a missed
+        period), so the interval is :data:`READ_SWITCH_S` meanwhile."""
+        interval = sys.getswitchinterval()
+        sys.setswitchinterval(READ_SWITCH_S)
+        try:
+            self._read = self._read_and_prepare(handle)
+        finally:
+            sys.setswitchinterval(interval)
+
+    def _read_and_prepare(self, handle) -> tuple[object, BalanceBotError | None]:
         try:
             plan = handle.result(timeout=0.0)
         except BalanceBotError as exc:  # NoReply, MalformedReply, or the service's error
-            self._read = (None, exc)
-            return
+            return None, exc
         try:
-            self._read = (self.prepare(plan), None)
+            return self.prepare(plan), None
         except MalformedReply as exc:
-            self._read = (None, exc)
+            return None, exc
         except (BalanceBotError, ValueError) as exc:  # a plan this controller must not drive
             field = getattr(exc, "field", None) or "plan"
             where = field if field.startswith("plan") else f"plan.{field}"
             message = getattr(exc, "message", str(exc))
-            self._read = (None, malformed(where, message))
+            return None, malformed(where, message)
         except Exception as exc:  # a bug here must not end the controller: the robot balances
-            self._read = (None, malformed("plan", f"could not be prepared ({exc!r})"))
+            return None, malformed("plan", f"could not be prepared ({exc!r})")
 
     def _take_read(self, now: float) -> object | None:
         if self._reading.is_alive():

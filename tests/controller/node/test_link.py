@@ -3,6 +3,7 @@ replies, the health monitor survives any failure and counts only an ok health as
 
 from __future__ import annotations
 
+import sys
 import threading
 
 import pytest
@@ -78,10 +79,12 @@ def test_only_malformed_replies_end_in_a_timeout_that_says_so():
 def test_a_plan_is_prepared_off_the_polling_thread_and_a_refused_one_is_asked_again():
     """``prepare`` (the controller's: decode and check the trajectory) runs on the fetch's
     thread; a plan it refuses is a malformed reply: said, asked again, nothing raised."""
-    ran_on = []
+    ran_on, intervals = [], []
+    before = sys.getswitchinterval()
 
     def prepare(plan):
         ran_on.append(threading.current_thread())
+        intervals.append(sys.getswitchinterval())
         if plan.get("bad"):
             raise BalanceBotError.of(
                 ErrorCode.INVALID_REQUEST, "unknown key 'frame'", "trajectory.frame"
@@ -96,6 +99,8 @@ def test_a_plan_is_prepared_off_the_polling_thread_and_a_refused_one_is_asked_ag
     assert fetch.poll(1.2) is None and client.sent == 2
     assert _read(fetch, 1.3) == ("prepared", PLAN)
     assert ran_on and threading.main_thread() not in ran_on
+    # The loop thread waits at most READ_SWITCH_S for the interpreter while a reply is read.
+    assert intervals == [link.READ_SWITCH_S] * 2 and sys.getswitchinterval() == before
 
 
 def test_an_error_reply_still_ends_the_fetch():
