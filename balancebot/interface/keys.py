@@ -60,6 +60,11 @@ def estop_key(namespace: str) -> str:
     return f"{namespace}/robot/estop"
 
 
+def resume_key(namespace: str) -> str:
+    """Go on with the plan after a take-over (docs/interface.md)."""
+    return f"{namespace}/robot/resume"
+
+
 def robot_plan_key(namespace: str) -> str:
     """The plan the controller drives, with its resolved scenario (put, and a queryable)."""
     return f"{namespace}/robot/plan"

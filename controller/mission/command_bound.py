@@ -45,6 +45,8 @@ class CommandBound:
     def __init__(self, limits: DriveLimits, rates: SlewRates) -> None:
         self.limits = limits
         self.rates = rates
+        self.plan = plan_rates(limits)
+        """The trajectory tracker's rates (:func:`plan_rates`)."""
         self._v = SlewLimiter(rates.linear)
         self._omega = SlewLimiter(rates.angular)
 

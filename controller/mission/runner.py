@@ -16,8 +16,9 @@ States (:class:`MissionState`):
 - ``manual``: ``cmd_vel`` set-points drive (:class:`Deadman`). With ``manual=True`` the whole
   run is; otherwise it is a take-over from any non-final state, released when the set-points
   stop for ``deadman_s``.
-- ``released``: the robot stops, holds ``release_hold_s``, and goes back to the state the
-  take-over interrupted (``control`` in the telemetry says who drives: :attr:`control`).
+- ``released``: the robot stops and holds, never driving on by itself, until :meth:`resume`;
+  then, once it has held ``release_hold_s``, it goes back to the state the take-over
+  interrupted (``control`` in the telemetry says who drives: :attr:`control`).
 - ``estopped``: the estop arrived; the cascade and the plant are disarmed at once. Final.
 - ``fallen``: the robot fell. Final.
 - ``done``: the tracker reached the last waypoint; the robot balances there.
@@ -42,7 +43,7 @@ from enum import StrEnum
 
 import numpy as np
 
-from balancebot.controller.mission.command_bound import CommandBound, SlewRates, plan_rates
+from balancebot.controller.mission.command_bound import CommandBound, SlewRates
 from balancebot.controller.mission.guard import guarded_step
 from balancebot.controller.mission.holds import Deadman, PoseHold
 from balancebot.controller.mission.options import TaskOptions, make_tracker
@@ -81,7 +82,7 @@ class MissionParams:
     max_turn_accel: slew limit of the turning reference, rad/s^2.
     settle_s: simulated seconds the robot balances at the goal before the mission counts as
         finished (a fall then still counts).
-    release_hold_s: seconds a released robot holds still before it goes back to the plan.
+    release_hold_s: seconds a released robot holds still at least before a resume takes it on.
     """
 
     deadman_s: float = 0.5
@@ -112,11 +113,10 @@ class MissionRunner:
         self.options = options if options is not None else TaskOptions()
         self.params = params if params is not None else MissionParams()
         self.limits = limits if limits is not None else derive_limits(self.options.robot)
-        """The robot's drive limits: every command is clamped to them, a plan checked."""
         self.deadman = Deadman(self.params.deadman_s)
         self.manual = manual
         self.state = MissionState.MANUAL if manual else MissionState.WAITING_FOR_PLAN
-        self._resume = self.state  # the state a take-over interrupted, returned to on release
+        self._resume = self.state  # the state a take-over interrupted, returned to on resume
         self.message = "manual driving" if manual else "waiting for the plan"
         self.waypoints: list[Waypoint] = []
         self.reached = 0
@@ -132,13 +132,11 @@ class MissionRunner:
         self._gates_per_lap = 0
         self._targets: Sequence[int] = []
         self._tracker = None
-        self.track: TimedTrack | None = None
-        """The plan's timed trajectory prepared for tracking, if it has one."""
+        self.track: TimedTrack | None = None  # the plan's trajectory, prepared for tracking
         self._tau = 0.0
         self._hold = PoseHold(self.options)
         p = self.params
         self._bound = CommandBound(self.limits, SlewRates(p.max_accel, p.max_turn_accel))
-        self._plan_rates = plan_rates(self.limits)
         self._rearmed = False
         self._service_alive = True
 
@@ -147,9 +145,8 @@ class MissionRunner:
     def set_plan(
         self, waypoints: Sequence[Waypoint], trajectory: TimedTrack | np.ndarray | None = None
     ) -> None:
-        """The plan to drive (its first waypoint is the start), with its timed trajectory when
-        it has one (the trajectory tracker needs it): prepared off the loop
-        (``plan_intake.prepare_plan``), or rows prepared here. Ignored once one is set."""
+        """The plan to drive (its first waypoint is the start) and its timed trajectory if any,
+        prepared off the loop (``plan_intake.prepare_plan``) or rows prepared here. Set once."""
         if self.waypoints or len(waypoints) < 2:
             return
         self.waypoints = list(waypoints)
@@ -190,6 +187,10 @@ class MissionRunner:
         if self.state != MissionState.MANUAL:
             self.state = MissionState.MANUAL
             self.message = "operator took over: cmd_vel drives until it stops"
+
+    def resume(self) -> None:
+        """``NS/robot/resume``: a released robot goes back once it has held ``release_hold_s``."""
+        self._hold.resume_asked |= self.state == MissionState.RELEASED
 
     def estop(self, reason: str = "estop") -> None:
         """Disarm now: the cascade's duties are zero and the plant is disarmed at once."""
@@ -249,23 +250,21 @@ class MissionRunner:
         if self.state == MissionState.WAITING_FOR_PLAN and self.waypoints:
             self._begin_driving()
         dt = self.rig.dt
-        rates = None
         if self.state == MissionState.DRIVING:
             v, omega = self._drive(dt)
-            rates = self._plan_rates if self._lean_applies() else None
         elif self.state == MissionState.MANUAL:
             v, omega = self.deadman.setpoint(now)
         else:
             v, omega = self._hold.step(dt, self.rig.pose)
-        return self._bound.step(dt, v, omega, rates)
+        return self._bound.step(dt, v, omega, self._bound.plan if self._lean_applies() else None)
 
     def _under_way(self) -> bool:  # a plan is being driven: a re-arm now must start it over
         idle = (*FINAL_STATES, MissionState.DONE, MissionState.WAITING_FOR_PLAN)
         return bool(self.waypoints) and self.started_at is not None and self.state not in idle
 
     def _start_over(self) -> None:
-        """Re-armed mid-mission: the odometry restarted at the start pose (the operator put the
-        robot there); the old tracker and counts are void, the plan and its scoring restart."""
+        """Re-armed at the start pose: counts void; in a take-over it holds until resumed."""
+        taken = self.state in (MissionState.MANUAL, MissionState.RELEASED)
         self._rearmed = False
         self.reached, self.gates_passed, self.laps, self.lap_times = 1, 0, 0, []
         self._tracker, self._tau, self.finished_at = None, 0.0, None
@@ -273,15 +272,18 @@ class MissionRunner:
         if self.guard is not None:
             self.guard.restart()
         self._begin_driving("re-armed at the start pose: the plan starts over")
+        if taken:
+            self._enter_hold("re-armed at the start: holding at ({:.2f}, {:.2f}) until resumed")
+            self.state, self._resume = MissionState.RELEASED, MissionState.DRIVING
 
     def _hand_over(self, now: float) -> None:
-        """The take-over's ends: released when the set-points stop, back once stopped."""
+        """The take-over's ends: released when the set-points stop, back once told and held."""
         if self.state == MissionState.MANUAL and not self.manual and self.deadman.expired(now):
-            self._enter_hold("operator released: stopping at ({:.2f}, {:.2f})")
+            self._enter_hold("operator released: holding at ({:.2f}, {:.2f}) until resumed")
             self.state = MissionState.RELEASED
-        elif self.state == MissionState.RELEASED and self._hold.held >= self.params.release_hold_s:
+        elif self.state == MissionState.RELEASED and self._hold.resumes(self.params.release_hold_s):
             self.state, self._tracker = self._resume, None  # driving rebuilds the tracker
-            self.message = f"operator released: back to {self.state}"
+            self.message = f"resumed after the take-over: back to {self.state}"
 
     @property
     def control(self) -> str:
@@ -335,9 +337,8 @@ class MissionRunner:
         self._tracker = make_tracker(self.options, points, pose) if points else None
 
     def _build_trajectory_tracker(self, pose: tuple[float, float, float]) -> None:
-        """The trajectory tracker: from its start the first time, else resumed from rest where
-        the robot stands (searched a lap on from where it was). The track's times are every
-        waypoint's after the start: a resumed tracker counts only what its reference passed."""
+        """From its start the first time, else resumed from rest where the robot stands (a lap
+        searched); on every waypoint's time, so it counts only what its reference passed."""
         if self._tau == 0.0:
             self._tracker = TrajectoryTracker(self.track)
         else:
@@ -361,8 +362,7 @@ class MissionRunner:
             self._advance_to(len(self.waypoints))
             self._finish_plan()
             if self._timed and not tracker.at_goal:
-                self.at_goal = False
-                self.message = "the trajectory ran out short of its goal: mission failed"
+                self.at_goal, self.message = False, "the trajectory ran out short of its goal"
         return v, omega
 
     def _advance_to(self, reached: int) -> None:

@@ -177,6 +177,27 @@ def test_a_re_arm_mid_mission_starts_the_plan_over_from_the_start_pose():
     assert_bounded(rig.commands)
 
 
+def test_a_re_arm_during_a_take_over_holds_at_the_start_until_resumed():
+    """Re-armed while the operator had it: the plan starts over, but only once told to resume
+    (a take-over ends in a hold until then, re-armed or not)."""
+    runner, rig = runner_on(laps=1)
+    run(runner, rig, lambda: rig.t > 2.0, 3.0)
+    runner.command(0.2, 0.0, rig.t)
+    runner.step(rig.t)
+    rig.ready = False
+    runner.step(rig.t)
+    rig.pose, rig.ready = (0.0, 0.0, 0.0), True
+    held_from = len(rig.commands)
+    run(runner, rig, lambda: rig.t > 6.0, 5.0)
+    assert runner.state == MissionState.RELEASED and runner.gates_passed == 0
+    assert math.dist(rig.pose[:2], (0.0, 0.0)) < 0.02  # held where it was re-armed
+    assert max(abs(v) for v, _ in rig.commands[held_from:]) < 0.05
+    runner.resume()
+    run(runner, rig, lambda: runner.state == MissionState.DONE, 30.0)
+    assert (runner.gates_passed, runner.laps) == (2, 1)
+    assert_bounded(rig.commands[held_from:])  # from rest: the re-arm zeroed the references
+
+
 # ----- success is what the robot observes --------------------------------------------------
 
 
