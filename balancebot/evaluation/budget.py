@@ -73,6 +73,7 @@ class BudgetOptions:
     plan_laps: instead of the square, a timed plan of this many laps arrives through the plan
     fetch once the robot balances (:mod:`balancebot.evaluation.arrival`), driven by the
     trajectory tracker.
+    controller: the balance controller, ``cascade`` or ``lqr``.
     """
 
     seconds: float = 30.0
@@ -81,6 +82,7 @@ class BudgetOptions:
     realtime: bool = False
     log: bool = True
     plan_laps: int | None = None
+    controller: str = "cascade"
 
 
 def percentiles(values: list[float]) -> dict:
@@ -135,9 +137,9 @@ def _build_loop(options: BudgetOptions) -> ControlLoop:
     params = RobotPlantParams(arming=ArmingRule(tip_first=False))
     cape = StandInCape(robot, params, realtime=options.realtime)
     plant = RobotPlant(params, rcpy=cape.modules())
-    rig = RobotRig(plant, nominal_odometry(robot, "gyro"))
+    rig = RobotRig(plant, nominal_odometry(robot, "gyro"), controller=options.controller)
     tracker = options.tracker if options.plan_laps is None else "trajectory"
-    task = TaskOptions(tracker=tracker, heading="gyro", robot=robot)
+    task = TaskOptions(tracker=tracker, heading="gyro", robot=robot, controller=options.controller)
     runner = MissionRunner(rig, task)
     planner = None
     if options.plan_laps is None:
@@ -170,6 +172,7 @@ def _report(options: BudgetOptions, loop: ControlLoop, received: int, stalled_at
         "periods": len(samples),
         "link": options.link,
         "tracker": runner.options.tracker,
+        "controller": options.controller,
         "realtime": options.realtime,
         "log": options.log,
         "telemetry": {"published": loop.published, "received": received},

@@ -21,6 +21,7 @@ from balancebot.controller.tracking.trajectory import (
 )
 from balancebot.errors import BalanceBotError, ErrorCode
 from balancebot.model.params import RobotParams, default_robot
+from balancebot.scenario.world import World
 
 TRACKERS: tuple[str, ...] = ("rtr", "pursuit", "trajectory")
 
@@ -40,7 +41,10 @@ class TaskOptions:
     plant: "dynamic" or "kinematic". tracker: "rtr" or "pursuit". heading: odometry heading
     source. seed: simulator seed. speed: cruise speed, m/s. timeout_s: give up after this
     (simulated seconds); None = a budget from the path length. mocap: the simulator's motion
-    capture (fused with odometry), or None for odometry alone.
+    capture (fused with odometry), or None for odometry alone. world: the world file whose
+    events the simulated missions apply (its robot and battery are already in ``robot``:
+    ``controller/sim/world.py``'s ``world_robot``), or None. controller: the balance
+    controller, ``cascade`` (the report's) or ``lqr`` (``control/lqr.py``).
     """
 
     plant: str = "dynamic"
@@ -52,6 +56,8 @@ class TaskOptions:
     profile: GainProfile = DEFAULT
     robot: RobotParams = field(default_factory=task_robot)
     mocap: MocapFaults | None = None
+    world: World | None = None
+    controller: str = "cascade"
 
 
 def make_tracker(

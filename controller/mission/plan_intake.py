@@ -34,12 +34,13 @@ SAMPLE_TOLERANCE = 1e-3
 
 @dataclass(frozen=True, eq=False)
 class PreparedPlan:
-    """A plan ready to drive: ``plan`` (the object as the service sent it), its ``waypoints``
-    and its ``track`` (None when it has no trajectory: an older service)."""
+    """A plan ready to drive: ``plan`` (the object as the service sent it), its ``waypoints``,
+    its ``track`` and the ``limits`` its trajectory was timed for (None without one)."""
 
     plan: dict
     waypoints: tuple[Waypoint, ...]
     track: TimedTrack | None
+    limits: DriveLimits | None = None
 
 
 def distinct_targets(
@@ -72,7 +73,8 @@ def prepare_plan(plan: dict, limits: DriveLimits) -> PreparedPlan:
         lap = trajectory.repeat.rows if trajectory.repeat is not None else None
         ahead = [(w.x, w.y) for w in waypoints[1:]]
         track = prepare_track(trajectory.rows(), ahead, lap_rows=lap)
-    return PreparedPlan(plan, tuple(waypoints), track)
+    limits_used = None if trajectory is None else trajectory.limits
+    return PreparedPlan(plan, tuple(waypoints), track, limits_used)
 
 
 def check_within(trajectory: Trajectory, limits: DriveLimits) -> None:

@@ -41,8 +41,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass, replace
 from enum import StrEnum
 
-import numpy as np
-
+from balancebot.controller.control.battery_watch import BatteryWatch, battery_fields
 from balancebot.controller.mission.command_bound import CommandBound, SlewRates
 from balancebot.controller.mission.guard import guarded_step
 from balancebot.controller.mission.holds import Deadman, PoseHold
@@ -139,20 +138,22 @@ class MissionRunner:
         self._bound = CommandBound(self.limits, SlewRates(p.max_accel, p.max_turn_accel))
         self._rearmed = False
         self._service_alive = True
+        self.battery_watch: BatteryWatch | None = None  # time-scales to the battery's limits
+        self.world = None  # a simulator's WorldEvents (controller/sim/world.py) while driving
 
     # ----- inputs ------------------------------------------------------------------------------
 
-    def set_plan(
-        self, waypoints: Sequence[Waypoint], trajectory: TimedTrack | np.ndarray | None = None
-    ) -> None:
-        """The plan to drive (its first waypoint is the start) and its timed trajectory if any,
-        prepared off the loop (``plan_intake.prepare_plan``) or rows prepared here. Set once."""
+    def set_plan(self, waypoints: Sequence[Waypoint], trajectory=None, limits=None) -> None:
+        """The plan to drive (its first waypoint is the start), its timed trajectory if any
+        (a ``TimedTrack`` prepared off the loop by ``plan_intake.prepare_plan``, or rows) and
+        the ``DriveLimits`` it was timed for (the battery watch). Ignored once one is set."""
         if self.waypoints or len(waypoints) < 2:
             return
         self.waypoints = list(waypoints)
         if trajectory is not None and not isinstance(trajectory, TimedTrack):
             trajectory = prepare_track(trajectory, [(w.x, w.y) for w in self.waypoints[1:]])
         self.track = trajectory
+        self.battery_watch = None if limits is None else BatteryWatch(limits)
         self.reached = 1
         if self.state == MissionState.WAITING_FOR_PLAN:
             self.message = "plan received: waiting for the robot to balance"
@@ -224,6 +225,8 @@ class MissionRunner:
         if self.state == MissionState.ESTOPPED:
             self.rig.step(0.0, 0.0)
             return 0.0, 0.0
+        if self.world is not None and self.started_at is not None:
+            self.world.update(self.rig, self.rig.t - self.started_at)
         v, omega = self._references(now)
         manual = self.state == MissionState.MANUAL
         ahead = self._tracker.ahead(self.rig.pose) if self._lean_applies() else None
@@ -353,6 +356,9 @@ class MissionRunner:
             self._advance_to(len(self.waypoints))
             self._finish_plan()
             return self._hold.step(dt, self.rig.pose)
+        if self._timed and self.battery_watch is not None:
+            t = self.rig.t - (self.started_at or 0.0)
+            tracker.rate_cap = self.battery_watch.update(t, self.rig.battery_v)
         v, omega = tracker.step(dt, self.rig.pose)
         if self._timed:
             self._tau = max(self._tau, tracker.tau, 1e-9)
@@ -394,6 +400,7 @@ class MissionRunner:
             "plan_laps": self.laps,
             "control": self.control,
             "message": self.message,
+            **battery_fields(self.battery_watch, getattr(self.rig, "battery_v", math.nan)),
         }
         if self.guard is not None:
             progress.update(self.guard.progress(self.started_at))

@@ -246,7 +246,7 @@ class ControlLoop:
     def _got_plan(self, link: ControlLink, prepared: PreparedPlan, attempts: int) -> None:
         self.plan = plan = prepared.plan
         self.plan_period = len(self.timing.samples or ())
-        self.runner.set_plan(prepared.waypoints, prepared.track)
+        self.runner.set_plan(prepared.waypoints, prepared.track, prepared.limits)
         logger.info(
             f"balancebot control: plan by {plan.get('planner')}: {plan.get('length_m', 0):.2f} m, "
             f"{len(plan['waypoints'])} waypoints (request {attempts})"

@@ -13,12 +13,14 @@ caught with positive duty. Right faster than left turns counter-clockwise (+yaw)
 from __future__ import annotations
 
 import math
+from collections import deque
 from dataclasses import dataclass, replace
 from typing import Protocol
 
 import numpy as np
 
 from balancebot.controller.sensors import Sensors
+from balancebot.controller.sim.battery import Battery
 from balancebot.controller.sim.dynamics import (
     FLOOR_ANGLE,
     N_STATES,
@@ -39,7 +41,7 @@ from balancebot.controller.sim.dynamics import (
 )
 from balancebot.controller.sim.sensors import EncoderModel, ImuModel
 from balancebot.model.motor import motor_torque, saturate_duty
-from balancebot.model.params import RobotParams, default_robot
+from balancebot.model.params import GRAVITY, RobotParams, default_robot
 
 
 class PoseLike(Protocol):
@@ -155,6 +157,10 @@ class DynamicPlant:
         self._encoders = EncoderModel(self.params, self._rng)
         self._imu = ImuModel(self.params, self._rng)
         self._inputs = np.zeros(2)
+        self.battery = None if self.params.battery is None else Battery(self.params.battery)
+        self._latency_s = sim.sensor_latency_s
+        self._latency = 0
+        self._delayed: deque[Sensors] = deque()
         self.reset(start_pose, start_pitch)
 
     def reset(self, pose: PoseInput = None, pitch: float = 0.0) -> Sensors:
@@ -165,9 +171,27 @@ class DynamicPlant:
         self._fallen = False
         self._resting = False
         self._inputs[:] = 0.0
+        self._slide = np.zeros(2)
         self._encoders.reset(self._state)
         self._imu.reset()
+        if self.battery is not None:
+            self.battery.reset()
+        self._delayed.clear()
         return self._read()
+
+    @property
+    def battery_voltage(self) -> float:
+        """The battery's terminal voltage now, V (the ideal source's without a battery model)."""
+        return self.params.sim.battery_voltage if self.battery is None else self.battery.voltage
+
+    def _wheel_speeds_rel(self) -> tuple[float, float]:
+        """Each wheel's speed relative to the body, rad/s (what the back-EMF sees)."""
+        p, s = self.params, self._state
+        half = 0.5 * p.body.wheel_base
+        return tuple(
+            (s[V] + sign * half * s[YAW_RATE]) / p.body.wheel_radius - s[PITCH_RATE]
+            for sign in (-1.0, 1.0)
+        )
 
     @property
     def truth(self) -> TruthState:
@@ -200,6 +224,74 @@ class DynamicPlant:
         if not self._resting:
             self._state[[V, PITCH_RATE, YAW_RATE]] += dv, dpitch_rate, dyaw_rate
 
+    def apply_push(self, impulse_ns: float, height_m: float, direction_rad: float) -> None:
+        """A horizontal shove of ``impulse_ns`` N·s at ``height_m`` m above the wheel axle.
+
+        ``direction_rad`` is relative to the robot's heading: 0 pushes it forward, π/2 to its
+        left. The point pushed lies on the body's axis, ``height_m`` from the axle (its height
+        when upright; 0 pushes at the axle, ``com_height`` at the centre of mass). The public
+        signature is stable: the worlds' ``events`` call it (docs/interface.md).
+
+        - The forward component J cos(direction) is an impulse on the rolling robot: with the
+          mass matrix M(ψ) of ``dynamics.py`` over (v, ψ̇) and the pushed point's forward speed
+          v + h cosψ ψ̇, the velocities jump by M⁻¹ (J, J h cosψ). The floor is assumed to
+          take whatever friction rolling needs (the wheels do not skid forwards).
+        - The sideways component J sin(direction): the model has no lateral or roll degree of
+          freedom (the wheels never slip sideways on their own), so the push is taken as
+          lasting ``SimParams.push_duration_s``, during which the floor's friction holds at most
+          μ (M + 2m) g T of it. The excess sets the whole robot sliding sideways (world frame,
+          along the push) at excess / (M + 2m), slowed by friction at μ g until it stops; the
+          slide moves x and y only: the wheels do not turn (the encoders count nothing), the
+          heading, pitch and gyros are unchanged, and the roll moment of a high push is
+          ignored (the model cannot tip sideways).
+        - A robot already lying on the floor is not moved.
+        """
+        for name, value in (("impulse_ns", impulse_ns), ("height_m", height_m)):
+            if not (math.isfinite(value) and value >= 0.0):
+                raise ValueError(f"{name} must be finite and >= 0, got {value!r}")
+        if not math.isfinite(direction_rad):
+            raise ValueError(f"direction_rad must be finite, got {direction_rad!r}")
+        if self._resting:
+            return
+        b, sim = self.params.body, self.params.sim
+        s = self._state
+        forward = impulse_ns * math.cos(direction_rad)
+        side = impulse_ns * math.sin(direction_rad)
+        cp = math.cos(s[PITCH])
+        rad, jg = b.wheel_radius, b.gear_inertia
+        m_vv = b.body_mass + 2.0 * b.wheel_mass + 2.0 * (b.wheel_spin_inertia + jg) / rad**2
+        m_vp = b.body_mass * b.com_height * cp - 2.0 * jg / rad
+        m_pp = b.body_mass * b.com_height**2 + b.pitch_inertia + 2.0 * jg
+        q_v, q_p = forward, forward * height_m * cp
+        det = m_vv * m_pp - m_vp**2
+        s[V] += (m_pp * q_v - m_vp * q_p) / det
+        s[PITCH_RATE] += (m_vv * q_p - m_vp * q_v) / det
+        mass = b.body_mass + 2.0 * b.wheel_mass
+        held = sim.tyre_friction * mass * GRAVITY * sim.push_duration_s
+        excess = math.copysign(max(0.0, abs(side) - held), side)
+        if excess != 0.0:
+            left = s[YAW] + 0.5 * math.pi
+            self._slide[0] += excess / mass * math.cos(left)
+            self._slide[1] += excess / mass * math.sin(left)
+
+    @property
+    def slide_speed(self) -> float:
+        """Speed of the sideways skid a push started (:meth:`apply_push`), m/s; 0 when none."""
+        return float(math.hypot(*self._slide))
+
+    def _advance_slide(self, dt: float) -> None:
+        speed = self.slide_speed
+        if speed == 0.0:
+            return
+        decel = self.params.sim.tyre_friction * GRAVITY
+        if decel * dt >= speed:
+            distance, remaining = speed**2 / (2.0 * decel), 0.0
+        else:
+            distance, remaining = speed * dt - 0.5 * decel * dt**2, speed - decel * dt
+        self._state[X] += distance * self._slide[0] / speed
+        self._state[Y] += distance * self._slide[1] / speed
+        self._slide *= remaining / speed
+
     def drive_torques(self) -> tuple[float, float]:
         """Electrical (K·i) torque of each motor now, N·m; exactly zero when disarmed.
 
@@ -207,12 +299,10 @@ class DynamicPlant:
         """
         if not self._armed:
             return 0.0, 0.0
-        p, s = self.params, self._state
-        half = 0.5 * p.body.wheel_base
+        p = self.params
         torques = []
-        sides = ((p.left, self._inputs[0], -1.0), (p.right, self._inputs[1], 1.0))
-        for motor, volts, sign in sides:
-            w_rel = (s[V] + sign * half * s[YAW_RATE]) / p.body.wheel_radius - s[PITCH_RATE]
+        sides = zip((p.left, p.right), self._inputs, self._wheel_speeds_rel(), strict=True)
+        for motor, volts, w_rel in sides:
             ideal = replace(motor, viscous_friction=0.0)
             torques.append(float(motor_torque(float(volts), float(w_rel), ideal)))
         return torques[0], torques[1]
@@ -221,9 +311,16 @@ class DynamicPlant:
         """Hold the duties (saturated to ±1) for ``dt`` seconds, then sample the sensors."""
         if dt <= 0.0:
             raise ValueError(f"dt must be positive, got {dt}")
-        vbat = self.params.sim.battery_voltage
-        self._inputs[0] = saturate_duty(duty_left) * vbat
-        self._inputs[1] = saturate_duty(duty_right) * vbat
+        self._latency = round(self._latency_s / dt) if self._latency_s > 0.0 else 0
+        duties = (saturate_duty(duty_left), saturate_duty(duty_right))
+        if self.battery is None:
+            vbat = self.params.sim.battery_voltage
+        else:
+            motors = (self.params.left, self.params.right)
+            speeds = self._wheel_speeds_rel()
+            vbat = self.battery.step(duties, speeds, motors, dt, self._armed and not self._resting)
+        self._inputs[0] = duties[0] * vbat
+        self._inputs[1] = duties[1] * vbat
         if not self._resting:
             n = max(1, math.ceil(dt / self._h - 1e-9))
             tip = self.params.sim.tip_angle
@@ -234,6 +331,9 @@ class DynamicPlant:
                 self._fallen = True
                 self._armed = False
             self._resting = status == STEP_RESTING
+            if self._resting:
+                self._slide[:] = 0.0
+            self._advance_slide(dt)
         self._t += dt
         return self._read()
 
@@ -243,4 +343,11 @@ class DynamicPlant:
             derivatives_raw(self._state, self._inputs, self._p, self._armed, dstate)
         enc_left, enc_right = self._encoders.read(self._state)
         imu = self._imu.read(self._state, dstate)
-        return Sensors(self._t, enc_left, enc_right, *imu)
+        sample = Sensors(self._t, enc_left, enc_right, *imu, battery_v=self.battery_voltage)
+        if not self._latency:
+            return sample
+        # Sensor latency: the controller gets the sample of ``_latency`` periods ago.
+        self._delayed.append(sample)
+        if len(self._delayed) > self._latency + 1:
+            self._delayed.popleft()
+        return self._delayed[0]

@@ -13,7 +13,14 @@ not slow down. Fails (exit 1) if anything outside the robot's install was import
 
 from __future__ import annotations
 
-from balancebot.cli.common import add_json_flag, bounded_float, bounded_int, emit_json, formatter
+from balancebot.cli.common import (
+    add_controller_argument,
+    add_json_flag,
+    bounded_float,
+    bounded_int,
+    emit_json,
+    formatter,
+)
 from balancebot.errors import BalanceBotError, ErrorCode
 from balancebot.evaluation.budget import LINKS, TRACKERS, BudgetOptions, run_budget
 
@@ -48,6 +55,7 @@ def register(sub) -> None:
         help="a timed plan of N laps arrives once the robot balances (the trajectory tracker "
         "drives it): its period is reported",
     )
+    add_controller_argument(parser)
     add_json_flag(parser)
     parser.set_defaults(func=run)
 
@@ -64,6 +72,7 @@ def run(args) -> int:
         realtime=args.realtime,
         log=not args.no_log,
         plan_laps=args.plan_laps,
+        controller=args.controller,
     )
     result = run_budget(options)
     if args.json:
@@ -88,7 +97,8 @@ def _row(name: str, stats: dict | None) -> str:
 def text_report(result: dict) -> str:
     lines = [
         f"balancebot bench control: {result['periods']} periods, link {result['link']}, "
-        f"tracker {result['tracker']}, {result['machine']}, Python {result['python']}",
+        f"tracker {result['tracker']}, controller {result['controller']}, {result['machine']}, "
+        f"Python {result['python']}",
         _row("CPU per period, ms", result["period_cpu_ms"]),
         _row("wall per period, ms", result["period_wall_ms"]),
     ]

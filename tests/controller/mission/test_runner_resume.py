@@ -109,7 +109,7 @@ def test_a_resume_half_a_metre_off_the_path_ramps_up_from_rest():
     runner, rig = runner_on(laps=1)
     run(runner, rig, lambda: rig.t > 3.0, 5.0)
     runner.service(False)
-    run(runner, rig, lambda: runner.state == MissionState.HOLDING and rig.t > 4.0, 2.0)
+    run(runner, rig, lambda: runner.state == MissionState.HOLDING and rig.t > 5.0, 3.0)
     x, y, theta = rig.pose
     rig.pose = (x - 0.5 * math.sin(theta), y + 0.5 * math.cos(theta), theta - math.pi / 2)
     resumed = len(rig.commands)
