@@ -7,8 +7,9 @@ them is scaled down whole, keeping its curvature) and limits how fast each refer
 so no state change, resume or tracker ever steps the cascade's set-points (a balancer must lean
 before it accelerates). The rates are the runner's own for holds, ``cmd_vel`` and the waypoint
 trackers; a timed trajectory is planned up to the limits' acceleration, and its turning rate
-changes as fast as its bends (no yaw acceleration is bounded by the timing: up to 133 rad/s^2
-on the shipped scenarios), so the trajectory tracker gets :class:`SlewRates` of its own.
+changes as fast as its bends (the limits' ``yaw_accel_rps2``, 32 rad/s^2, yet up to 74 rad/s^2
+between samples on the shipped scenarios, tight-gates' turns; the tracker's feedback adds to
+it), so the trajectory tracker gets :class:`SlewRates` of its own.
 
 Pure: no numpy even (it runs every period on the robot).
 """
@@ -30,8 +31,8 @@ class SlewRates:
 
 
 PLAN_TURN_ACCEL = 150.0
-"""rad/s^2 the trajectory tracker's turning reference may change by (above the 133 rad/s^2 the
-shipped scenarios' hairpins plan: the slew only stops steps, such as a resume's)."""
+"""rad/s^2 the trajectory tracker's turning reference may change by (twice the 74 rad/s^2 the
+shipped scenarios' samples show: the slew only stops steps, such as a resume's)."""
 
 
 def plan_rates(limits: DriveLimits) -> SlewRates:

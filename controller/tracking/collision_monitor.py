@@ -41,6 +41,8 @@ from balancebot.controller.tracking.monitor_obstacles import (
 
 GUARD_MODES: tuple[str, ...] = ("on", "off", "slow-only")
 STATES: tuple[str, ...] = ("clear", "slow", "stop")
+OFF_PATH_M = 0.1
+"""A robot farther than this from the path ahead is not following it: its arc is swept too."""
 ROUNDING_M = 1e-9
 """Metres of rounding allowed when a sweep must not come nearer than the robot is now."""
 
@@ -216,9 +218,10 @@ class CollisionMonitor:
 
         ``bars_closed``: one flag per gate, True where its bar is an obstacle (None: all).
         ``ahead``: the path the robot is about to drive, ``(n, 2)`` m, when it follows one (a
-        timed trajectory): swept as well as the commanded arc, and the stricter verdict kept
-        (the arc on a bend heads straight at what the path turns away from; the path says
-        nothing of a command that leaves it, such as reversing).
+        timed trajectory): swept instead of the commanded arc while the command follows it (the
+        arc on a bend heads straight at what the path turns away from); a command that leaves
+        it (reversing, or from farther than :data:`OFF_PATH_M`) has its arc swept as well, and
+        the stricter verdict is kept.
         """
         p = self.params
         mask = self._open_mask(bars_closed)
@@ -230,15 +233,17 @@ class CollisionMonitor:
         reach = p.braking_distance(speed)
         if now >= reach + p.stop_margin_m:
             return Verdict("clear", 1.0, None, now, reach)
+        verdict = None
+        if ahead is not None and len(ahead):
+            s, points = _along(pose, ahead, reach)
+            verdict = self._sweep(speed, reach, c0, mask, s, points, 0.0)
+            if _follows(pose, v, ahead):
+                return verdict
         curvature = omega / v
         s, sag = self._arc_stations(reach, curvature)
         points = arc_points(pose, math.copysign(1.0, v), curvature, s)
-        verdict = self._sweep(speed, reach, c0, mask, s, points, sag)
-        if ahead is not None and len(ahead):
-            s, points = _along(pose, ahead, reach)
-            path = self._sweep(speed, reach, c0, mask, s, points, 0.0)
-            verdict = min(verdict, path, key=_leniency)
-        return verdict
+        arc = self._sweep(speed, reach, c0, mask, s, points, sag)
+        return arc if verdict is None else min(verdict, arc, key=_leniency)
 
     def _sweep(self, speed, reach, c0, mask, s, points, sag) -> Verdict:
         """The verdict on driving ``points`` (arc lengths ``s``, chords within ``sag`` of the
@@ -308,6 +313,18 @@ class CollisionMonitor:
         squared = np.concatenate((to_chord[:, :nc], segments), axis=1)
         # A limit at or below zero (or -inf: an open bar) blocks nothing.
         return squared < np.where(limit > 0.0, limit * limit, -1.0)
+
+
+def _follows(pose, v: float, ahead: np.ndarray) -> bool:
+    """Whether the command drives along ``ahead``: moving toward its next points, from within
+    :data:`OFF_PATH_M` of it."""
+    x, y, theta = pose
+    first = np.asarray(ahead[0], dtype=float)
+    if math.hypot(first[0] - x, first[1] - y) > OFF_PATH_M:
+        return False
+    far = np.asarray(ahead[min(len(ahead) - 1, 5)], dtype=float)
+    direction = math.copysign(1.0, v) * np.array([math.cos(theta), math.sin(theta)])
+    return float(np.dot(far - (x, y), direction)) > 0.0
 
 
 def _leniency(verdict: Verdict) -> tuple[float, float]:
