@@ -39,6 +39,7 @@ from balancebot.controller.tracking.collision_monitor import (
     VelocityGuard,
 )
 from balancebot.controller.tracking.monitor_obstacles import monitor_obstacles
+from balancebot.geometry.gates import make_gate
 from balancebot.scenario.model import Scenario
 
 MANUAL_MONITOR = MonitorParams(stop_margin_m=0.03)
@@ -164,6 +165,21 @@ class MissionGuard:
         self.scorer = GateScorer.for_scenario(self.scenario)
         self.stopped_at = None
         self._kept_open = set()
+
+    def update_world(self, scenario: Scenario) -> None:
+        """The arena changed (docs/interface.md, "Arena updates"): the monitors see its
+        obstacles and gates now, the scorer scores the gates where they are (its count goes on)."""
+        obstacles = monitor_obstacles(scenario)
+        for guard in self._guards.values():
+            guard.monitor = CollisionMonitor(obstacles, guard.monitor.params)
+        self._monitor = self._guards["manual"].monitor
+        self.scorer.move_gates([make_gate(g, scenario.robot.radius) for g in scenario.gates])
+
+    def path_clear(self, points) -> bool:
+        """Whether the footprint along ``points`` ((n, 2) m) clears every post, obstacle and wall
+        (bars open: a planned path may cross gates the rule opens on the way)."""
+        bars = np.zeros(len(self.scorer.gates), dtype=bool)
+        return all(self._monitor.clearances(x, y, bars).min() > 0.0 for x, y in points)
 
     @property
     def verdict(self):

@@ -103,10 +103,13 @@ class MissionMetrics:
         """From now on the true world is ``scenario`` (an obstacle appeared, a gate moved):
         the path so far is scored against the old one, the rest against this."""
         from balancebot.controller.mission.path_metrics import ClearanceField
+        from balancebot.geometry.gates import make_gate
 
         self._flush()
         self.scenario = scenario
         self._clearance = ClearanceField(scenario)
+        if self._laps is not None:  # a moved gate counts where it is now
+            self._laps.move_gates([make_gate(g, scenario.robot.radius) for g in scenario.gates])
 
     def _flush(self) -> None:
         if self._batch:

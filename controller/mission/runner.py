@@ -41,6 +41,8 @@ from collections.abc import Sequence
 from dataclasses import dataclass, replace
 from enum import StrEnum
 
+import numpy as np
+
 from balancebot.controller.control.battery_watch import BatteryWatch, battery_fields
 from balancebot.controller.mission.command_bound import CommandBound, SlewRates
 from balancebot.controller.mission.guard import guarded_step
@@ -159,6 +161,25 @@ class MissionRunner:
             self.message = "plan received: waiting for the robot to balance"
         gates = [w.gate for w in self.waypoints if w.kind == self._gate_kind]
         self._gates_per_lap = len(dict.fromkeys(gates))
+
+    def adopt_plan(self, waypoints: Sequence[Waypoint], trajectory: np.ndarray, tau: float) -> None:
+        """A replan's plan (:mod:`.replan`), swapped in at this period boundary: its trajectory
+        driven from reference time ``tau`` (its age) at full rate; gates and laps counted on."""
+        self.waypoints, self.reached = list(waypoints), 1
+        self.track = prepare_track(trajectory, [(w.x, w.y) for w in self.waypoints[1:]])
+        self._targets = range(1, len(self.waypoints))
+        self._tracker = TrajectoryTracker(self.track, start_tau=tau)
+        self._tau = max(tau, 1e-9)
+
+    @property
+    def trajectory(self) -> np.ndarray | None:
+        """The timed trajectory's rows (t, x, y, theta, v, omega), if the plan has one."""
+        return None if self.track is None else self.track.rows
+
+    @property
+    def tracker(self):
+        """The tracker driving now (None before driving or after a hold)."""
+        return self._tracker
 
     def service(self, alive: bool) -> None:
         """The planning service's health: lost -> hold in place; back -> drive on."""

@@ -97,6 +97,8 @@ class TimedTrack:
     accel: np.ndarray
     waypoint_times: np.ndarray
     search_rows: int
+    rows: np.ndarray
+    """The rows as given (t, x, y, theta wrapped, v, omega)."""
 
     @property
     def duration(self) -> float:
@@ -130,6 +132,7 @@ def prepare_track(
         accel=np.gradient(rows[:, 4], t),
         waypoint_times=np.asarray(times, dtype=float),
         search_rows=int(min(len(t), window)),
+        rows=rows,
     )
 
 

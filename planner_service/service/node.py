@@ -20,12 +20,13 @@ from __future__ import annotations
 import logging
 import os
 import time
+from dataclasses import replace
 from functools import partial
 
 import zenoh
 
 from balancebot.errors import BalanceBotError, ErrorCode
-from balancebot.interface import plan_reply, plan_request
+from balancebot.interface import plan_reply, plan_request, replan_request
 from balancebot.interface.keys import (
     DEFAULT_NAMESPACE,
     alive_key,
@@ -35,6 +36,7 @@ from balancebot.interface.keys import (
     plan_key,
 )
 from balancebot.planner_service.service.workers import Outcome, WorkerPool
+from balancebot.scenario.arena_update import Arenas, arena_key, decode_update
 
 logger = logging.getLogger(__name__)
 
@@ -57,6 +59,8 @@ class PlanningService:
         self.namespace = check_namespace(namespace)
         self.instance = str(session.zid())
         self._declared: list = []
+        self.arenas = Arenas()
+        """The arena updates heard on NS/arena/update, applied to every plan of their scenario."""
 
     def start(self) -> None:
         ns = self.namespace
@@ -68,6 +72,7 @@ class PlanningService:
             self._declared.append(
                 self.session.declare_queryable(key, partial(handler, key), complete=True)
             )
+        self._declared.append(self.session.declare_subscriber(arena_key(ns), self._on_arena))
         # Declared last, so a client that sees the token finds the queryables already there.
         self._declared.append(self.session.liveliness().declare_token(alive_key(ns, self.instance)))
 
@@ -87,8 +92,23 @@ class PlanningService:
         except Exception as exc:  # a bug of ours must still get its one reply
             self._answer(key, query, _internal(exc))
             return
+        arena = self.arenas.get(replan_request.scenario_name(request) or "")
+        if arena is not None:
+            request = replace(request, arena=arena)
         deadline = received + request.time_limit_s + KILL_GRACE_S
         self.pool.submit(request, deadline, partial(self._answer, key, query))
+
+    def _on_arena(self, sample: zenoh.Sample) -> None:
+        """An arena update: kept for the plans of its scenario (a bad one is said and dropped)."""
+        try:
+            update = decode_update(sample.payload.to_bytes())
+        except BalanceBotError as exc:
+            logger.warning("balancebot serve: an arena update was refused: %s", exc)
+            return
+        if self.arenas.apply(update):
+            logger.info(
+                "balancebot serve: arena of %s updated (seq %d)", update.scenario, update.seq
+            )
 
     def _answer(self, key: str, query: zenoh.Query, outcome: Outcome) -> None:
         """Send the one reply of a plan query, then close the query."""

@@ -231,6 +231,7 @@ def robot_summary(scenario: Scenario, runner: MissionRunner, rig) -> dict:
         mocap_stats={},
         published=0,
         timing=LoopTiming(DT, 1.0),
+        replanner=None,
     )
     return summary(setup, scenario, loop, 1.0, "trajectory")
 

@@ -1,0 +1,189 @@
+"""When the controller replans (controller/mission/replan.py): on invalidation, after an
+interruption, on straying with hysteresis; throttled; one at a time; logged."""
+
+from __future__ import annotations
+
+import itertools
+
+from balancebot.controller.mission.replan import ReplanParams, ReplanPolicy
+
+DT = 0.01
+
+
+def _run(policy: ReplanPolicy, errors, t0: float = 0.0) -> list[tuple[float, str]]:
+    """Step the policy over cross-track ``errors`` (one per period), answering each replan at
+    once; the replans asked, with their times."""
+    asked = []
+    for k, e in enumerate(errors):
+        t = t0 + k * DT
+        reason = policy.due(t, e, 0.0)
+        if reason is not None:
+            policy.sent(t, reason)
+            policy.answered(t + DT, used=True)
+            asked.append((t, reason))
+    return asked
+
+
+def test_a_robot_on_its_trajectory_never_replans():
+    assert _run(ReplanPolicy(), [0.01] * 500) == []
+
+
+def test_straying_replans_once_until_the_robot_comes_back():
+    policy = ReplanPolicy()
+    # Far off for 3 s (the replan's trajectory would bring it back; here it stays off).
+    asked = _run(policy, [0.3] * 300)
+    assert len(asked) == 1 and "strayed 0.30 m" in asked[0][1]
+    # Back on, then off again: a second replan.
+    asked = _run(policy, [0.02] * 50 + [0.3] * 50, t0=3.0)
+    assert len(asked) == 1
+
+
+def test_events_are_throttled_to_two_a_second():
+    policy = ReplanPolicy(ReplanParams(min_interval_s=0.5))
+    asked = []
+    for k in range(200):  # the world changes every period for 2 s
+        t = k * DT
+        policy.invalidate("world changed")
+        reason = policy.due(t, 0.0, 0.0)
+        if reason is not None:
+            policy.sent(t, reason)
+            policy.answered(t, used=True)
+            asked.append(t)
+    assert len(asked) == 4
+    assert all(b - a >= 0.5 - 1e-9 for a, b in itertools.pairwise(asked))
+
+
+def test_no_second_replan_while_one_is_out():
+    policy = ReplanPolicy()
+    policy.after_interruption("hold")
+    reason = policy.due(0.0, 0.0, 0.0)
+    assert reason == "after hold"
+    policy.sent(0.0, reason)
+    policy.invalidate("world changed")
+    assert policy.due(2.0, 0.5, 0.0) is None  # still out
+    policy.answered(2.5, used=False)
+    assert policy.due(2.5, 0.0, 0.0) == "world changed"
+    summary = policy.log.summary()
+    assert summary["replans"] == 1 and summary["replans_used"] == 0
+    assert summary["replan_took_s"] == [2.5]
+
+
+def test_time_behind_counts_as_straying():
+    policy = ReplanPolicy()
+    assert policy.due(0.0, 0.0, 1.5) == "1.5 s behind the trajectory"
+
+
+class _Rig:
+    def __init__(self) -> None:
+        self.t, self.pose, self.speed, self.ready = 0.0, (0.1, 0.2, 0.3), 0.4, True
+
+
+class _Tracker:
+    tau, cross_track_m = 0.0, 0.0
+
+
+class _Runner:
+    """What a Replanner reads of a MissionRunner."""
+
+    def __init__(self) -> None:
+        self.rig, self.state, self.tracker = _Rig(), "holding", _Tracker()
+        self.gates_passed, self.started_at, self.adopted = 5, 0.0, []
+
+    def adopt_plan(self, waypoints, rows, tau) -> None:
+        self.adopted.append((len(waypoints), len(rows), tau))
+
+
+class _Refused:
+    def poll(self, _now):
+        from balancebot.errors import BalanceBotError, ErrorCode
+
+        raise BalanceBotError.of(ErrorCode.NO_VALID_PATH, "no way back")
+
+
+def test_the_end_of_a_hold_asks_for_a_replan_from_where_the_robot_is():
+    from balancebot.controller.mission.replan import Replanner
+
+    runner, asked = _Runner(), []
+    replanner = Replanner(
+        runner, {"version": 1}, lambda req, now: asked.append(req) or _Refused(), 4, 3, say=str
+    )
+    replanner.step(0.0)  # holding: nothing
+    runner.state = "driving"
+    runner.rig.t = 0.01
+    replanner.step(0.01)
+    assert len(asked) == 1
+    assert asked[0]["state"] == {"x": 0.1, "y": 0.2, "theta": 0.3, "v": 0.4}
+    assert asked[0]["progress"] == {"next_gate": 1, "lap": 2}  # 5 gates of 4 a lap passed
+    assert asked[0]["objective"] == "time"
+    assert replanner.policy.log.records[0].reason == "after hold"
+    replanner.step(0.02)  # the answer: refused; the robot drives on, nothing swapped
+    assert runner.adopted == [] and "NO_VALID_PATH" in replanner.telemetry()["last_error"]
+    assert replanner.policy.log.summary()["replans_used"] == 0
+
+
+def test_a_stop_on_the_path_brakes_along_it_then_stands():
+    import numpy as np
+
+    from balancebot.controller.mission.replan import STOP_HOLD_S, stop_on_path
+
+    rows = np.array([[k * 0.02, k * 0.02, 0.0, 0.0, 1.0, 0.0] for k in range(200)])
+    stop = stop_on_path(rows, 1.0, 1.0, 0.5, 0.01)
+    assert stop[0, 1] == 1.0 and stop[0, 4] == 1.0  # from where the reference is, at its speed
+    assert np.all(np.diff(stop[:, 4]) <= 1e-12)  # braking only
+    assert np.max(-np.diff(stop[:, 4]) / 0.01) <= 0.5 + 1e-9
+    moving = stop[stop[:, 4] > 0.0]
+    assert moving[-1, 1] - 1.0 <= 1.0**2 / (2 * 0.5) + 1e-9  # stopped within v^2 / 2a, on the path
+    assert np.all(stop[:, 2] == 0.0)
+    assert stop[-1, 0] - moving[-1, 0] >= STOP_HOLD_S - 0.02
+
+
+def test_a_blocked_way_ahead_stops_the_robot_until_the_replan_comes():
+    import numpy as np
+
+    from balancebot.controller.mission.replan import Replanner
+
+    class Guard:
+        def path_clear(self, points):
+            return False  # a box was put down on the path
+
+    class Tracker(_Tracker):
+        tau = 0.5
+
+        def ahead(self, pose, seconds):
+            return np.zeros((3, 2))
+
+    runner = _Runner()
+    runner.state, runner.tracker, runner.guard = "driving", Tracker(), Guard()
+    runner.trajectory = np.array([[k * 0.02, k * 0.02, 0.0, 0.0, 1.0, 0.0] for k in range(200)])
+    runner.rig.dt = 0.01
+    asked = []
+    replanner = Replanner(
+        runner, {}, lambda req, now: asked.append(req) or _Refused(), 4, 3, say=str
+    )
+    replanner.world_changed("the arena changed (update 1)")
+    assert len(runner.adopted) == 1 and runner.adopted[0][2] == 0.0
+    replanner.step(0.0)
+    assert asked[0]["state"]["v"] == 0.0  # asked from where the stop ends, at rest
+    assert asked[0]["state"]["x"] > 0.5
+    assert replanner.policy.log.records[0].reason == "the arena changed (update 1)"
+
+
+def test_replans_that_pass_no_gate_stop_after_three():
+    from balancebot.controller.mission.replan import MAX_FRUITLESS, Replanner
+
+    class Answered:
+        def poll(self, _now):
+            return None
+
+    runner, asked = _Runner(), []
+    runner.state, runner.tracker = "driving", _Tracker()
+    replanner = Replanner(runner, {}, lambda req, now: asked.append(req) or Answered(), 4, 3)
+    for k in range(3000):  # 30 s stuck (the reference never advances), no gate passed
+        runner.rig.t = k * 0.01
+        before = len(asked)
+        replanner.step(runner.rig.t)
+        if len(asked) > before:  # answered and swapped in at once: a new tracker, as stuck
+            replanner._fetch, replanner.policy._out = None, None
+            runner.tracker = _Tracker()
+    assert len(asked) == MAX_FRUITLESS
+    assert all("behind" in r.reason for r in replanner.policy.log.records)
