@@ -23,6 +23,7 @@ import zenoh
 
 from balancebot.controller.mission.plan_intake import PreparedPlan, prepare_plan
 from balancebot.controller.mission.pose_score import PoseScore
+from balancebot.controller.mission.replan import Replanner
 from balancebot.controller.mission.report import telemetry_message
 from balancebot.controller.mission.runner import MissionState
 from balancebot.controller.node.link import ControlLink, HealthMonitor, PlanFetch
@@ -333,8 +334,6 @@ class ControlLoop:
 def make_replanner(loop: ControlLoop, link: ControlLink):
     """A Replanner for a timed plan of a gate course driven by the trajectory tracker, asking
     the service over ``link``; None otherwise (docs/interface.md, "Plan request": state)."""
-    from balancebot.controller.mission.replan import Replanner
-
     scenario, request, runner = loop.scenario, loop._request, loop.runner
     timed = runner.trajectory is not None and runner.options.tracker == "trajectory"
     if scenario is None or request is None or not timed or not scenario.gates:
