@@ -47,6 +47,7 @@ from balancebot.controller.robot.plant import RobotPlant
 from balancebot.controller.robot.rig import RobotRig
 from balancebot.controller.robot.standin import StandInCape
 from balancebot.errors import BalanceBotError, ErrorCode
+from balancebot.evaluation.arrival import ArrivingPlan, circle_plan
 from balancebot.interface.keys import telemetry_key
 from balancebot.interface.plan import Waypoint
 from balancebot.model.params import default_robot
@@ -69,6 +70,9 @@ class BudgetOptions:
     link: ``ok``, ``stalled`` or ``none``.
     tracker: the mission's tracker. realtime: pace the stand-in at the DMP's 100 Hz (else as
     fast as the loop goes). log: write the MCAP telemetry log (to a temporary file).
+    plan_laps: instead of the square, a timed plan of this many laps arrives through the plan
+    fetch once the robot balances (:mod:`balancebot.evaluation.arrival`), driven by the
+    trajectory tracker.
     controller: the balance controller, ``cascade`` or ``lqr``.
     """
 
@@ -77,6 +81,7 @@ class BudgetOptions:
     tracker: str = "rtr"
     realtime: bool = False
     log: bool = True
+    plan_laps: int | None = None
     controller: str = "cascade"
 
 
@@ -116,8 +121,8 @@ def run_budget(options: BudgetOptions) -> dict:
                     config=config,
                     listen=[],
                     namespace=namespace,
-                    request=None,
-                    plan_timeout_s=1.0,
+                    request=None if options.plan_laps is None else {"version": 1},
+                    plan_timeout_s=LINK_TIMEOUT_S,
                     log_path=log_path,
                 )
             finally:
@@ -133,12 +138,16 @@ def _build_loop(options: BudgetOptions) -> ControlLoop:
     cape = StandInCape(robot, params, realtime=options.realtime)
     plant = RobotPlant(params, rcpy=cape.modules())
     rig = RobotRig(plant, nominal_odometry(robot, "gyro"), controller=options.controller)
-    task = TaskOptions(
-        tracker=options.tracker, heading="gyro", robot=robot, controller=options.controller
-    )
+    tracker = options.tracker if options.plan_laps is None else "trajectory"
+    task = TaskOptions(tracker=tracker, heading="gyro", robot=robot, controller=options.controller)
     runner = MissionRunner(rig, task)
-    runner.set_plan(square_plan(laps=math.ceil(options.seconds / LAP_S) + 1))
+    planner = None
+    if options.plan_laps is None:
+        runner.set_plan(square_plan(laps=math.ceil(options.seconds / LAP_S) + 1))
+    else:
+        planner = ArrivingPlan(circle_plan(options.plan_laps, runner.limits), lambda: rig.ready)
     return ControlLoop(
+        planner=planner,
         rig=rig,
         runner=runner,
         metrics=RobotMetrics(runner),
@@ -162,7 +171,7 @@ def _report(options: BudgetOptions, loop: ControlLoop, received: int, stalled_at
         "period_wall_ms": percentiles([wall for _, wall in samples]),
         "periods": len(samples),
         "link": options.link,
-        "tracker": options.tracker,
+        "tracker": runner.options.tracker,
         "controller": options.controller,
         "realtime": options.realtime,
         "log": options.log,
@@ -175,6 +184,8 @@ def _report(options: BudgetOptions, loop: ControlLoop, received: int, stalled_at
         "python": sys.version.split()[0],
         "machine": os.uname().machine,
     }
+    if options.plan_laps is not None:
+        result["plan_arrival"] = _arrival(options.plan_laps, loop, samples)
     if stalled_at is not None:
         stalled = samples[stalled_at:]
         result["stalled"] = {
@@ -183,6 +194,24 @@ def _report(options: BudgetOptions, loop: ControlLoop, received: int, stalled_at
             "period_wall_ms": percentiles([wall for _, wall in stalled]) if stalled else None,
         }
     return result
+
+
+def _arrival(laps: int, loop: ControlLoop, samples: list) -> dict:
+    """The period the plan arrived in (its CPU and wall time, ms), and the worst CPU and wall
+    time from the half second before it (the fetch's thread reads the reply then) to a second
+    after (the tracker's first periods)."""
+    k = loop.plan_period
+    track = loop.runner.track
+    arrived = samples[k] if k is not None and k < len(samples) else None
+    around = samples[max(0, k - 50) : k + 100] if arrived is not None else []
+    return {
+        "laps": laps,
+        "rows": None if track is None else len(track.t),
+        "period_cpu_ms": None if arrived is None else arrived[0] * 1e3,
+        "period_wall_ms": None if arrived is None else arrived[1] * 1e3,
+        "around_max_cpu_ms": max((c for c, _ in around), default=0.0) * 1e3,
+        "around_max_wall_ms": max((w for _, w in around), default=0.0) * 1e3,
+    }
 
 
 class _Counter:

@@ -29,8 +29,9 @@ runner given a :class:`~balancebot.controller.mission.guard.MissionGuard` also s
 from the pose in every state (the telemetry's ``gates_passed`` and ``laps`` are then those, the
 plan's are ``plan_gates_passed`` and ``plan_laps``) and passes every command, by hand or from
 the tracker, through its collision monitor on the way to the cascade.
-References always go through slew limiters, so a change of state never steps the cascade's
-set-points (a balancer must lean before it accelerates).
+Every command, whoever made it, is clamped to the drive limits and slewed (``CommandBound``):
+no change of state or resume steps the cascade's set-points. A re-arm mid-mission restarts the
+robot's odometry at the start pose (``controller/robot/rig.py``): the mission starts over.
 """
 
 from __future__ import annotations
@@ -43,14 +44,16 @@ from enum import StrEnum
 import numpy as np
 
 from balancebot.controller.control.battery_watch import BatteryWatch, battery_fields
-from balancebot.controller.control.pid import SlewLimiter
+from balancebot.controller.mission.command_bound import CommandBound, SlewRates
 from balancebot.controller.mission.guard import guarded_step
 from balancebot.controller.mission.holds import Deadman, PoseHold
 from balancebot.controller.mission.options import TaskOptions, make_tracker
+from balancebot.controller.mission.plan_intake import distinct_targets
 from balancebot.controller.rig import Rig
-from balancebot.controller.tracking.trajectory import TrajectoryTracker, waypoint_times
+from balancebot.controller.tracking.trajectory import TimedTrack, TrajectoryTracker, prepare_track
 from balancebot.interface.plan import Waypoint
 from balancebot.model.limits import MANUAL as MANUAL_CAPS
+from balancebot.model.limits import DriveLimits, derive_limits
 
 
 class MissionState(StrEnum):
@@ -103,12 +106,14 @@ class MissionRunner:
         *,
         manual: bool = False,
         guard=None,
+        limits: DriveLimits | None = None,
     ):
         self.rig = rig
         self.guard = guard
         """A :class:`~balancebot.controller.mission.guard.MissionGuard`, or None."""
         self.options = options if options is not None else TaskOptions()
         self.params = params if params is not None else MissionParams()
+        self.limits = limits if limits is not None else derive_limits(self.options.robot)
         self.deadman = Deadman(self.params.deadman_s)
         self.manual = manual
         self.state = MissionState.MANUAL if manual else MissionState.WAITING_FOR_PLAN
@@ -124,15 +129,16 @@ class MissionRunner:
         self.started_at: float | None = None
         """Rig time when driving began (None before)."""
         self.finished_at: float | None = None
+        self.at_goal = True  # False: the trajectory ran out short of its goal (a failure)
         self._gates_per_lap = 0
-        self._targets: list[int] = []
+        self._targets: Sequence[int] = []
         self._tracker = None
-        self.trajectory: np.ndarray | None = None
-        """The plan's timed trajectory (rows t, x, y, theta, v, omega), if it has one."""
+        self.track: TimedTrack | None = None  # the plan's trajectory, prepared for tracking
         self._tau = 0.0
         self._hold = PoseHold(self.options)
-        self._v = SlewLimiter(self.params.max_accel)
-        self._omega = SlewLimiter(self.params.max_turn_accel)
+        p = self.params
+        self._bound = CommandBound(self.limits, SlewRates(p.max_accel, p.max_turn_accel))
+        self._rearmed = False
         self._service_alive = True
         self.battery_watch: BatteryWatch | None = None  # time-scales to the battery's limits
         self.world = None  # a simulator's WorldEvents (controller/sim/world.py) while driving
@@ -140,13 +146,15 @@ class MissionRunner:
     # ----- inputs ------------------------------------------------------------------------------
 
     def set_plan(self, waypoints: Sequence[Waypoint], trajectory=None, limits=None) -> None:
-        """The plan to drive (its first waypoint is the start), with its timed trajectory's rows
-        when it has one (the trajectory tracker needs them) and the ``DriveLimits`` it was timed
-        for (for the battery watch). Ignored once one is set."""
+        """The plan to drive (its first waypoint is the start), its timed trajectory if any
+        (a ``TimedTrack`` prepared off the loop by ``plan_intake.prepare_plan``, or rows) and
+        the ``DriveLimits`` it was timed for (the battery watch). Ignored once one is set."""
         if self.waypoints or len(waypoints) < 2:
             return
         self.waypoints = list(waypoints)
-        self.trajectory = trajectory
+        if trajectory is not None and not isinstance(trajectory, TimedTrack):
+            trajectory = prepare_track(trajectory, [(w.x, w.y) for w in self.waypoints[1:]])
+        self.track = trajectory
         self.battery_watch = None if limits is None else BatteryWatch(limits)
         self.reached = 1
         if self.state == MissionState.WAITING_FOR_PLAN:
@@ -157,11 +165,16 @@ class MissionRunner:
     def adopt_plan(self, waypoints: Sequence[Waypoint], trajectory: np.ndarray, tau: float) -> None:
         """A replan's plan (:mod:`.replan`), swapped in at this period boundary: its trajectory
         driven from reference time ``tau`` (its age) at full rate; gates and laps counted on."""
-        self.waypoints, self.trajectory, self.reached = list(waypoints), trajectory, 1
-        self._targets = list(range(1, len(self.waypoints)))
-        times = waypoint_times(trajectory, [(w.x, w.y) for w in self.waypoints[1:]])
-        self._tracker = TrajectoryTracker(trajectory, waypoint_times=times, start_tau=tau)
+        self.waypoints, self.reached = list(waypoints), 1
+        self.track = prepare_track(trajectory, [(w.x, w.y) for w in self.waypoints[1:]])
+        self._targets = range(1, len(self.waypoints))
+        self._tracker = TrajectoryTracker(self.track, start_tau=tau)
         self._tau = max(tau, 1e-9)
+
+    @property
+    def trajectory(self) -> np.ndarray | None:
+        """The timed trajectory's rows (t, x, y, theta, v, omega), if the plan has one."""
+        return None if self.track is None else self.track.rows
 
     @property
     def tracker(self):
@@ -252,25 +265,40 @@ class MissionRunner:
             # Not balancing yet (the robot waits for its arming gesture): references zero, and
             # the hold restarts wherever it is, so nothing winds up while it is carried about.
             self._hold = PoseHold(self.options)
-            self._v.reset()
-            self._omega.reset()
+            self._bound.reset()
+            self._rearmed = self._rearmed or self._under_way()
             return 0.0, 0.0
+        if self._rearmed:
+            self._start_over()
         self._hand_over(now)
         if self.state == MissionState.WAITING_FOR_PLAN and self.waypoints:
             self._begin_driving()
         dt = self.rig.dt
         if self.state == MissionState.DRIVING:
             v, omega = self._drive(dt)
-            if self._timed:
-                # The trajectory is within the robot's limits already, and its tracker ramps
-                # its own rate up on a resume: slew limiting would only make it lag.
-                self._v.value, self._omega.value = v, omega
-                return v, omega
         elif self.state == MissionState.MANUAL:
             v, omega = self.deadman.setpoint(now)
         else:
             v, omega = self._hold.step(dt, self.rig.pose)
-        return self._v.step(dt, v), self._omega.step(dt, omega)
+        return self._bound.step(dt, v, omega, self._bound.plan if self._lean_applies() else None)
+
+    def _under_way(self) -> bool:  # a plan is being driven: a re-arm now must start it over
+        idle = (*FINAL_STATES, MissionState.DONE, MissionState.WAITING_FOR_PLAN)
+        return bool(self.waypoints) and self.started_at is not None and self.state not in idle
+
+    def _start_over(self) -> None:
+        """Re-armed at the start pose: counts void; in a take-over it holds until resumed."""
+        taken = self.state in (MissionState.MANUAL, MissionState.RELEASED)
+        self._rearmed = False
+        self.reached, self.gates_passed, self.laps, self.lap_times = 1, 0, 0, []
+        self._tracker, self._tau, self.finished_at = None, 0.0, None
+        self.state = self._resume = MissionState.WAITING_FOR_PLAN
+        if self.guard is not None:
+            self.guard.restart()
+        self._begin_driving("re-armed at the start pose: the plan starts over")
+        if taken:
+            self._enter_hold("re-armed at the start: holding at ({:.2f}, {:.2f}) until resumed")
+            self.state, self._resume = MissionState.RELEASED, MissionState.DRIVING
 
     def _hand_over(self, now: float) -> None:
         """The take-over's ends: released when the set-points stop, back once told and held."""
@@ -294,10 +322,10 @@ class MissionRunner:
     def _ready(self) -> bool:
         return bool(getattr(self.rig, "ready", True))
 
-    def _begin_driving(self) -> None:
+    def _begin_driving(self, message: str = "driving the plan") -> None:
         self.started_at = self.rig.t
         self.state = MissionState.DRIVING
-        self.message = "driving the plan"
+        self.message = message
         if not self._service_alive:
             self._enter_hold("planning service lost: holding position at ({:.2f}, {:.2f})")
 
@@ -323,40 +351,23 @@ class MissionRunner:
         """A tracker over the waypoints still ahead, from the current pose."""
         pose = self.rig.pose
         if self.options.tracker == "trajectory":
-            if self.trajectory is not None:
+            if self.track is not None:
                 self._build_trajectory_tracker(pose)
                 return
             # A plan without timing (an older service): follow its waypoints smoothly instead.
             self.options = replace(self.options, tracker="pursuit")
             self.message = "the plan has no trajectory: driving its waypoints by pure pursuit"
-        targets, points, last = [], [], pose[:2]
-        for i in range(self.reached, len(self.waypoints)):
-            xy = (self.waypoints[i].x, self.waypoints[i].y)
-            if math.dist(xy, last) <= 1e-9:
-                if targets:
-                    targets[-1] = i  # a repeated point stands for every copy of it
-                continue
-            targets.append(i)
-            points.append(xy)
-            last = xy
-        self._targets = targets
+        self._targets, points = distinct_targets(self.waypoints, self.reached, pose)
         self._tracker = make_tracker(self.options, points, pose) if points else None
 
     def _build_trajectory_tracker(self, pose: tuple[float, float, float]) -> None:
-        """The trajectory tracker: from its start the first time, else resumed where the robot
-        stands (after a hold), from rest."""
-        ahead = list(range(self.reached, len(self.waypoints)))
-        times = waypoint_times(
-            self.trajectory, [(self.waypoints[i].x, self.waypoints[i].y) for i in ahead]
-        )
+        """From its start the first time, else resumed from rest where the robot stands (a lap
+        searched); on every waypoint's time, so it counts only what its reference passed."""
         if self._tau == 0.0:
-            tracker = TrajectoryTracker(self.trajectory, waypoint_times=times)
+            self._tracker = TrajectoryTracker(self.track)
         else:
-            tracker = TrajectoryTracker.resumed_at(
-                self.trajectory, pose, self._tau, waypoint_times=times
-            )
-        self._targets = ahead
-        self._tracker = tracker
+            self._tracker = TrajectoryTracker.resumed_at(self.track, pose, self._tau)
+        self._targets = range(1, len(self.waypoints))
 
     def _drive(self, dt: float) -> tuple[float, float]:
         if self._tracker is None:
@@ -377,6 +388,8 @@ class MissionRunner:
         if tracker.done:
             self._advance_to(len(self.waypoints))
             self._finish_plan()
+            if self._timed and not tracker.at_goal:
+                self.at_goal, self.message = False, "the trajectory ran out short of its goal"
         return v, omega
 
     def _advance_to(self, reached: int) -> None:

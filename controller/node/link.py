@@ -7,7 +7,11 @@ the service's health, none of which ever blocks the control loop.
   and the resume flag for the loop to take.
 - :class:`PlanFetch` asks for the plan and re-asks, :data:`RETRY_S` apart, while requests end
   without a reply (no service yet, or one that died) or with a malformed one (said, then asked
-  again), until its deadline; an error reply (a bad scenario, no path) ends it at once.
+  again), until its deadline; an error reply (a bad scenario, no path) ends it at once. A reply
+  is read on a thread of its own, not the loop's: decoded, checked and handed to ``prepare``
+  (the controller's: the trajectory decoded, checked against the robot's limits and prepared
+  for tracking, ``controller/mission/plan_intake.py``); a plan that ``prepare`` refuses is a
+  malformed reply too, so a balancing robot keeps balancing while it asks again.
 - :class:`HealthMonitor` queries ``NS/planner/health`` every :data:`HEALTH_PERIOD_S` on its own
   thread; the service counts as lost when a query gets no reply within
   :data:`HEALTH_TIMEOUT_S`.
@@ -16,20 +20,25 @@ the service's health, none of which ever blocks the control loop.
 from __future__ import annotations
 
 import logging
+import sys
 import threading
 import time
+from collections.abc import Callable
 
 import zenoh
 
 from balancebot.errors import BalanceBotError, ErrorCode
 from balancebot.interface.commands import parse_cmd_vel
 from balancebot.interface.keys import cmd_vel_key, estop_key, resume_key, telemetry_key
+from balancebot.interface.plan_check import malformed
 from balancebot.interface.plan_reply import MalformedReply
 from balancebot.scenario.arena_update import arena_key
 from balancebot.transport.planner_client import NoReply, PlannerClient
 
 RETRY_S = 1.0
 """Seconds between two plan requests that got no reply."""
+READ_SWITCH_S = 0.0005
+"""Python's thread switch interval, s, while a reply is read (the loop waits at most this)."""
 HEALTH_PERIOD_S = 0.5
 HEALTH_TIMEOUT_S = 1.0
 
@@ -147,7 +156,8 @@ class ControlLink:
 
 
 class PlanFetch:
-    """A plan request that is re-sent while it gets no reply, polled without blocking."""
+    """A plan request that is re-sent while it gets no reply, polled without blocking; a reply
+    is read and given to ``prepare`` (default: the plan itself) on a thread of its own."""
 
     def __init__(
         self,
@@ -156,8 +166,10 @@ class PlanFetch:
         timeout_s: float,
         now: float,
         where: str,
+        prepare: Callable[[dict], object] | None = None,
     ) -> None:
         self.client = client
+        self.prepare = prepare if prepare is not None else (lambda plan: plan)
         self.request = request
         self.deadline = now + timeout_s
         self.timeout_s = timeout_s
@@ -167,10 +179,14 @@ class PlanFetch:
         """What was wrong with the last malformed reply, if one came."""
         self._handle = None
         self._next_try = now
+        self._reading: threading.Thread | None = None
+        self._read: tuple[object, BalanceBotError | None] = (None, None)
 
-    def poll(self, now: float) -> dict | None:
-        """The plan once it has come; None meanwhile. Raises BalanceBotError when the service
-        answered with an error, or TIMEOUT when nobody answered by the deadline."""
+    def poll(self, now: float) -> object | None:
+        """The prepared plan once it has come; None meanwhile. Raises BalanceBotError when the
+        service answered with an error, or TIMEOUT when nobody answered by the deadline."""
+        if self._reading is not None:
+            return self._take_read(now)
         if self._handle is None:
             if now < self._next_try:
                 return None
@@ -183,16 +199,63 @@ class PlanFetch:
         if not self._handle.done():
             return None
         handle, self._handle = self._handle, None
+        self._reading = threading.Thread(
+            target=self._read_reply, args=(handle,), name="plan-read", daemon=True
+        )
+        self._reading.start()
+        return None
+
+    def wait_read(self, timeout: float | None = None) -> None:
+        """Wait (at most ``timeout`` s) until a reply being read is read (for shutdown, tests)."""
+        if self._reading is not None:
+            self._reading.join(timeout)
+
+    def _read_reply(self, handle) -> None:
+        """On the reading thread: the reply decoded and prepared, or what stopped it. Python
+        hands the interpreter between threads every ``sys.getswitchinterval()`` (5 ms): while
+        this reads, the loop thread would wait that long each time it wants it back (a missed
+        period), so the interval is :data:`READ_SWITCH_S` meanwhile."""
+        interval = sys.getswitchinterval()
+        sys.setswitchinterval(READ_SWITCH_S)
         try:
-            return handle.result(timeout=0.0)
-        except NoReply:
+            self._read = self._read_and_prepare(handle)
+        finally:
+            sys.setswitchinterval(interval)
+
+    def _read_and_prepare(self, handle) -> tuple[object, BalanceBotError | None]:
+        try:
+            plan = handle.result(timeout=0.0)
+        except BalanceBotError as exc:  # NoReply, MalformedReply, or the service's error
+            return None, exc
+        try:
+            return self.prepare(plan), None
+        except MalformedReply as exc:
+            return None, exc
+        except (BalanceBotError, ValueError) as exc:  # a plan this controller must not drive
+            field = getattr(exc, "field", None) or "plan"
+            where = field if field.startswith("plan") else f"plan.{field}"
+            message = getattr(exc, "message", str(exc))
+            return None, malformed(where, message)
+        except Exception as exc:  # a bug here must not end the controller: the robot balances
+            return None, malformed("plan", f"could not be prepared ({exc!r})")
+
+    def _take_read(self, now: float) -> object | None:
+        if self._reading.is_alive():
+            return None
+        self._reading = None
+        prepared, error = self._read
+        self._read = (None, None)
+        if isinstance(error, NoReply):
             self._next_try = now + RETRY_S
             return None
-        except MalformedReply as exc:  # not an answer: say so, keep balancing, ask again
-            self.malformed = exc.message
-            logger.info(f"balancebot control: {exc.message}; asking again in {RETRY_S:g} s")
+        if isinstance(error, MalformedReply):  # not an answer: say so, keep balancing, ask again
+            self.malformed = error.message
+            logger.info(f"balancebot control: {error.message}; asking again in {RETRY_S:g} s")
             self._next_try = now + RETRY_S
             return None
+        if error is not None:
+            raise error
+        return prepared
 
     def _gave_up(self) -> BalanceBotError:
         ns = self.client.namespace

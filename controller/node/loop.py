@@ -21,7 +21,9 @@ from pathlib import Path
 
 import zenoh
 
+from balancebot.controller.mission.plan_intake import PreparedPlan, prepare_plan
 from balancebot.controller.mission.pose_score import PoseScore
+from balancebot.controller.mission.replan import Replanner
 from balancebot.controller.mission.report import telemetry_message
 from balancebot.controller.mission.runner import MissionState
 from balancebot.controller.node.link import ControlLink, HealthMonitor, PlanFetch
@@ -31,7 +33,6 @@ from balancebot.controller.node.telemetry_log import TelemetryLog
 from balancebot.controller.node.timing import LoopTiming
 from balancebot.errors import BalanceBotError, ErrorCode
 from balancebot.interface.keys import telemetry_key
-from balancebot.interface.plan_check import decode_plan
 from balancebot.interface.telemetry import encode_message
 from balancebot.scenario.arena_update import ArenaState
 from balancebot.transport import zconfig
@@ -89,8 +90,13 @@ class ControlLoop:
         scenario=None,
         mocap=None,
         timing: LoopTiming | None = None,
+        planner=None,
     ) -> None:
         self.rig = rig
+        self.planner = planner
+        """The planning service's client; None: the link's (a stand-in for benchmarks)."""
+        self.plan_period: int | None = None
+        """The recorded period (``timing.samples`` index) in which the plan arrived."""
         self.scenario = scenario
         """The Scenario driven, shared with viewers on NS/robot/plan (None: not shared)."""
         self._share: PlanShare | None = None
@@ -152,7 +158,12 @@ class ControlLoop:
                 if request is not None:
                     where = ", ".join(zconfig.endpoints(config, "connect")) or "no endpoint"
                     fetch = PlanFetch(
-                        link.planner(), request, plan_timeout_s, time.monotonic(), where
+                        self.planner or link.planner(),
+                        request,
+                        plan_timeout_s,
+                        time.monotonic(),
+                        where,
+                        prepare=self.prepare,
                     )
                 self._drive(link, log, fetch, mocap)
             finally:
@@ -272,19 +283,24 @@ class ControlLoop:
             self.replanner.base = {**self.replanner.base, "obstacles": known, "gates": gates}
             self.replanner.world_changed(reason)
 
-    def _got_plan(self, link: ControlLink, plan: dict, attempts: int) -> None:
-        self.plan = plan
-        decoded, trajectory = decode_plan(plan)
-        rows = None if trajectory is None else trajectory.rows()
-        limits = None if trajectory is None else trajectory.limits
-        self.runner.set_plan(list(decoded.waypoints), rows, limits)
+    def prepare(self, plan: dict) -> PreparedPlan:
+        """A plan as it arrives, on the plan fetch's thread (all of this grows with the plan,
+        none of it may cost the loop a period): decoded, checked against the robot's limits,
+        prepared for the tracker, then shared with viewers and the log."""
+        prepared = prepare_plan(plan, self.runner.limits)
         if self._share is not None:
-            self._share.publish(plan, self.rig.t)
+            self._share.publish(plan, max(0.0, self.rig.t))
+        return prepared
+
+    def _got_plan(self, link: ControlLink, prepared: PreparedPlan, attempts: int) -> None:
+        self.plan = plan = prepared.plan
+        self.plan_period = len(self.timing.samples or ())
+        self.runner.set_plan(prepared.waypoints, prepared.track, prepared.limits)
         logger.info(
             f"balancebot control: plan by {plan.get('planner')}: {plan.get('length_m', 0):.2f} m, "
             f"{len(plan['waypoints'])} waypoints (request {attempts})"
         )
-        self._monitor = HealthMonitor(link.planner())
+        self._monitor = HealthMonitor(self.planner or link.planner())
         self.replanner = make_replanner(self, link)
 
     def _say(self) -> None:
@@ -318,8 +334,6 @@ class ControlLoop:
 def make_replanner(loop: ControlLoop, link: ControlLink):
     """A Replanner for a timed plan of a gate course driven by the trajectory tracker, asking
     the service over ``link``; None otherwise (docs/interface.md, "Plan request": state)."""
-    from balancebot.controller.mission.replan import Replanner
-
     scenario, request, runner = loop.scenario, loop._request, loop.runner
     timed = runner.trajectory is not None and runner.options.tracker == "trajectory"
     if scenario is None or request is None or not timed or not scenario.gates:

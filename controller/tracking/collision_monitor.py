@@ -41,6 +41,8 @@ from balancebot.controller.tracking.monitor_obstacles import (
 
 GUARD_MODES: tuple[str, ...] = ("on", "off", "slow-only")
 STATES: tuple[str, ...] = ("clear", "slow", "stop")
+OFF_PATH_M = 0.1
+"""A robot farther than this from the path ahead is not following it: its arc is swept too."""
 ROUNDING_M = 1e-9
 """Metres of rounding allowed when a sweep must not come nearer than the robot is now."""
 
@@ -232,8 +234,10 @@ class CollisionMonitor:
 
         ``bars_closed``: one flag per gate, True where its bar is an obstacle (None: all).
         ``ahead``: the path the robot is about to drive, ``(n, 2)`` m, when it follows one (a
-        timed trajectory): swept instead of the commanded arc, which on a bend heads straight
-        at what the path turns away from.
+        timed trajectory): swept instead of the commanded arc while the command follows it (the
+        arc on a bend heads straight at what the path turns away from); a command that leaves
+        it (reversing, or from farther than :data:`OFF_PATH_M`) has its arc swept as well, and
+        the stricter verdict is kept.
         """
         verdict = self._check(pose, v, omega, bars_closed, ahead)
         p = self.params
@@ -265,13 +269,24 @@ class CollisionMonitor:
         margin = p.margin_at(speed)
         if now >= reach + margin:
             return Verdict("clear", 1.0, None, now, reach)
+        verdict = None
         if ahead is not None and len(ahead):
             s, points = _along(pose, ahead, reach)
-            sag = 0.0
-        else:
-            curvature = omega / v
-            s, sag = self._arc_stations(reach, curvature)
-            points = arc_points(pose, math.copysign(1.0, v), curvature, s)
+            verdict = self._sweep(speed, reach, margin, c0, mask, s, points, 0.0)
+            if _follows(pose, v, ahead):
+                return verdict
+        curvature = omega / v
+        s, sag = self._arc_stations(reach, curvature)
+        points = arc_points(pose, math.copysign(1.0, v), curvature, s)
+        arc = self._sweep(speed, reach, margin, c0, mask, s, points, sag)
+        return arc if verdict is None else min(verdict, arc, key=_leniency)
+
+    def _sweep(self, speed, reach, margin, c0, mask, s, points, sag) -> Verdict:
+        """The verdict on driving ``points`` (arc lengths ``s``, chords within ``sag`` of the
+        path) at ``speed`` (braking within ``reach``, keeping ``margin``) from clearances
+        ``c0``."""
+        p = self.params
+        now = float(c0.min())
         floor = np.minimum(margin, c0 - sag - ROUNDING_M)
         blocked = self._blocked(points, floor + sag + self._reach - mask)
         rows = blocked.any(axis=1)
@@ -335,6 +350,23 @@ class CollisionMonitor:
         squared = np.concatenate((to_chord[:, :nc], segments), axis=1)
         # A limit at or below zero (or -inf: an open bar) blocks nothing.
         return squared < np.where(limit > 0.0, limit * limit, -1.0)
+
+
+def _follows(pose, v: float, ahead: np.ndarray) -> bool:
+    """Whether the command drives along ``ahead``: moving toward its next points, from within
+    :data:`OFF_PATH_M` of it."""
+    x, y, theta = pose
+    first = np.asarray(ahead[0], dtype=float)
+    if math.hypot(first[0] - x, first[1] - y) > OFF_PATH_M:
+        return False
+    far = np.asarray(ahead[min(len(ahead) - 1, 5)], dtype=float)
+    direction = math.copysign(1.0, v) * np.array([math.cos(theta), math.sin(theta)])
+    return float(np.dot(far - (x, y), direction)) > 0.0
+
+
+def _leniency(verdict: Verdict) -> tuple[float, float]:
+    """Orders verdicts from the strictest: the smaller scale, then the shorter free run."""
+    return verdict.scale, verdict.free_m
 
 
 def _along(pose, ahead: np.ndarray, reach: float) -> tuple[np.ndarray, np.ndarray]:

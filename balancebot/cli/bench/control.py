@@ -17,6 +17,7 @@ from balancebot.cli.common import (
     add_controller_argument,
     add_json_flag,
     bounded_float,
+    bounded_int,
     emit_json,
     formatter,
 )
@@ -46,6 +47,14 @@ def register(sub) -> None:
         help="pace the loop at 100 Hz as the robot's DMP does (default: as fast as it goes)",
     )
     parser.add_argument("--no-log", action="store_true", help="do not write the MCAP log")
+    parser.add_argument(
+        "--plan-laps",
+        type=bounded_int(4, 1000),
+        default=None,
+        metavar="N",
+        help="a timed plan of N laps arrives once the robot balances (the trajectory tracker "
+        "drives it): its period is reported",
+    )
     add_controller_argument(parser)
     add_json_flag(parser)
     parser.set_defaults(func=run)
@@ -62,6 +71,7 @@ def run(args) -> int:
         tracker=args.tracker,
         realtime=args.realtime,
         log=not args.no_log,
+        plan_laps=args.plan_laps,
         controller=args.controller,
     )
     result = run_budget(options)
@@ -70,6 +80,10 @@ def run(args) -> int:
     else:
         print(text_report(result))
     return 0 if result["ok"] else 1
+
+
+def _ms(value: float | None) -> str:
+    return "-" if value is None else f"{value:.3f}"
 
 
 def _row(name: str, stats: dict | None) -> str:
@@ -98,6 +112,14 @@ def text_report(result: dict) -> str:
         f"  telemetry: {telemetry['published']} published, {telemetry['received']} received; "
         f"missed periods {result['missed_periods']}; state {result['state']}"
     )
+    arrival = result.get("plan_arrival")
+    if arrival is not None:
+        lines.append(
+            f"  a {arrival['laps']}-lap plan ({arrival['rows']} rows) arrived: that period "
+            f"CPU {_ms(arrival['period_cpu_ms'])} ms, wall {_ms(arrival['period_wall_ms'])} ms; "
+            f"around it max CPU {arrival['around_max_cpu_ms']:.3f} ms, "
+            f"wall {arrival['around_max_wall_ms']:.3f} ms"
+        )
     if result["laptop_imports"]:
         lines.append(f"  FAILED: imported {', '.join(result['laptop_imports'])}")
     return "\n".join(lines)
