@@ -15,7 +15,10 @@ import sys
 
 ROWS = [
     ("`task square` (gyrodometry alone)", ["task", "square"]),
-    ("`task square --heading encoders` (encoders alone)", ["task", "square", "--heading", "encoders"]),
+    (
+        "`task square --heading encoders` (encoders alone)",
+        ["task", "square", "--heading", "encoders"],
+    ),
     ("`task square --mocap 120` (fused)", ["task", "square", "--mocap", "120"]),
     (
         "`task square --heading encoders --mocap 120` (fused)",
