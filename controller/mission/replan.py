@@ -209,6 +209,7 @@ class Replanner:
         self.last_error: str | None = None
         self._fetch = None
         self._asked_at = 0.0
+        self._gates_at_ask = 0
         self._previous = runner.state
         self._ready = True
         self._tracker = None
@@ -296,6 +297,7 @@ class Replanner:
     def _send(self, now: float, reason: str) -> None:
         self._fetch = self.ask(self.request(), now)
         self._asked_at = self.runner.rig.t
+        self._gates_at_ask = self.runner.gates_passed
         self.policy.sent(self._asked_at, reason)
         self.last_reason = reason
         self.say(f"replanning: {reason}")
@@ -325,7 +327,9 @@ class Replanner:
         used = runner.state == MissionState.DRIVING and trajectory is not None
         if used:
             age = 0.0 if at_rest else t - self._asked_at
-            runner.adopt_plan(list(decoded.waypoints), trajectory.rows(), tau=age)
+            # Gates passed while the replan was out are behind its plan's start already.
+            done = runner.gates_passed - self._gates_at_ask
+            runner.adopt_plan(list(decoded.waypoints), trajectory.rows(), tau=age, gates_done=done)
             self._tracker = None
             if self.on_adopt is not None:
                 self.on_adopt(plan)

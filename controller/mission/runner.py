@@ -162,10 +162,24 @@ class MissionRunner:
         gates = [w.gate for w in self.waypoints if w.kind == self._gate_kind]
         self._gates_per_lap = len(dict.fromkeys(gates))
 
-    def adopt_plan(self, waypoints: Sequence[Waypoint], trajectory: np.ndarray, tau: float) -> None:
+    def adopt_plan(
+        self,
+        waypoints: Sequence[Waypoint],
+        trajectory: np.ndarray,
+        tau: float,
+        gates_done: int = 0,
+    ) -> None:
         """A replan's plan (:mod:`.replan`), swapped in at this period boundary: its trajectory
-        driven from reference time ``tau`` (its age) at full rate; gates and laps counted on."""
+        driven from reference time ``tau`` (its age) at full rate; gates and laps counted on.
+
+        ``gates_done``: gates counted while the replan was out (its request's progress did not
+        know them): the plan's first ``gates_done`` gate passes are behind the robot already
+        and are not counted again."""
         self.waypoints, self.reached = list(waypoints), 1
+        if gates_done > 0:
+            passes = [i for i, w in enumerate(self.waypoints) if w.kind == self._gate_kind]
+            if passes:
+                self.reached = passes[min(gates_done, len(passes)) - 1] + 1
         self.track = prepare_track(trajectory, [(w.x, w.y) for w in self.waypoints[1:]])
         self._targets = range(1, len(self.waypoints))
         self._tracker = TrajectoryTracker(self.track, start_tau=tau)
