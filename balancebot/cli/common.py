@@ -11,9 +11,9 @@ import math
 import re
 import sys
 from dataclasses import dataclass
-from typing import Any
 
 from balancebot.errors import BalanceBotError, ErrorCode
+from balancebot.interface import strict_json
 
 
 class UsageError(BalanceBotError):
@@ -126,20 +126,9 @@ def add_json_flag(parser: argparse.ArgumentParser) -> None:
     )
 
 
-def _finite(obj: Any) -> Any:
-    """JSON has no NaN or infinity: write them as null so every reader can parse the output."""
-    if isinstance(obj, float):
-        return obj if math.isfinite(obj) else None
-    if isinstance(obj, dict):
-        return {k: _finite(v) for k, v in obj.items()}
-    if isinstance(obj, list | tuple):
-        return [_finite(v) for v in obj]
-    return obj
-
-
 def emit_json(obj: dict) -> None:
     """Print one JSON object on stdout."""
-    sys.stdout.write(json.dumps(_finite(obj), allow_nan=False) + "\n")
+    sys.stdout.write(json.dumps(strict_json.finite(obj), allow_nan=False) + "\n")
     sys.stdout.flush()
 
 

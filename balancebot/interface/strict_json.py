@@ -16,6 +16,29 @@ class _NonFinite(ValueError):
     pass
 
 
+def finite(obj: object) -> object:
+    """``obj`` with every NaN and infinity replaced by None: JSON has neither, and every JSON
+    this project writes (stdout, results files, telemetry) says null instead
+    (docs/interface.md, "Conventions")."""
+    if isinstance(obj, float):
+        return obj if math.isfinite(obj) else None
+    if isinstance(obj, dict):
+        return {key: finite(value) for key, value in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [finite(value) for value in obj]
+    return obj
+
+
+def dumps(obj: object) -> str:
+    """Compact JSON of ``obj``, non-finite numbers as null."""
+    try:
+        return json.dumps(obj, allow_nan=False, separators=(",", ":"))
+    except ValueError:
+        # A NaN or an infinity somewhere (rare): walk the object only then, since the walk
+        # costs the robot's 100 Hz loop as much as the encoding itself.
+        return json.dumps(finite(obj), allow_nan=False, separators=(",", ":"))
+
+
 def loads(payload: bytes | None, *, what: str, max_bytes: int, max_depth: int) -> object:
     """The JSON value of ``payload``; BalanceBotError: INVALID_REQUEST for a payload that is
     empty, not UTF-8, not JSON or holds a non-finite number, LIMIT_EXCEEDED for one longer than

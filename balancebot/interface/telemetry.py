@@ -6,11 +6,9 @@ demo's report read it. Non-finite numbers travel as null.
 
 from __future__ import annotations
 
-import json
-import math
 from typing import Any
 
-from balancebot.interface import topics
+from balancebot.interface import strict_json, topics
 
 TELEMETRY_TOPIC = topics.STATE
 """The telemetry objects' channel."""
@@ -58,21 +56,6 @@ TELEMETRY_SCHEMA: dict[str, Any] = {
 }
 
 
-def _finite(obj: Any) -> Any:
-    if isinstance(obj, float):
-        return obj if math.isfinite(obj) else None
-    if isinstance(obj, dict):
-        return {key: _finite(value) for key, value in obj.items()}
-    if isinstance(obj, list | tuple):
-        return [_finite(value) for value in obj]
-    return obj
-
-
 def encode_message(message: dict) -> bytes:
     """The UTF-8 JSON of ``message`` with non-finite numbers as null."""
-    try:
-        return json.dumps(message, allow_nan=False, separators=(",", ":")).encode()
-    except ValueError:
-        # A NaN or an infinity somewhere (rare): walk the message only then, since the walk
-        # costs the robot's 100 Hz loop as much as the encoding itself.
-        return json.dumps(_finite(message), allow_nan=False, separators=(",", ":")).encode()
+    return strict_json.dumps(message).encode()

@@ -15,6 +15,7 @@ from pathlib import Path
 from typing import IO
 
 from balancebot.errors import BalanceBotError, ErrorCode
+from balancebot.interface import strict_json
 
 RunKey = tuple[str, str, int]
 
@@ -59,7 +60,7 @@ class ResultsStore:
         """Write one record and make it durable before returning."""
         if self._file is None:
             raise RuntimeError("ResultsStore.append before open")
-        line = json.dumps(record, allow_nan=False, separators=(",", ":")) + "\n"
+        line = strict_json.dumps(record) + "\n"  # an infinite clearance (no post) is null
         self._file.write(line.encode("utf-8"))
         self._file.flush()
         os.fsync(self._file.fileno())

@@ -93,3 +93,15 @@ def test_a_damaged_record_inside_the_file_is_an_error(tmp_path):
 def test_append_needs_open(tmp_path):
     with pytest.raises(RuntimeError):
         ResultsStore(tmp_path / "r.jsonl").append({"a": 1})
+
+
+def test_a_non_finite_figure_is_written_as_null(tmp_path):
+    # A scenario with no post has an infinite least clearance: the record must still be JSON.
+    store = ResultsStore(tmp_path / "runs.jsonl")
+    with store.open(resume=False):
+        store.append({"scenario": "task2-line", "driven_min_clearance_m": float("inf")})
+        store.append({"scenario": "x", "nested": [1.0, float("nan")]})
+    assert store.load() == [
+        {"scenario": "task2-line", "driven_min_clearance_m": None},
+        {"scenario": "x", "nested": [1.0, None]},
+    ]
