@@ -61,7 +61,6 @@ bench: $(STAMP)
 	$(BIN)/balancebot bench grid $(MOVINGAI)/Berlin_0_256.map \
 	  $(MOVINGAI)/Berlin_0_256.map.scen --json > out/bench/grid-berlin.json
 	$(BIN)/balancebot bench balance --json > out/bench/balance.json
-	$(BIN)/balancebot bench balance
 	cat out/bench/summary.txt out/bench/drive/summary.txt
 
 # >= 10,000 fuzz cases over the scenario loader and the service's payloads, and the 60 s load

@@ -36,7 +36,10 @@ def run(args) -> int:
     def control_cpu(controller: str) -> dict:
         options = BudgetOptions(seconds=args.control_seconds, link="none", controller=controller)
         result = run_budget(options)
-        return {"ok": result["ok"], **result["period_cpu_ms"]}
+        # The budget's own ``ok`` also asks that no laptop library is loaded, which this
+        # process (the balance bench, on the laptop) cannot meet: here a period is measured,
+        # and it counts when the robot did not fall (`bench control` checks the install).
+        return {"ok": not result["fell"], **result["period_cpu_ms"]}
 
     result = bench_balance(args.seeds, control_cpu)
     if args.json:
