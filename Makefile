@@ -27,7 +27,9 @@ format: $(STAMP)
 demo: $(STAMP)
 	$(BIN)/balancebot demo --out out/demo
 
-# The standard benchmark set (<= 10 minutes here): planners against the exact optimum on the
+# The standard benchmark set, about 15 minutes here from scratch (2026-12-22: over its 10-minute
+# budget since the minimum-time reference and the balance bench joined; trimming it is open):
+# planners against the exact optimum on the
 # shipped, OMPL's disk and generated sets, the time plans driven and against the minimum-time
 # reference (CasADi + IPOPT, 60 s at most a case), task4 in 10 worlds that differ from the model
 # (bench robust; 100 for the issue-24 figures), and the grid A* on MovingAI maps; out/bench/ gets the
