@@ -13,6 +13,13 @@ Gyrodometry (Borenstein & Feng 1996; Team 8 / aditya in research section 2): per
 gyro's yaw increment differs from the encoders' by more than a threshold (a wheel slipped), the
 gyro's increment is used, otherwise the encoders'. ``heading_source="gyro"`` always integrates
 the gyro (after the bias measured at calibration is removed).
+
+The encoders count the wheels' turn *against the body* (the motors are bolted to it), so a
+balancing robot that leans forward by ``d pitch`` reads ``d pitch`` of wheel turn less than it
+rolled: every lean would look like motion (the cascade's speed has the same correction, the
+``R pitch_rate`` term of ``cascade.py``). Given the body's pitch, the odometry adds its change
+back to both wheels' counts. On task 4's tight gates this was most of the pose error: up to
+1.6 cm transient (r x 0.3 rad of lean at the hardest braking), 0.6 cm without it.
 """
 
 from __future__ import annotations
@@ -95,6 +102,7 @@ class Odometry:
         """Set the pose; the next update only records the encoder counts it is given."""
         self.x, self.y, self.theta = (float(v) for v in pose)
         self._last_counts: tuple[float, float] | None = None
+        self._last_pitch: float | None = None
         self.distance = 0.0
         self.gyro_steps = 0
 
@@ -118,14 +126,24 @@ class Odometry:
         counts_right: float,
         yaw_rate: float | None = None,
         dt: float = 0.0,
+        pitch: float | None = None,
     ) -> OdometryPose:
-        """Advance with the cumulative counts of each wheel and the gyro yaw rate (rad/s)."""
+        """Advance with the cumulative counts of each wheel, the gyro yaw rate (rad/s) and the
+        body's pitch (rad, forward lean positive; None: the encoders alone, a body that does
+        not lean)."""
         if self._last_counts is None:
             self._last_counts = (counts_left, counts_right)
+            self._last_pitch = pitch
             return self.pose
         p = self.params
-        d_left = p.wheel_distance(counts_left - self._last_counts[0], p.wheel_diameter_left)
-        d_right = p.wheel_distance(counts_right - self._last_counts[1], p.wheel_diameter_right)
+        lean = 0.0  # counts the body's lean since the last update took from both wheels
+        if pitch is not None and self._last_pitch is not None:
+            lean = (pitch - self._last_pitch) * p.counts_per_rev / (2.0 * math.pi)
+        self._last_pitch = pitch
+        d_left = p.wheel_distance(counts_left - self._last_counts[0] + lean, p.wheel_diameter_left)
+        d_right = p.wheel_distance(
+            counts_right - self._last_counts[1] + lean, p.wheel_diameter_right
+        )
         self._last_counts = (counts_left, counts_right)
         d_center = 0.5 * (d_left + d_right)
         d_theta = self._heading_increment((d_right - d_left) / p.wheel_base, yaw_rate, dt)

@@ -120,9 +120,11 @@ class RobotRig:
         if self.controller.calibration.gyro_done and not self._bias_set:
             self.odometry.gyro_bias = self.controller.calibration.gyro_yaw_bias
             self._bias_set = True
-        # The gyro turns with the body: a lean of pitch shows the heading rate as r cos(pitch).
+        # The gyro turns with the body: a lean of pitch shows the heading rate as r cos(pitch);
+        # the encoders count the wheels against the body, so its lean is added back.
         pitch = self.controller.pitch
-        self.odometry.update(s.enc_left, s.enc_right, s.gyro_yaw / math.cos(pitch), self.dt)
+        yaw_rate = s.gyro_yaw / math.cos(pitch)
+        self.odometry.update(s.enc_left, s.enc_right, yaw_rate, self.dt, pitch=pitch)
         self._sensors = s
         if self.estimator is not None:
             self.estimator.update(self)

@@ -174,7 +174,10 @@ class SimRig:
         # The gyro turns with the body: a lean of pitch shows the heading rate as r cos(pitch).
         # (The lean is bounded so a fallen robot's reading stays finite.)
         pitch = min(abs(self.controller.pitch), 1.0) if self.kind == "dynamic" else 0.0
-        self.odometry.update(s.enc_left, s.enc_right, s.gyro_yaw / math.cos(pitch), self.dt)
+        # The encoders count the wheels against the body: its lean is added back (odometry.py).
+        lean = self.controller.pitch if self.kind == "dynamic" else None
+        yaw_rate = s.gyro_yaw / math.cos(pitch)
+        self.odometry.update(s.enc_left, s.enc_right, yaw_rate, self.dt, pitch=lean)
         self._sensors = s
         if self.estimator is not None:
             self.estimator.update(self)

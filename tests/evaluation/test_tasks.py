@@ -149,6 +149,17 @@ def test_short_line_is_straight_and_stops_at_the_end():
     assert result.duration_s < 3.0 / 1.0 + 2.0
 
 
+def test_odometry_does_not_take_the_lean_for_motion():
+    # Speeding up to 1 m/s and braking the body leans by a quarter radian: the encoders, which
+    # count the wheels against the body, read r x pitch less than was rolled (11 mm here) until
+    # the odometry adds the lean back (odometry.py). What is left is the 0.5 % wheel mismatch.
+    result = run_line(TaskOptions(tracker="pursuit", speed=1.0), length=1.5)
+    trace = result.drive.rig.trace
+    assert np.max(np.abs(trace.array("truth")[:, 3])) > 0.2
+    error = np.hypot(*(trace.array("truth")[:, :2] - trace.array("odometry")[:, :2]).T)
+    assert np.max(error) < 0.004
+
+
 def test_one_lap_of_the_gates_without_contact():
     from balancebot.scenario.loader import load_scenario
 

@@ -173,3 +173,21 @@ def test_umbmark_score_and_centres():
     assert result.alpha == pytest.approx(0.2 / -4.0)
     with pytest.raises(ValueError):
         umbmark_correction([], [(0.0, 0.0)], 1.0, PARAMS)
+
+
+def test_a_lean_is_no_motion():
+    # The encoders count the wheels against the body: leaning forward by 0.2 rad on the spot
+    # reads 0.2 rad of wheel turn backwards on both sides, which the pitch gives back.
+    lean = 0.2
+    back = -lean * CPR / (2.0 * math.pi)
+    odo = Odometry(PARAMS)
+    odo.update(0.0, 0.0, pitch=0.0)
+    pose = odo.update(back, back, pitch=lean)
+    assert math.hypot(pose.x, pose.y) == pytest.approx(0.0, abs=1e-12)
+    # Rolling 0.1 m while leaning: the wheels turned 0.1 m's worth, the encoders less.
+    pose = odo.update(back + counts(0.1), back + counts(0.1), pitch=lean)
+    assert pose.x == pytest.approx(0.1)
+    # Without the pitch (a body that does not lean) the counts are taken as they are.
+    plain = Odometry(PARAMS)
+    plain.update(0.0, 0.0)
+    assert plain.update(back, back).x == pytest.approx(-lean * D / 2)
