@@ -64,3 +64,34 @@ def stop_margin(speed_mps: float) -> float:
     (m/s, its magnitude), m."""
     grown = STOP_MARGIN_FLOOR_M + STOP_MARGIN_PER_SPEED_S * abs(speed_mps)
     return min(PLAN_STOP_MARGIN_M, grown)
+
+
+TRACKING_ERROR_FLOOR_M = 0.003
+"""How far the trajectory tracker strays from its path when slow, m (on the dynamic simulator,
+steering by the true pose: within 2.7 mm of its path through ``tight-gates``)."""
+TRACKING_ERROR_PER_SPEED_S = 0.015
+"""Metres more it strays per m/s of planned speed (2.3 cm at 1.3 m/s on the nominal robot)."""
+
+MONITOR_REACTION_S = 0.3
+"""Seconds of travel at the commanded speed before the monitor's braking takes hold (its
+``MonitorParams.reaction_s``: a balancing robot must first roll forward to lean back)."""
+MONITOR_DECEL_MPS2 = 1.45
+"""The braking the monitor counts on, m/s² (its ``MonitorParams.decel_mps2``)."""
+
+
+def braking_distance(speed_mps: float) -> float:
+    """Metres the monitor counts from ``speed_mps`` (m/s) until stopped: reaction, braking."""
+    v = abs(speed_mps)
+    return v * MONITOR_REACTION_S + v * v / (2.0 * MONITOR_DECEL_MPS2)
+
+
+def stopping_speed(distance_m):
+    """The speed, m/s, whose :func:`braking_distance` is ``distance_m`` (m, >= 0; a float or
+    a numpy array alike)."""
+    a, t = MONITOR_DECEL_MPS2, MONITOR_REACTION_S
+    return a * ((t * t + 2.0 * distance_m / a) ** 0.5 - t)
+
+
+def full_margin_speed() -> float:
+    """The speed from which the plan monitor keeps its whole margin, m/s (0.16)."""
+    return (PLAN_STOP_MARGIN_M - STOP_MARGIN_FLOOR_M) / STOP_MARGIN_PER_SPEED_S

@@ -38,6 +38,7 @@ import numpy as np
 from balancebot.controller.tracking.monitor_obstacles import (
     MonitorObstacles,
 )
+from balancebot.model import margins
 
 GUARD_MODES: tuple[str, ...] = ("on", "off", "slow-only")
 STATES: tuple[str, ...] = ("clear", "slow", "stop")
@@ -70,8 +71,8 @@ class MonitorParams:
     max_chords: most chords per check (longer chords past it; their sagitta is accounted).
     """
 
-    decel_mps2: float = 1.45
-    reaction_s: float = 0.3
+    decel_mps2: float = margins.MONITOR_DECEL_MPS2
+    reaction_s: float = margins.MONITOR_REACTION_S
     stop_margin_m: float = 0.03
     min_speed_mps: float = 0.02
     chord_m: float = 0.05

@@ -31,6 +31,7 @@ from balancebot.model.limits import DriveLimits, derive_limits
 from balancebot.model.margins import planned_limits
 from balancebot.planner_service.mission import shaped_waypoints, shaping
 from balancebot.planner_service.mission.postprocess import polyline_length
+from balancebot.planner_service.mission.room import room_cap
 from balancebot.planner_service.mission.sequencing import LegSpec
 from balancebot.planner_service.trajectory.mission import time_mission
 from balancebot.planner_service.trajectory.stops import time_polyline_with_stops
@@ -163,12 +164,19 @@ def _fastest(route, limits: DriveLimits) -> tuple[Plan, Trajectory]:
     parts = route_parts(route.legs)
     shaped = shaping.shape_route(route.scenario, parts, route.spaces, limits)
     theta = route.scenario.start.theta
+    cap = room_cap(route.scenario, route.plan.extra.get("clearance_m", 0.0))
     if parts.lap is None:
         xy = np.vstack([shaped.first, shaped.last[1:]])
-        traj = time_path(xy, limits, start_heading=theta)
+        traj = time_path(xy, limits, start_heading=theta, cap=cap)
     else:
         traj = time_mission(
-            shaped.first, shaped.lap, parts.count, shaped.last, limits, start_heading=theta
+            shaped.first,
+            shaped.lap,
+            parts.count,
+            shaped.last,
+            limits,
+            start_heading=theta,
+            cap=cap,
         )
     waypoints, lap = shaped_waypoints.waypoints_of(route.scenario, shaped, parts)
     route_block = route.plan.lap_block

@@ -29,6 +29,7 @@ from balancebot.planner_service.trajectory.timing import (
     DEFAULT_DT_S,
     HEADING_SMOOTHING_M,
     MAX_SPACING_M,
+    SpeedCap,
     drive_pieces,
     path_piece,
     time_path,
@@ -56,30 +57,35 @@ def time_mission(
     method: str = "forward-backward",
     smoothing_m: float = HEADING_SMOOTHING_M,
     v_start: float = 0.0,
+    cap: SpeedCap | None = None,
 ) -> Trajectory:
     """The fastest trajectory along ``first``, ``lap`` x ``count``, ``last``, from ``v_start``
     (m/s: a robot already moving, a replan) to rest.
 
     Paths are (N x 2) metres; ``lap`` must start and end at the junction, where ``first`` ends
-    and ``last`` begins (either may be that single point). Headings, ``dt_s``, ``method`` and
-    ``smoothing_m`` are as for ``timing.time_path``. From four laps on the result carries a
-    repeat block of one middle lap.
+    and ``last`` begins (either may be that single point). Headings, ``dt_s``, ``method``,
+    ``smoothing_m`` and ``cap`` (a speed cap by place) are as for ``timing.time_path``. From
+    four laps on the result carries a repeat block of one middle lap.
     """
     first, lap, last = _dense(first), _dense(lap), _dense(last)
     if len(lap) < 2 or np.hypot(*(lap[0] - lap[-1])) > 1e-6:
         raise ValueError("the lap must be a closed path of at least two points")
     if count < TIMED_COPIES:
         xy = joined(first, *[lap] * count, last)
-        return time_path(xy, limits, start_heading, end_heading, dt_s, method, smoothing_m, v_start)
+        return time_path(
+            xy, limits, start_heading, end_heading, dt_s, method, smoothing_m, v_start, cap
+        )
     geometry = path_geometry(joined(first, *[lap] * TIMED_COPIES, last), smoothing_m)
-    drive = path_piece(geometry, limits, v_start, method=method)
+    drive = path_piece(geometry, limits, v_start, method=method, cap=cap)
     # Node index where each timed copy of the lap starts (and where the fourth ends).
     bounds = [len(first) - 1 + j * (len(lap) - 1) for j in range(TIMED_COPIES + 1)]
     second = drive.v[bounds[1] : bounds[2] + 1]
     third = drive.v[bounds[2] : bounds[3] + 1]
     if np.max(np.abs(second - third)) > PERIODIC_TOL:
         xy = joined(first, *[lap] * count, last)
-        return time_path(xy, limits, start_heading, end_heading, dt_s, method, smoothing_m, v_start)
+        return time_path(
+            xy, limits, start_heading, end_heading, dt_s, method, smoothing_m, v_start, cap
+        )
     return _repeated(geometry, drive, bounds, count, limits, start_heading, end_heading, dt_s)
 
 

@@ -33,6 +33,7 @@ rotation in place; likewise at the end when a final heading is asked.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 
 import numpy as np
 
@@ -56,12 +57,19 @@ def tangential_bounds(geometry: PathGeometry, limits: DriveLimits) -> tuple[np.n
     return np.minimum(limits.accel_mps2, share), np.minimum(limits.decel_mps2, share)
 
 
-def speed_caps(geometry: PathGeometry, limits: DriveLimits, yaw: bool = True) -> np.ndarray:
+SpeedCap = Callable[[np.ndarray], np.ndarray]
+"""A speed cap by place: ``(n, 2)`` positions (m) to their highest speeds (m/s)."""
+
+
+def speed_caps(
+    geometry: PathGeometry, limits: DriveLimits, yaw: bool = True, cap: SpeedCap | None = None
+) -> np.ndarray:
     """The velocity-limit curve at the nodes, m/s (module docstring); ``yaw``: with the yaw
-    acceleration's cap (TOPP-RA takes that bound as a constraint of its own instead)."""
+    acceleration's cap (TOPP-RA takes that bound as a constraint of its own instead); ``cap``:
+    a further cap by place (the room there, ``model/margins.py``)."""
     k = np.abs(geometry.kappa)
     with np.errstate(divide="ignore"):
-        cap = np.minimum.reduce(
+        bound = np.minimum.reduce(
             [
                 limits.wheel_speed_mps / (1.0 + 0.5 * limits.wheel_base_m * k),
                 np.sqrt(limits.lateral_accel_mps2 / k),
@@ -69,8 +77,8 @@ def speed_caps(geometry: PathGeometry, limits: DriveLimits, yaw: bool = True) ->
             ]
         )
     nodes = np.empty(len(geometry.s))
-    nodes[0], nodes[-1] = cap[0], cap[-1]
-    nodes[1:-1] = np.minimum(cap[:-1], cap[1:])
+    nodes[0], nodes[-1] = bound[0], bound[-1]
+    nodes[1:-1] = np.minimum(bound[:-1], bound[1:])
     if yaw and len(k) > 1:
         # The curvature's rate at the inner nodes, and the yaw acceleration it leaves for v².
         ds = np.diff(geometry.s)
@@ -81,6 +89,8 @@ def speed_caps(geometry: PathGeometry, limits: DriveLimits, yaw: bool = True) ->
         left = limits.yaw_accel_rps2 - turning
         with np.errstate(divide="ignore"):
             nodes[1:-1] = np.minimum(nodes[1:-1], np.sqrt(left / rate))
+    if cap is not None:
+        nodes = np.minimum(nodes, cap(geometry.xy))
     return nodes
 
 
@@ -93,10 +103,14 @@ def _bounded(caps: np.ndarray, v_start: float, v_end: float) -> np.ndarray:
 
 
 def speeds_forward_backward(
-    geometry: PathGeometry, limits: DriveLimits, v_start: float = 0.0, v_end: float = 0.0
+    geometry: PathGeometry,
+    limits: DriveLimits,
+    v_start: float = 0.0,
+    v_end: float = 0.0,
+    cap: SpeedCap | None = None,
 ) -> np.ndarray:
     """The time-optimal node speeds, m/s, by the vectorised forward-backward pass."""
-    w = _bounded(speed_caps(geometry, limits), v_start, v_end)
+    w = _bounded(speed_caps(geometry, limits, cap=cap), v_start, v_end)
     accel, decel = tangential_bounds(geometry, limits)
     ds = np.diff(geometry.s)
     up = np.concatenate([[0.0], np.cumsum(2.0 * accel * ds)])
@@ -173,10 +187,12 @@ def path_piece(
     v_start: float = 0.0,
     v_end: float = 0.0,
     method: str = "forward-backward",
+    cap: SpeedCap | None = None,
 ) -> PathPiece:
-    """The path driven at its time-optimal speeds, found by ``method`` (one of :data:`METHODS`)."""
+    """The path driven at its time-optimal speeds, found by ``method`` (one of :data:`METHODS`),
+    under ``cap`` too (forward-backward only)."""
     if method == "forward-backward":
-        v = speeds_forward_backward(geometry, limits, v_start, v_end)
+        v = speeds_forward_backward(geometry, limits, v_start, v_end, cap)
     elif method == "toppra":
         v = speeds_toppra(geometry, limits, v_start, v_end)
     else:
@@ -197,11 +213,12 @@ def drive_pieces(
     method: str = "forward-backward",
     drive: PathPiece | None = None,
     v_start: float = 0.0,
+    cap: SpeedCap | None = None,
 ) -> list[Piece]:
     """Rotation to the path's tangent (if needed), the path, and the final rotation (if asked);
     the path entered at ``v_start`` m/s (then no rotation may come first)."""
     if drive is None:
-        drive = path_piece(geometry, limits, v_start, method=method)
+        drive = path_piece(geometry, limits, v_start, method=method, cap=cap)
     (x0, y0), (x1, y1) = geometry.xy[0], geometry.xy[-1]
     pieces: list[Piece] = []
     if start_heading is not None:
@@ -221,6 +238,7 @@ def time_path(
     method: str = "forward-backward",
     smoothing_m: float = HEADING_SMOOTHING_M,
     v_start: float = 0.0,
+    cap: SpeedCap | None = None,
 ) -> Trajectory:
     """The fastest trajectory along the path ``xy`` (N x 2, m), from ``v_start`` m/s to rest.
 
@@ -232,13 +250,16 @@ def time_path(
     at the end, or None. ``method``: "forward-backward" (the default, exact and fast) or
     "toppra". ``smoothing_m``: the headings' smoothing (against resampling noise, which would
     make ``omega`` jitter), m. ``v_start``: the speed at the first point (a robot already
-    moving along the path's first tangent), m/s. Raises ValueError for a path of fewer than two
-    distinct points, or a ``v_start`` above the path's first speed cap or too fast to brake.
+    moving along the path's first tangent), m/s. ``cap``: a speed cap by place. Raises
+    ValueError for a path of fewer than two distinct points, or a ``v_start`` above the path's
+    first speed cap or too fast to brake.
     """
     if not 0.0 < dt_s <= 0.05:
         raise ValueError(f"dt_s must be in (0, 0.05] s, got {dt_s}")
     geometry = path_geometry(densify(xy, MAX_SPACING_M), smoothing_m)
-    pieces = drive_pieces(geometry, limits, start_heading, end_heading, method, v_start=v_start)
+    pieces = drive_pieces(
+        geometry, limits, start_heading, end_heading, method, v_start=v_start, cap=cap
+    )
     return sample_pieces(pieces, dt_s, limits)
 
 
