@@ -25,6 +25,15 @@ margin does too: :data:`STOP_MARGIN_FLOOR_M` at rest, growing by
 The monitor (``controller/tracking/collision_monitor.py``) checks a blocked command again at
 the speed whose own margin fits the room there, and lets that creep through.
 
+**The room a plan's speed needs.** A plan slows where the room is small
+(``planner_service/mission/room.py``): at every point its footprint keeps the tracker's error
+at the planned speed (:data:`TRACKING_ERROR_FLOOR_M` plus :data:`TRACKING_ERROR_PER_SPEED_S`
+per m/s) and the monitor's margin at that speed out to the monitor's braking distance
+(:func:`braking_distance`, the monitor's own reaction and braking), so the monitor lets the
+planned speed through. Before this cap ``tight-gates`` was timed through its gates at 0.58 m/s,
+the monitor cut the speed under the tracker for 20 s of its 36, and the robot, behind its
+reference, cut the bends into the posts (9 cm deep).
+
 Ground layer, numpy-free: the controller imports it on the robot.
 """
 
