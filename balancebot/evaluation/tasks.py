@@ -73,7 +73,9 @@ def drive(rig: SimRig, tracker, timeout_s: float, guard=None, watch=None, world=
             world.update(rig, rig.t - began)
         v, omega, lean = _references(rig, tracker)
         ahead = tracker.ahead(rig.pose) if hasattr(tracker, "ahead") else None
-        guarded_step(rig, guard, v, omega, manual=False, pitch_offset=lean, ahead=ahead)
+        share = guarded_step(rig, guard, v, omega, manual=False, pitch_offset=lean, ahead=ahead)
+        if hasattr(tracker, "guard_share"):
+            tracker.guard_share = share
     duration = rig.t - began
     completed = tracker.done and not rig.fallen
     for _ in range(round(HOLD_S / rig.dt)):

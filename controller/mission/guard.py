@@ -116,19 +116,22 @@ def guarded_step(
     manual: bool,
     pitch_offset: float = 0.0,
     ahead=None,
-):
+) -> float:
     """Step ``rig`` one period with ``(v, omega)`` through ``guard`` (None: straight to the
     cascade), and score the pose it got to. ``pitch_offset`` is the tracker's lean
     feed-forward (rad); a command the guard cuts drops it, since the lean was for the planned
     acceleration, not the braking the guard asks. ``ahead``: the path the tracker is about to
-    drive (a trajectory's), checked instead of the commanded arc."""
+    drive (a trajectory's), checked instead of the commanded arc. Returns the share of the
+    command's speed the guard let through (1: all of it; a trajectory tracker's reference
+    slows by it, ``TrajectoryTracker.guard_share``)."""
     if guard is None:
         rig.step(v, omega, pitch_offset)
-        return
+        return 1.0
     guarded_v, guarded_omega = guard.filter(rig.dt, rig.pose, v, omega, manual=manual, ahead=ahead)
     lean = pitch_offset if (guarded_v, guarded_omega) == (v, omega) else 0.0
     rig.step(guarded_v, guarded_omega, lean)
     guard.observe(rig.t, rig.pose, forward_speed(rig))
+    return abs(guarded_v) / abs(v) if abs(v) > 0.0 else 1.0
 
 
 class MissionGuard:

@@ -265,9 +265,11 @@ class MissionRunner:
         v, omega = self._references(now)
         manual = self.state == MissionState.MANUAL
         ahead = self._tracker.ahead(self.rig.pose) if self._lean_applies() else None
-        guarded_step(
+        share = guarded_step(
             self.rig, self.guard, v, omega, manual=manual, pitch_offset=self._lean(), ahead=ahead
         )
+        if ahead is not None:  # a trajectory tracker drove: its reference waits for the robot
+            self._tracker.guard_share = share
         if self.rig.fallen and self.state != MissionState.FALLEN:
             self.state = MissionState.FALLEN
             self.message = "the robot fell"

@@ -6,15 +6,25 @@ period ``tau`` advances by ``dt * rate``, and ``rate`` drops below 1 when the ro
 behind its reference (along-track error over ``slack_m``), so a robot that cannot keep up slows
 the whole reference down instead of cutting across to catch it. ``rate`` changes no faster than
 ``rate_accel``, which keeps the reference's own acceleration within the robot's (a resumed
-trajectory starts at ``rate`` 0 and ramps up: it may resume anywhere, even mid-bend).
+trajectory starts at ``rate`` 0 and ramps up: it may resume anywhere, even mid-bend). A
+command the collision monitor cuts slows ``rate`` by the same share (``guard_share``, set by the
+loop), so that the reference waits for a robot held back in a narrow gate.
 
 On the reference ``(x_r, y_r, theta_r, v_r, omega_r)`` the commands are Kanayama's tracking law
 (Kanayama et al., ICRA 1990) on the errors in the robot's frame::
 
     v     = v_r cos(e_theta) + k_x e_x
-    omega = omega_r + v_r (k_y e_y + k_theta sin(e_theta))
+    omega = omega_r + v_r (g² k_y e_y + g k_theta sin(e_theta))
 
-plus the feed-forward a balancing robot needs: it accelerates by leaning, and it must lean
+The gains act per metre driven: the cross-track error decays as ``e'' + k_theta e' + k_y e = 0``
+in arc length, so its natural frequency in time, ``v_r sqrt(k_y)``, falls with the speed, and a
+slow robot steers out an error over the same 30 cm as a fast one: far too long for a gate that
+leaves 7 mm a side after a hairpin. Below ``lateral_bandwidth_rps / sqrt(k_y)`` (1.1 m/s) both
+lateral gains grow by ``g = lateral_bandwidth_rps / (v_r sqrt(k_y))`` (``k_y g²``,
+``k_theta g``: the same damping, a time-domain frequency kept at ``lateral_bandwidth_rps``),
+down to ``bandwidth_floor_mps``.
+
+Plus the feed-forward a balancing robot needs: it accelerates by leaning, and it must lean
 *before* the speed changes (the wheels first roll back: non-minimum phase), so the pitch
 set-point gets ``atan(a_r / g)`` of the acceleration planned ``lean_lead_s`` ahead.
 
@@ -61,6 +71,10 @@ class TrajectoryParams:
     overtime_s: seconds after the trajectory's end at which it is done regardless.
     max_correction_mps: bound on the along-track feedback ``k_x e_x``, m/s (a robot resumed
         0.5 m off its path would otherwise be sent 1 m/s at once; the runner slews it too).
+    lateral_bandwidth_rps: the least natural frequency of the cross-track error in time, rad/s
+        (0: none, Kanayama's gains at every speed; module docstring).
+    bandwidth_floor_mps: reference speed below which the gains no longer grow, m/s (the
+        cross-track error cannot be steered out without driving: at rest the gains vanish).
     """
 
     k_x: float = 2.0
@@ -75,6 +89,8 @@ class TrajectoryParams:
     goal_tolerance_m: float = 0.03
     overtime_s: float = 3.0
     max_correction_mps: float = 0.5
+    lateral_bandwidth_rps: float = 6.0
+    bandwidth_floor_mps: float = 0.05
 
 
 @dataclass(frozen=True, eq=False)
@@ -168,6 +184,10 @@ class TrajectoryTracker:
         self.rate_cap = 1.0
         """Upper bound on ``rate`` (1: as planned): a robot whose limits have fallen below the
         plan's (a sagging battery) drives the whole reference slower (time scaling)."""
+        self.guard_share = 1.0
+        """The share of the last command's speed the collision monitor let through (the loop
+        sets it): the reference slows by it, so that a robot the monitor holds back in a narrow
+        gate does not fall behind its reference, then cut the next bend to catch it up."""
         self._overtime = 0.0
         self.done = False
         self.at_goal = False
@@ -246,16 +266,27 @@ class TrajectoryTracker:
         bound = p.max_correction_mps
         correction = max(-bound, min(bound, p.k_x * ex))
         v = vr * math.cos(eth) + correction
-        omega = wr + vr * (p.k_y * ey + p.k_theta * math.sin(eth))
+        g = self._lateral_gain(vr)
+        omega = wr + vr * (g * g * p.k_y * ey + g * p.k_theta * math.sin(eth))
         self.pitch_offset = self._lean(self.tau + p.lean_lead_s)
         if self.done:
             v, omega, self.pitch_offset = correction, p.k_theta * math.sin(eth), 0.0
         return v, omega
 
+    def _lateral_gain(self, vr: float) -> float:
+        """The factor ``g`` on the lateral gains at reference speed ``vr`` (module docstring)."""
+        p = self.params
+        if p.lateral_bandwidth_rps <= 0.0:
+            return 1.0
+        speed = max(abs(vr), p.bandwidth_floor_mps)
+        return max(1.0, p.lateral_bandwidth_rps / (speed * math.sqrt(p.k_y)))
+
     def _advance(self, dt: float, lag: float, xy: tuple[float, float]) -> None:
         p = self.params
         wanted = 1.0 - p.slow_gain * max(0.0, lag - p.slack_m)
         wanted = min(self.rate_cap, 1.0, max(0.0, wanted))
+        if self.guard_share < 1.0:
+            wanted = min(wanted, self.rate * self.guard_share)
         step = p.rate_accel * dt
         self.rate = min(self.rate + step, max(self.rate - step, wanted))
         self.tau = min(self.duration, self.tau + dt * self.rate)

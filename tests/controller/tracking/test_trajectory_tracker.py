@@ -99,6 +99,54 @@ def test_a_robot_held_back_slows_the_reference_instead_of_cutting_across(circle_
     assert tracker.rate < 0.2
 
 
+def unicycle_offset(speed: float, offset: float, seconds: float, params=None) -> float:
+    """The cross-track error left after ``seconds`` of following a straight line at ``speed``
+    from ``offset`` metres beside it (an exact unicycle: the commands are driven as given)."""
+    n = 400
+    t = np.linspace(0.0, n * 0.02, n + 1)
+    rows = np.column_stack([t, speed * t, 0 * t, 0 * t, np.full(n + 1, speed), 0 * t])
+    tracker = TrajectoryTracker(rows, params)
+    x, y, theta = 0.0, offset, 0.0
+    for _ in range(round(seconds / 0.01)):
+        v, w = tracker.step(0.01, (x, y, theta))
+        x, y = (
+            x + v * 0.01 * math.cos(theta + 0.005 * w),
+            y + v * 0.01 * math.sin(theta + 0.005 * w),
+        )
+        theta += w * 0.01
+    return abs(y)
+
+
+def test_a_slow_robot_steers_out_a_cross_track_error_as_quickly_as_a_fast_one():
+    # Per metre driven Kanayama's gains steer 2 cm out over ~30 cm: at 0.1 m/s, 3 s. The
+    # lateral bandwidth floor keeps the time it takes (the fast robot's ~1 s) at any speed.
+    slow, fast = unicycle_offset(0.1, 0.02, 1.5), unicycle_offset(1.0, 0.02, 1.5)
+    assert fast < 0.003
+    assert slow < 0.003
+    unfloored = TrajectoryParams(lateral_bandwidth_rps=0.0)
+    assert unicycle_offset(0.1, 0.02, 1.5, unfloored) > 0.005  # what the floor is for
+
+
+def test_a_command_the_monitor_cuts_slows_the_reference_as_much(circle_rows):
+    tracker = TrajectoryTracker(circle_rows)
+
+    def follow(periods: int) -> None:  # the robot exactly on its reference
+        for _ in range(periods):
+            tracker.step(0.01, tracker.reference(tracker.tau)[:3])
+
+    follow(100)
+    assert tracker.rate == pytest.approx(1.0)
+    tracker.guard_share = 0.5
+    follow(1)
+    # The rate falls at most by ``rate_accel`` per second, toward half of what it was.
+    assert tracker.rate == pytest.approx(1.0 - TrajectoryParams().rate_accel * 0.01)
+    follow(30)
+    assert tracker.rate < 0.5 + 1e-9
+    tracker.guard_share = 1.0  # let through again: it ramps back up
+    follow(50)
+    assert tracker.rate == pytest.approx(1.0)
+
+
 def test_a_resumed_tracker_starts_where_the_robot_stands_and_at_rest(circle_rows):
     mid = len(circle_rows) // 2
     pose = tuple(circle_rows[mid, 1:4])
