@@ -184,6 +184,21 @@ def test_one_lap_of_the_gates_without_contact():
     }
 
 
+def test_a_lap_of_tight_gates_without_contact():
+    # 7.5 mm a side: the plan slows where the room is small, the tracker steers its error out
+    # at low speed too, and the odometry no longer takes the lean for motion. It touched by
+    # 9 cm (the monitor cut the speed under the tracker, which cut the bends into the posts).
+    from balancebot.scenario.loader import load_scenario
+
+    scenario = replace(load_scenario("tight-gates"), laps=1)
+    plan, margin = plan_gates(scenario)
+    result = run_gates(TaskOptions(tracker="trajectory"), scenario, plan, margin)
+    assert result.laps_completed == 1 and not result.fell
+    assert result.min_clearance_m > 0.0
+    assert result.ok
+    assert result.duration_s <= 1.05 * result.planned_time_s
+
+
 def cli_json(capsys, argv) -> dict:
     assert main(argv) == 0
     return json.loads(capsys.readouterr().out)
