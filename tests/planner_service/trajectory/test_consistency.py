@@ -43,30 +43,31 @@ def assert_consistent(traj) -> None:
 
 
 KNOWN_INCONSISTENT = {"tight-gates"}
-"""Its shaped way to the goal leaves the lap with a 0.5 rad kink at the junction, where the
-smoothed headings part from the chords by up to 3 mm a step (issue 26: not fixed yet)."""
+"""Its route is driven unshaped, with corners (the gates' exits turn by 0.5 rad and more),
+where the smoothed headings part from the chords: slowed there for the room, up to 2.3 mm a
+step beyond the tolerance (issue 26: not fixed yet)."""
 
 
 @pytest.mark.parametrize("objective", ["time", "length"])
 @pytest.mark.parametrize("name", catalog.valid_names())
 def test_every_shipped_trajectory_follows_from_its_speeds(name, objective):
     if name in KNOWN_INCONSISTENT and objective == "time":
-        pytest.xfail("a 0.5 rad kink where its way to the goal leaves the lap")
+        pytest.xfail("the smoothed headings part from the chords at its corners")
     for clearance in (0.0, 0.05):
         options = PlanOptions(objective=objective, clearance_m=clearance)
         plan = plan_mission(load_scenario(name), options)
         assert_consistent(from_wire(plan.extra["trajectory"]))
 
 
-GENERATED_INCONSISTENT = {9, 19}
-"""Generated layouts whose trajectory misses by 0.2-0.3 mm beyond the position tolerance at
-one step (issue 26: not fixed yet)."""
+GENERATED_INCONSISTENT = {9}
+"""Generated layouts whose trajectory misses by 0.4 mm beyond the position tolerance at one
+step, in a bend at 0.44 m/s (issue 26: not fixed yet; seed 19 passes)."""
 
 
 @pytest.mark.parametrize("seed", range(20))
 def test_generated_trajectories_follow_from_their_speeds(seed):
     if seed in GENERATED_INCONSISTENT:
-        pytest.xfail("0.2-0.3 mm beyond the position tolerance at one step")
+        pytest.xfail("0.4 mm beyond the position tolerance at one step")
     options = LayoutOptions(gates=3 + seed % 3, obstacles=2 * (seed % 2), laps=1 + seed % 2)
     plan = plan_mission(generate_layout(seed, options), PlanOptions(objective="time"))
     assert_consistent(from_wire(plan.extra["trajectory"]))
