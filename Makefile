@@ -27,14 +27,15 @@ format: $(STAMP)
 demo: $(STAMP)
 	$(BIN)/balancebot demo --out out/demo
 
-# The standard benchmark set, about 15 minutes here from scratch (2026-12-22: over its 10-minute
-# budget since the minimum-time reference and the balance bench joined; trimming it is open):
-# planners against the exact optimum on the
-# shipped, OMPL's disk and generated sets, the time plans driven and against the minimum-time
-# reference (CasADi + IPOPT, 60 s at most a case), task4 in 10 worlds that differ from the model
-# (bench robust; 100 for the issue-24 figures), and the grid A* on MovingAI maps; out/bench/ gets the
-# tables, box plots, OMPL logs and databases. --resume reuses finished runs: rm -rf out/bench
-# for a fresh one.
+# The standard benchmark set, about 8 minutes here from scratch (2026-12-22, measured step by
+# step as CPU seconds, single-threaded steps: standard 205, drive 85, a quarter of the circles
+# 75, generated 42, robust 19, grids 9, balance 15): planners against the exact optimum on the
+# shipped, OMPL's disk (every 4th of its 100 queries; `--set circles` alone for all, about
+# 5 min more) and generated sets, the time plans driven and against the minimum-time reference
+# (CasADi + IPOPT, 60 s at most a case), task4 in 10 worlds that differ from the model (bench
+# robust; 100 for the issue-24 figures), the grid A* on MovingAI maps, and both balance
+# controllers; out/bench/ gets the tables, box plots, OMPL logs and databases. --resume reuses
+# finished runs: rm -rf out/bench for a fresh one.
 BENCH := $(BIN)/balancebot bench planners --runs 3 --time-limit 0.2 --resume
 MOVINGAI := benchmarks/data/movingai
 bench: $(STAMP)
@@ -48,7 +49,7 @@ bench: $(STAMP)
 	  > out/bench/drive/summary.json
 	$(BENCH) --set standard --planner astar --planner exact --runs 1 --drive dynamic --optimal \
 	  --results out/bench/drive/runs.jsonl > out/bench/drive/summary.txt
-	$(BENCH) --set circles --runs 1 \
+	$(BENCH) --set circles --every 4 --runs 1 \
 	  --results out/bench/circles/runs.jsonl --csv out/bench/circles/runs.csv \
 	  --plots out/bench/circles --ompl-log out/bench/circles/bench.log --json \
 	  > out/bench/circles/summary.json

@@ -70,6 +70,13 @@ def register(sub) -> None:
         help="a standard set of scenarios; repeat for more%(default).0s",
     )
     parser.add_argument(
+        "--every",
+        type=int,
+        default=1,
+        metavar="N",
+        help="keep every N-th case of each --set, from its first (default: 1, all of them)",
+    )
+    parser.add_argument(
         "--planner",
         action="append",
         default=[],
@@ -185,7 +192,9 @@ def register(sub) -> None:
 
 def run(args: argparse.Namespace) -> int:
     config = _config(args)
-    names = case_names(args.sets or ([] if args.scenario else ["standard"]), args.scenario)
+    names = case_names(
+        args.sets or ([] if args.scenario else ["standard"]), args.scenario, every=args.every
+    )
     cases = {name: resolve_case(name) for name in names}
     keys = run_keys(cases.values(), config)
     earlier = _earlier_runs(args, config)

@@ -82,8 +82,15 @@ def generated_set() -> tuple[str, ...]:
 SETS = {"standard": standard_set, "circles": circles_set, "generated": generated_set}
 
 
-def case_names(set_names: list[str] | tuple[str, ...], scenarios: list[str] | tuple[str, ...]):
-    """The named sets' cases then the single scenarios, each once, in that order."""
+def case_names(
+    set_names: list[str] | tuple[str, ...],
+    scenarios: list[str] | tuple[str, ...],
+    every: int = 1,
+) -> tuple[str, ...]:
+    """The named sets' cases (every ``every``-th of each set, from its first) then the single
+    scenarios, each once, in that order."""
+    if every < 1:
+        raise BalanceBotError.of(ErrorCode.INVALID_REQUEST, "--every must be at least 1", "every")
     names: list[str] = []
     for set_name in set_names:
         if set_name not in SETS:
@@ -92,7 +99,7 @@ def case_names(set_names: list[str] | tuple[str, ...], scenarios: list[str] | tu
                 f"unknown set {set_name!r}; choose one of {', '.join(SETS)}",
                 "set",
             )
-        names += SETS[set_name]()
+        names += SETS[set_name]()[::every]
     names += scenarios
     return tuple(dict.fromkeys(names))
 

@@ -131,6 +131,16 @@ def test_the_standard_set_is_the_shipped_scenarios_that_can_be_solved():
     assert err.value.code == ErrorCode.INVALID_REQUEST
 
 
+def test_every_n_th_case_of_a_set_is_kept_and_single_scenarios_all():
+    every_4th = bench_sets.case_names(["circles"], ["task2-line"], every=4)
+    circles = bench_sets.circles_set()
+    assert every_4th == (*circles[::4], "task2-line")
+    assert len(every_4th) == len(circles) // 4 + 1
+    with pytest.raises(BalanceBotError) as err:
+        bench_sets.case_names(["circles"], [], every=0)
+    assert (err.value.code, err.value.field) == (ErrorCode.INVALID_REQUEST, "every")
+
+
 # --- the runner, with a stand-in planner -------------------------------------------------------
 
 
