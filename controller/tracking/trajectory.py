@@ -19,7 +19,7 @@ On the reference ``(x_r, y_r, theta_r, v_r, omega_r)`` the commands are Kanayama
 The gains act per metre driven: the cross-track error decays as ``e'' + k_theta e' + k_y e = 0``
 in arc length, so its natural frequency in time, ``v_r sqrt(k_y)``, falls with the speed, and a
 slow robot steers out an error over the same 30 cm as a fast one: far too long for a gate that
-leaves 7 mm a side after a hairpin. Below ``lateral_bandwidth_rps / sqrt(k_y)`` (1.1 m/s) both
+leaves 7 mm a side after a hairpin. Below ``lateral_bandwidth_rps / sqrt(k_y)`` (0.9 m/s) both
 lateral gains grow by ``g = lateral_bandwidth_rps / (v_r sqrt(k_y))`` (``k_y g²``,
 ``k_theta g``: the same damping, a time-domain frequency kept at ``lateral_bandwidth_rps``),
 down to ``bandwidth_floor_mps``.
@@ -72,7 +72,8 @@ class TrajectoryParams:
     max_correction_mps: bound on the along-track feedback ``k_x e_x``, m/s (a robot resumed
         0.5 m off its path would otherwise be sent 1 m/s at once; the runner slews it too).
     lateral_bandwidth_rps: the least natural frequency of the cross-track error in time, rad/s
-        (0: none, Kanayama's gains at every speed; module docstring).
+        (0: none, Kanayama's gains at every speed; module docstring). 5: at 6 the kinematic
+        plant's 0.1 s lag made the loop ring (seed-gates-x10 driven in 11.4 s for 8.4 planned).
     bandwidth_floor_mps: reference speed below which the gains no longer grow, m/s (the
         cross-track error cannot be steered out without driving: at rest the gains vanish).
     """
@@ -89,7 +90,7 @@ class TrajectoryParams:
     goal_tolerance_m: float = 0.03
     overtime_s: float = 3.0
     max_correction_mps: float = 0.5
-    lateral_bandwidth_rps: float = 6.0
+    lateral_bandwidth_rps: float = 5.0
     bandwidth_floor_mps: float = 0.05
 
 
