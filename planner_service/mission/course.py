@@ -57,7 +57,8 @@ def shaped_course(world: Scenario, options: PlanOptions, limits: DriveLimits) ->
 
     route = plan_route(world, options)
     parts = route_parts(route.legs)
-    shaped = shaping.shape_route(route.scenario, parts, route.spaces, limits)
+    kept = route.plan.extra.get("clearance_m", 0.0)
+    shaped = shaping.shape_route(route.scenario, parts, route.spaces, limits, kept)
     course = _course(world, shaped, parts.count, Spaces(world))
     _CACHE[key] = course
     while len(_CACHE) > CACHE_SIZE:

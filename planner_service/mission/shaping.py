@@ -32,6 +32,7 @@ from balancebot.geometry.shapes import obstacle_shapes
 from balancebot.model.limits import DriveLimits
 from balancebot.planner_service.trajectory.obstacles import Obstacles
 from balancebot.planner_service.trajectory.path import densify
+from balancebot.planner_service.trajectory.racing_line import RacingOptions, racing_line
 from balancebot.planner_service.trajectory.smoothing import (
     SmoothingOptions,
     gate_crossing,
@@ -99,31 +100,85 @@ replan of the same world rejoins (:mod:`.course`), so it is not computed twice."
 SHAPED_KEPT = 8
 
 
-def shape_route(scenario: Scenario, parts, spaces, limits: DriveLimits) -> Shaped:
+def shape_route(
+    scenario: Scenario, parts, spaces, limits: DriveLimits, clearance_m: float = 0.0
+) -> Shaped:
     """The first verified shape of ``parts`` over :data:`TURN_RADII_M` (the lap's, or the whole
-    one-lap mission's), or the route itself when none passes or the route is faster (kept for
-    the same scenario, parts and limits: :data:`SHAPED_KEPT` of them)."""
-    key = (scenario, parts, limits)
+    one-lap mission's), its lap (or the whole one-lap mission) reshaped for time
+    (:mod:`.racing`), or the route itself when none passes or the route is faster (kept for
+    the same scenario, parts, limits and clearance: :data:`SHAPED_KEPT` of them).
+    ``clearance_m``: how much wider than the robot ``scenario``'s footprint is (the planning
+    clearance kept), m: the racing line may give back the part of it a slow robot needs not."""
+    key = (scenario, parts, limits, clearance_m)
     if key not in _SHAPED:
-        _SHAPED[key] = _shape_route(scenario, parts, spaces, limits)
+        _SHAPED[key] = _shape_route(scenario, parts, spaces, limits, clearance_m)
         while len(_SHAPED) > SHAPED_KEPT:
             del _SHAPED[next(iter(_SHAPED))]
     return _SHAPED[key]
 
 
-def _shape_route(scenario: Scenario, parts, spaces, limits: DriveLimits) -> Shaped:
+def _shape_route(scenario: Scenario, parts, spaces, limits: DriveLimits, kept: float) -> Shaped:
     sets, obstacles = _Sets(scenario), _obstacles(scenario)
     closed = parts.lap is not None
     main = parts.lap if closed else _concat(parts.first, parts.last)
     unshaped = _unshaped(parts)
     for radius in TURN_RADII_M:
-        done = _run(scenario, sets, obstacles, _band(main), radius, closed)
+        band = _band(main)
+        done = _run(scenario, sets, obstacles, band, radius, closed)
         if done is None or not _verified(done, sets, spaces):
             continue
+        done = _raced(scenario, sets, obstacles, done, band.fixed, limits, kept, closed)
         shaped = _whole(scenario, sets, obstacles, parts, spaces, done, radius)
         if shaped is not None and _lap_time(shaped, limits) < _lap_time(unshaped, limits):
             return shaped
     return unshaped
+
+
+RACING = RacingOptions()
+"""How the racing line is found (its margins: the tracker's error grows with speed)."""
+CROSSING_SEARCH = 40
+"""Nodes either side of a crossing's old index searched for its new one on the racing line."""
+
+
+def _raced(scenario, sets, obstacles, done, fixed, limits, kept, closed):
+    """``done`` (as :func:`_run` gives it) reshaped for time (:mod:`..trajectory.racing_line`)
+    against the true footprint (``scenario``'s is ``kept`` m wider), or ``done`` itself when
+    the racing line is no faster or fails a check: its crossings forward through their gates,
+    no wrong-way pass, and the exact swept-disk check at the footprint widened by the least
+    margin (:attr:`RacingOptions.margin_slow_m`, or ``kept`` if that is less)."""
+    xy, which, cross, anchors = done
+    owners = [obstacles[_owner(sets, k)] for k in range(len(sets.closed))]
+    radius = scenario.robot.radius - kept
+    held = [anchors[j] for j in fixed if j in anchors]
+    if closed:  # the first and last parts join the lap's first and last points as they are
+        held += [*range(JOIN_POINTS + 1), *range(len(xy) - JOIN_POINTS - 1, len(xy))]
+    line = racing_line(xy, owners, which, radius, limits, closed, held, RACING)
+    if line.time_s >= line.start_time_s - 1e-3:
+        return done
+    moved = tuple((_crossing_near(scenario, line.xy, i, gate), gate) for i, gate in cross)
+    if any(i is None for i, _ in moved):
+        return done
+    if not _crossings_ok(scenario, line.xy, moved) or _wrong_way(scenario, line.xy):
+        return done
+    from balancebot.planner_service.mission.clearance import widened
+    from balancebot.planner_service.mission.planner import Spaces
+
+    floor = min(kept, RACING.margin_slow_m)
+    narrow = Spaces(widened(scenario, floor - kept))
+    raced = (line.xy, which, moved, anchors)
+    return raced if _verified(raced, sets, narrow) else done
+
+
+def _crossing_near(scenario: Scenario, xy: np.ndarray, i: int, name: str) -> int | None:
+    """The node at which ``xy`` crosses gate ``name``'s line forward, nearest to ``i``."""
+    gate = next(make_gate(g, scenario.robot.radius) for g in scenario.gates if g.name == name)
+    lo, hi = max(0, i - CROSSING_SEARCH), min(len(xy) - 1, i + CROSSING_SEARCH)
+    s = (xy[lo : hi + 1] - np.asarray(gate.right)) @ np.asarray(gate.normal)
+    steps = lo + np.flatnonzero((s[:-1] < 0.0) & (s[1:] >= 0.0))
+    if len(steps) == 0:
+        return None
+    # _crossings_ok looks for the step within 3 nodes of the crossing's index.
+    return int(steps[np.argmin(np.abs(steps - i))])
 
 
 def _lap_time(shaped: Shaped, limits: DriveLimits) -> float:

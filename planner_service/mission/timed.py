@@ -161,7 +161,8 @@ def _with_stops(route, limits: DriveLimits) -> Trajectory:
 def _fastest(route, limits: DriveLimits) -> tuple[Plan, Trajectory]:
     """The time objective: shape the route's parts, time them, describe the path driven."""
     parts = route_parts(route.legs)
-    shaped = shaping.shape_route(route.scenario, parts, route.spaces, limits)
+    kept = route.plan.extra.get("clearance_m", 0.0)
+    shaped = shaping.shape_route(route.scenario, parts, route.spaces, limits, kept)
     theta = route.scenario.start.theta
     if parts.lap is None:
         xy = np.vstack([shaped.first, shaped.last[1:]])
