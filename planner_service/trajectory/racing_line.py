@@ -52,8 +52,9 @@ class RacingOptions:
     """Clearance kept beyond the footprint where the robot is at rest, m."""
     margin_fast_m: float = 0.05
     """Clearance kept at the wheel-speed limit (or the lateral limit), m."""
-    lateral_weight: float = 0.0
-    """Weight of the lateral acceleration's share in the margin's growth (0: speed only)."""
+    lateral_weight: float = 1.0
+    """Weight of the lateral acceleration's share (``v² |κ|`` over the lateral limit) in the
+    margin's growth beside the speed's (0: the speed alone)."""
     knot_spacing_m: tuple[float, ...] = (0.2, 0.1, 0.05)
     """Spacing of the offsets' B-spline knots along the path in each round, m: coarse first
     (a whole turn moves in or out), then finer (the curvature's detail)."""

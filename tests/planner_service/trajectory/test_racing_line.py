@@ -88,13 +88,15 @@ def test_the_gradient_is_the_times(closed):
     assert checked == 24
 
 
-def test_the_margin_grows_with_speed():
+def test_the_margin_grows_with_speed_and_lateral_acceleration():
     options = rl.RacingOptions()
     v = np.array([0.0, 0.5, LIMITS.wheel_speed_mps, 2.0])
     m = rl.margin(v, np.zeros(4), LIMITS, options)
     assert m[0] == options.margin_slow_m
     assert np.all(np.diff(m) >= 0.0) and m[1] > m[0]
     assert m[-1] == m[-2] == options.margin_fast_m
+    turning = rl.margin(v[1:2], np.array([10.0]), LIMITS, options)
+    assert m[1] < turning[0] <= options.margin_fast_m
 
 
 def _post_course():
