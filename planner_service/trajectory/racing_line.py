@@ -181,7 +181,7 @@ class _Caps:
             span,
             jump,
         )
-        self._rate, self._left, self._yaw2, self._int2, self._most = rate, left, yaw2, cap2, most
+        self._rate, self._yaw2, self._int2, self._most = rate, yaw2, cap2, most
 
     def back(self, g_cap2: np.ndarray, g_ds: np.ndarray) -> np.ndarray:
         """d(time)/d(nodes), (N, 2), from d(time)/d(cap²) at the nodes and d(time)/d(ds) per
@@ -201,7 +201,7 @@ class _Caps:
             self._span,
             self._jump,
         )
-        rate, left, yaw2, cap2, most = self._rate, self._left, self._yaw2, self._int2, self._most
+        rate, yaw2, cap2, most = self._rate, self._yaw2, self._int2, self._most
         accel, decel, nodes = self.accel, self.decel, len(self.cap2)
         lim, closed, kappa = self.limits, self.closed, self.kappa
         g_kappa = np.zeros(len(ds))
