@@ -112,9 +112,11 @@ def test_a_known_sideways_displacement_is_replanned_and_the_mission_finishes():
 def test_a_skid_seen_only_by_capture_is_replanned_without_contact():
     """0.3 m sideways, no wheel turning: the fusion rejects capture for a few samples (telling
     it), then believes it; the robot has strayed, replans and finishes clear of the posts
-    (without replanning the same skid ends in contact: see the report of issue 25)."""
+    (without replanning the same skid ends in contact: see the report of issue 25). The skid
+    comes 1.8 s in: at 2.0 s the time plan (its racing line) has the robot beside g1's left
+    post, and the skid itself would set it down on the post."""
     calm, _, _ = _drive(0.0, mocap=True)
-    runner, replanner, metrics = _drive(0.3, mocap=True)
+    runner, replanner, metrics = _drive(0.3, at_s=1.8, mocap=True)
     assert runner.state == MissionState.DONE, runner.message
     assert replanner.policy.log.summary()["replans_used"] >= 1
     assert runner.guard.scorer.gates_passed == calm.guard.scorer.gates_passed
