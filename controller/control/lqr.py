@@ -60,6 +60,63 @@ LQR_GAINS_FILE = Path(__file__).with_name("lqr_gains.json")
 """The shipped gain profile (regenerate: ``python -m balancebot.controller.control.lqr_design``)."""
 
 
+OBSERVER_INPUTS: tuple[str, ...] = ("pitch", "pitch_rate", "turn_rate", "common", "differential")
+
+
+@dataclass(frozen=True)
+class SpeedObserver:
+    """A steady-state Kalman filter of the axle's (position, speed), m and m/s, driven by the
+    model's acceleration (``OBSERVER_INPUTS`` of the period before: measured pitch, pitch rate
+    and turn rate, the common and differential duties applied) and corrected by the rolled
+    position (encoders plus R x pitch). Its speed has no low-pass lag and no encoder-count
+    steps, so the speed feedback can be fast.
+
+    transition: Phi, 2 x 2 (position, speed). input: Gamma, 2 rows by ``OBSERVER_INPUTS``.
+    gain: M, the correction per m of position innovation (position, speed).
+    """
+
+    transition: tuple[tuple[float, float], tuple[float, float]]
+    input: tuple[tuple[float, ...], tuple[float, ...]]
+    gain: tuple[float, float]
+
+    def to_json(self) -> dict:
+        return {
+            "inputs": list(OBSERVER_INPUTS),
+            "transition": [list(r) for r in self.transition],
+            "input": [list(r) for r in self.input],
+            "gain": list(self.gain),
+        }
+
+
+@dataclass(frozen=True)
+class Recovery:
+    """Push recovery: the hold's fast gains give way to gentler ones after a shove.
+
+    gain: K of the recovery (2 x 7, on the low-passed speed), a design that survives pushes
+        the fast gains cannot. after_periods: consecutive periods of a saturated common duty
+        that start a recovery. calm_pitch_rad, calm_rate_rad_s, calm_speed_mps: the recovery
+        ends once |pitch|, |pitch rate| and |speed| are all within these. blend_periods: the
+        fast gains then come back linearly over this many periods (bumpless).
+    """
+
+    gain: tuple[tuple[float, ...], tuple[float, ...]]
+    after_periods: int
+    calm_pitch_rad: float
+    calm_rate_rad_s: float
+    calm_speed_mps: float
+    blend_periods: int
+
+    def to_json(self) -> dict:
+        return {
+            "gain": [list(r) for r in self.gain],
+            "after_periods": self.after_periods,
+            "calm_pitch_rad": self.calm_pitch_rad,
+            "calm_rate_rad_s": self.calm_rate_rad_s,
+            "calm_speed_mps": self.calm_speed_mps,
+            "blend_periods": self.blend_periods,
+        }
+
+
 @dataclass(frozen=True)
 class LqrProfile:
     """The numbers the robot needs (units in the module docstring).
@@ -74,6 +131,8 @@ class LqrProfile:
     speed_filter_hz: the speed low-pass's cut-off, Hz (replaces the cascade's).
     drive_gain: K while driving (``v_ref`` not 0), the same shape as ``gain`` with zero
         position and integral columns; None: ``gain`` always.
+    speed_observer: the speed estimator (:class:`SpeedObserver`) that replaces the low-pass
+        speed in the law; None: the low-passed speed (``speed_filter_hz``).
     """
 
     name: str
@@ -88,6 +147,8 @@ class LqrProfile:
     weights: dict
     description: str = ""
     drive_gain: tuple[tuple[float, ...], tuple[float, ...]] | None = None
+    speed_observer: SpeedObserver | None = None
+    recovery: Recovery | None = None
 
     def to_json(self) -> dict:
         return {
@@ -105,6 +166,10 @@ class LqrProfile:
             "heading_leash_rad": self.heading_leash_rad,
             "speed_filter_hz": self.speed_filter_hz,
             "drive_gain": None if self.drive_gain is None else [list(r) for r in self.drive_gain],
+            "speed_observer": None
+            if self.speed_observer is None
+            else self.speed_observer.to_json(),
+            "recovery": None if self.recovery is None else self.recovery.to_json(),
             "weights": self.weights,
         }
 
@@ -157,7 +222,41 @@ def lqr_profile_from_json(obj: dict) -> LqrProfile:
         drive_gain=None
         if obj.get("drive_gain") is None
         else _matrix(obj, "drive_gain", 2, len(STATE)),  # type: ignore[arg-type]
+        speed_observer=_observer(obj.get("speed_observer")),
+        recovery=_recovery(obj.get("recovery")),
     )
+
+
+def _recovery(obj) -> Recovery | None:
+    if obj is None:
+        return None
+    if not isinstance(obj, dict):
+        raise _bad("recovery must be an object", "recovery")
+    try:
+        gain = _matrix(obj, "gain", 2, len(STATE))
+        calm = [_number(obj, k) for k in ("calm_pitch_rad", "calm_rate_rad_s", "calm_speed_mps")]
+    except BalanceBotError as exc:
+        raise _bad(f"recovery: {exc.message}", "recovery") from None
+    counts = [obj.get(k) for k in ("after_periods", "blend_periods")]
+    if not all(isinstance(c, int) and c > 0 for c in counts):
+        raise _bad(
+            "recovery: after_periods and blend_periods must be positive whole numbers", "recovery"
+        )
+    return Recovery(gain, counts[0], *calm, counts[1])  # type: ignore[arg-type]
+
+
+def _observer(obj) -> SpeedObserver | None:
+    if obj is None:
+        return None
+    if not isinstance(obj, dict) or obj.get("inputs") != list(OBSERVER_INPUTS):
+        raise _bad(f"speed_observer needs inputs {list(OBSERVER_INPUTS)}", "speed_observer")
+    try:
+        transition = _matrix(obj, "transition", 2, 2)
+        inputs = _matrix(obj, "input", 2, len(OBSERVER_INPUTS))
+        (gain,) = _matrix({"gain": [obj.get("gain")]}, "gain", 1, 2)
+    except BalanceBotError as exc:
+        raise _bad(f"speed_observer: {exc.message}", "speed_observer") from None
+    return SpeedObserver(transition, inputs, gain)  # type: ignore[arg-type]
 
 
 def load_lqr_profile(path: str | Path = LQR_GAINS_FILE) -> LqrProfile:
@@ -201,6 +300,15 @@ class LqrController(BalanceController):
         self._integral = 0.0
         self.mode = "hold"
         self.state_vector: tuple[float, ...] = (0.0,) * len(STATE)
+        self._estimate: list[float] | None = None
+        """The speed observer's (position, speed), m and m/s; None until armed."""
+        self._saturated = 0
+        """Consecutive hold periods with the common duty at its bound."""
+        self._blend = 1.0
+        """Weight of the fast hold gains against the recovery's: 0 recovering, 1 fast."""
+        self.recovering = False
+        self._measured = (0.0, 0.0, 0.0)
+        """Last period's pitch, pitch rate and turn rate (the observer's model inputs)."""
 
     def _rolled(self, sensors) -> float:
         """Distance rolled since arming, m (mean of both wheels, made absolute by the pitch)."""
@@ -221,7 +329,10 @@ class LqrController(BalanceController):
             self._position_offset = self._rolled(sensors)
             self._reference = 0.0
         rolled = self._rolled(sensors) - self._position_offset
+        observed = self._speed(rolled)
         driving = v_ref != 0.0 and lqr.drive_gain is not None
+        # The drive gains were designed on the low-passed speed; the hold's on the observer's.
+        speed = observed
         if driving:
             # Driving: speed control; the mark is wherever the robot is when v_ref is 0 again.
             self._reference = rolled
@@ -240,7 +351,7 @@ class LqrController(BalanceController):
         s = (
             error,
             self.pitch - lean,
-            self.v - v_ref,
+            speed - v_ref,
             pitch_rate,
             self._heading_error,
             self.omega - omega_ref,
@@ -248,18 +359,76 @@ class LqrController(BalanceController):
         )
         self.state_vector = s
         gain = lqr.drive_gain if driving and lqr.drive_gain is not None else lqr.gain
-        (k_c, k_d), (f_c, f_d) = gain, lqr.feedforward
-        u_common = f_c[0] * v_ref + f_c[1] * omega_ref
-        u_diff = f_d[0] * v_ref + f_d[1] * omega_ref
-        for kc, kd, x in zip(k_c, k_d, s, strict=True):
-            u_common -= kc * x
-            u_diff -= kd * x
+        u_common, u_diff = self._linear(gain, s, v_ref, omega_ref)
+        if not driving and lqr.recovery is not None:
+            u_common, u_diff = self._recover(lqr.recovery, s, u_common, u_diff, v_ref, omega_ref)
+        k_c = gain[0]
         # Conditional integration: run the integral only where it does not push the common
         # duty further into saturation (its gain's sign says which way it pushes).
         push = -k_c[-1] * error
         if not driving and (abs(u_common) < 1.0 or push * u_common < 0.0):
             self._integral = _clamp(self._integral + error * dt, lqr.integral_limit)
+        self._measured = (self.pitch, pitch_rate, self.omega)
         return u_common, u_diff
+
+    def _linear(self, gain, s, v_ref: float, omega_ref: float) -> tuple[float, float]:
+        (k_c, k_d), (f_c, f_d) = gain, self.lqr.feedforward
+        u_common = f_c[0] * v_ref + f_c[1] * omega_ref
+        u_diff = f_d[0] * v_ref + f_d[1] * omega_ref
+        for kc, kd, x in zip(k_c, k_d, s, strict=True):
+            u_common -= kc * x
+            u_diff -= kd * x
+        return u_common, u_diff
+
+    def _recover(
+        self, rec: Recovery, s, u_common: float, u_diff: float, v_ref: float, omega_ref: float
+    ) -> tuple[float, float]:
+        """Push recovery (:class:`Recovery`): the duties of the fast hold law, or of the
+        recovery's gains (on the low-passed speed) after a shove, blended back when calm."""
+        if self.recovering:
+            calm = (
+                abs(s[1]) <= rec.calm_pitch_rad
+                and abs(s[3]) <= rec.calm_rate_rad_s
+                and abs(self.v - v_ref) <= rec.calm_speed_mps
+            )
+            if calm:
+                self.recovering = False
+        if not self.recovering and self._blend >= 1.0:
+            bound = 1.0 / self.voltage_scale
+            self._saturated = self._saturated + 1 if abs(u_common) >= bound else 0
+            if self._saturated >= rec.after_periods:
+                self.recovering, self._blend, self._saturated = True, 0.0, 0
+        if not self.recovering and self._blend < 1.0:
+            self._blend = min(1.0, self._blend + 1.0 / rec.blend_periods)
+        if self._blend >= 1.0:
+            return u_common, u_diff
+        slow = (s[0], s[1], self.v - v_ref, *s[3:])
+        r_common, r_diff = self._linear(rec.gain, slow, v_ref, omega_ref)
+        b = self._blend
+        return b * u_common + (1.0 - b) * r_common, b * u_diff + (1.0 - b) * r_diff
+
+    def _speed(self, rolled: float) -> float:
+        """The speed the law feeds back, m/s: the observer's (predicted with last period's
+        inputs, then corrected by ``rolled``) or, without one, the cascade's low-passed one."""
+        observer = self.lqr.speed_observer
+        if observer is None:
+            return self.v
+        if self._estimate is None:
+            self._estimate = [rolled, self.v]
+        (p00, p01), (p10, p11) = observer.transition
+        g0, g1 = observer.input
+        # What the motors got last period, in the law's units (duty at the nominal voltage).
+        scale = self.voltage_scale
+        left, right = self.duty.left / scale, self.duty.right / scale
+        w = (*self._measured, 0.5 * (left + right), 0.5 * (right - left))
+        x, v = self._estimate
+        x, v = (
+            p00 * x + p01 * v + sum(g * u for g, u in zip(g0, w, strict=True)),
+            p10 * x + p11 * v + sum(g * u for g, u in zip(g1, w, strict=True)),
+        )
+        innovation = rolled - x
+        self._estimate = [x + observer.gain[0] * innovation, v + observer.gain[1] * innovation]
+        return self._estimate[1]
 
 
 def make_controller(
