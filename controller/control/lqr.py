@@ -416,15 +416,16 @@ class LqrController(BalanceController):
         if self._estimate is None:
             self._estimate = [rolled, self.v]
         (p00, p01), (p10, p11) = observer.transition
-        g0, g1 = observer.input
+        (a0, a1, a2, a3, a4), (b0, b1, b2, b3, b4) = observer.input
         # What the motors got last period, in the law's units (duty at the nominal voltage).
         scale = self.voltage_scale
-        left, right = self.duty.left / scale, self.duty.right / scale
-        w = (*self._measured, 0.5 * (left + right), 0.5 * (right - left))
+        common = 0.5 * (self.duty.left + self.duty.right) / scale
+        diff = 0.5 * (self.duty.right - self.duty.left) / scale
+        pitch, rate, turn = self._measured
         x, v = self._estimate
         x, v = (
-            p00 * x + p01 * v + sum(g * u for g, u in zip(g0, w, strict=True)),
-            p10 * x + p11 * v + sum(g * u for g, u in zip(g1, w, strict=True)),
+            p00 * x + p01 * v + a0 * pitch + a1 * rate + a2 * turn + a3 * common + a4 * diff,
+            p10 * x + p11 * v + b0 * pitch + b1 * rate + b2 * turn + b3 * common + b4 * diff,
         )
         innovation = rolled - x
         self._estimate = [x + observer.gain[0] * innovation, v + observer.gain[1] * innovation]

@@ -30,11 +30,46 @@ def test_the_shipped_gain_profile_is_a_fresh_design():
     shipped = json.loads(LQR_GAINS_FILE.read_text())
     fresh = design().to_json()
     assert shipped.keys() == fresh.keys()
-    for key in ("gain", "feedforward"):
+    numbers = ("gain", "feedforward", "drive_gain", "speed_observer", "recovery")
+    for key in ("gain", "feedforward", "drive_gain"):
         np.testing.assert_allclose(shipped[key], fresh[key], rtol=1e-9, atol=1e-12)
-    assert {k: v for k, v in shipped.items() if k not in ("gain", "feedforward")} == {
-        k: v for k, v in fresh.items() if k not in ("gain", "feedforward")
+    for key in ("transition", "input", "gain"):
+        np.testing.assert_allclose(
+            shipped["speed_observer"][key], fresh["speed_observer"][key], rtol=1e-9, atol=1e-12
+        )
+    np.testing.assert_allclose(shipped["recovery"]["gain"], fresh["recovery"]["gain"], rtol=1e-9)
+    assert {k: v for k, v in shipped["recovery"].items() if k != "gain"} == {
+        k: v for k, v in fresh["recovery"].items() if k != "gain"
     }
+    assert {k: v for k, v in shipped.items() if k not in numbers} == {
+        k: v for k, v in fresh.items() if k not in numbers
+    }
+
+
+def test_the_hold_poles_are_where_the_design_puts_them():
+    """The common row's longitudinal gains place HOLD_POLES on the discrete model (with the
+    position's integral); the whole seven-state loop, yaw included, is stable."""
+    import control
+
+    from balancebot.controller.control.lqr_design import HOLD_POLES, HOLD_STATES
+
+    a, b = reduced_model(default_robot())
+    profile = design()
+    n, dt = a.shape[0], 1.0 / profile.rate_hz
+    discrete = control.c2d(control.ss(a, b, np.eye(n), np.zeros((n, 2))), dt, "zoh")
+    aug_a = np.zeros((n + 1, n + 1))
+    aug_a[:n, :n] = discrete.A
+    aug_a[n, 0], aug_a[n, n] = dt, 1.0
+    aug_b = np.vstack([discrete.B, np.zeros((1, 2))])
+    lon = list(HOLD_STATES)
+    k = np.asarray(profile.gain)
+    closed = aug_a[np.ix_(lon, lon)] - aug_b[lon, :1] @ k[:1, lon]
+    np.testing.assert_allclose(
+        np.sort(np.linalg.eigvals(closed).real),
+        np.sort(np.exp(np.array(HOLD_POLES) * dt)),
+        atol=1e-6,
+    )
+    assert max(abs(np.linalg.eigvals(aug_a - aug_b @ k))) < 1.0
 
 
 def test_the_design_stabilises_the_discrete_model():
@@ -70,6 +105,42 @@ def test_the_feedforward_holds_a_steady_speed_on_the_linear_model():
         ({"gain": [[1.0] * 7, [math.nan] * 7]}, "gain"),
         ({"rate_hz": 0}, "rate_hz"),
         ({"state": ["pitch"]}, "state"),
+        ({"speed_observer": {"inputs": ["pitch"]}}, "speed_observer"),
+        (
+            {
+                "speed_observer": {
+                    "inputs": ["pitch", "pitch_rate", "turn_rate", "common", "differential"],
+                    "transition": [[1.0]],
+                }
+            },
+            "speed_observer",
+        ),
+        (
+            {
+                "recovery": {
+                    "gain": [[0.0] * 7] * 2,
+                    "after_periods": 0,
+                    "calm_pitch_rad": 0.1,
+                    "calm_rate_rad_s": 1.0,
+                    "calm_speed_mps": 0.1,
+                    "blend_periods": 5,
+                }
+            },
+            "recovery",
+        ),
+        (
+            {
+                "recovery": {
+                    "gain": [[0.0] * 7] * 2,
+                    "after_periods": 7,
+                    "calm_pitch_rad": -1,
+                    "calm_rate_rad_s": 1.0,
+                    "calm_speed_mps": 0.1,
+                    "blend_periods": 5,
+                }
+            },
+            "recovery",
+        ),
     ],
 )
 def test_a_bad_gain_profile_names_its_field(change, field):
@@ -170,14 +241,74 @@ def test_the_lqr_follows_a_speed_and_a_turn():
     assert truth[:, 5].mean() == pytest.approx(1.0, abs=0.05)
 
 
-def test_a_speed_step_settles_without_overshoot():
-    """The drive gains: a 0.5 m/s step of v_ref settles in 0.6 s, overshooting under 10 %."""
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_a_speed_step_settles_without_overshoot(seed):
+    """The drive gains: a 0.5 m/s step of v_ref settles in 0.6 s, overshooting under 10 %,
+    whatever the noise (the drive law on the low-passed speed settled in 0.44 s for seed 0
+    and in 2.4-3.0 s for the others: its speed noise crossed the 2 % band)."""
     from balancebot.evaluation.pushes import velocity_step
 
-    step = velocity_step(0.5, controller="lqr")
+    step = velocity_step(0.5, controller="lqr", seed=seed)
     assert not step.fell
     assert step.settling_time_s <= 0.6 and step.overshoot <= 0.10
     assert step.final_mps == pytest.approx(0.5, abs=0.02)
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_a_pitch_impulse_settles_within_0_4_s(seed):
+    """Issue 27's target, on the dynamic simulator (the LQR on its low-passed speed: 1.48 s)."""
+    from balancebot.evaluation.experiments import run_impulse
+
+    result = run_impulse("pitch", controller="lqr", seed=seed)
+    assert not result.fell
+    assert result.settling_time_s <= 0.4
+
+
+def test_the_speed_observer_follows_a_shove_better_than_the_low_pass():
+    """After a 0.3 N s push the observer's speed is nearer the true speed than the cascade's
+    low-passed one (no lag, no encoder-count steps)."""
+    rig = SimRig("dynamic", controller="lqr", record=False)
+    rig.start()
+    for _ in range(100):
+        rig.step(0.0, 0.0)
+    rig.plant.apply_push(0.3, 0.0844, 0.0)
+    observed, filtered = [], []
+    for _ in range(100):
+        rig.step(0.0, 0.0)
+        truth = rig.truth.v
+        observed.append(rig.controller.state_vector[2] - truth)
+        filtered.append(rig.controller.v - truth)
+    rms = [float(np.sqrt(np.mean(np.square(e)))) for e in (observed, filtered)]
+    assert rms[0] < 0.5 * rms[1]
+
+
+def test_a_saturating_shove_hands_over_to_the_recovery_gains_and_back():
+    """1.4 N s at the CoM saturates the hold's fast gains: the recovery gains take over, the
+    robot survives and the fast gains are back once it is calm. Without the recovery the
+    fast gains alone fall."""
+    from dataclasses import replace
+
+    profile = load_lqr_profile()
+
+    def shove(lqr) -> tuple[bool, bool, float]:
+        rig = SimRig("dynamic", controller="lqr", record=False)
+        rig.controller = LqrController(lqr, rig.controller.geometry, rig.controller.config)
+        rig.start()
+        for _ in range(100):
+            rig.step(0.0, 0.0)
+        rig.plant.apply_push(1.4, 0.0844, 0.0)
+        recovered = False
+        for _ in range(400):
+            rig.step(0.0, 0.0)
+            recovered |= rig.controller.recovering
+            if rig.fallen:
+                break
+        return rig.fallen, recovered, rig.controller._blend
+
+    fell, recovered, blend = shove(profile)
+    assert not fell and recovered and blend == 1.0
+    fell, recovered, _ = shove(replace(profile, recovery=None))
+    assert fell and not recovered
 
 
 def test_after_driving_it_holds_where_v_ref_returned_to_zero():
