@@ -139,6 +139,24 @@ def initial_state(pose: PoseInput, pitch: float) -> np.ndarray:
     return state
 
 
+def push_velocity_change(
+    params: RobotParams, forward_ns: float, height_m: float, pitch: float = 0.0
+) -> tuple[float, float]:
+    """The jump of (forward speed, pitch rate), m/s and rad/s, that a forward impulse of
+    ``forward_ns`` N s at ``height_m`` above the axle gives a robot pitched ``pitch`` rad:
+    M(pitch)^-1 (J, J h cos pitch) with the mass matrix of ``dynamics.py``
+    (:meth:`DynamicPlant.apply_push`)."""
+    b = params.body
+    cp = math.cos(pitch)
+    rad, jg = b.wheel_radius, b.gear_inertia
+    m_vv = b.body_mass + 2.0 * b.wheel_mass + 2.0 * (b.wheel_spin_inertia + jg) / rad**2
+    m_vp = b.body_mass * b.com_height * cp - 2.0 * jg / rad
+    m_pp = b.body_mass * b.com_height**2 + b.pitch_inertia + 2.0 * jg
+    q_v, q_p = forward_ns, forward_ns * height_m * cp
+    det = m_vv * m_pp - m_vp**2
+    return (m_pp * q_v - m_vp * q_p) / det, (m_vv * q_p - m_vp * q_v) / det
+
+
 class DynamicPlant:
     """The balancing robot simulated with full nonlinear dynamics."""
 
@@ -257,15 +275,9 @@ class DynamicPlant:
         s = self._state
         forward = impulse_ns * math.cos(direction_rad)
         side = impulse_ns * math.sin(direction_rad)
-        cp = math.cos(s[PITCH])
-        rad, jg = b.wheel_radius, b.gear_inertia
-        m_vv = b.body_mass + 2.0 * b.wheel_mass + 2.0 * (b.wheel_spin_inertia + jg) / rad**2
-        m_vp = b.body_mass * b.com_height * cp - 2.0 * jg / rad
-        m_pp = b.body_mass * b.com_height**2 + b.pitch_inertia + 2.0 * jg
-        q_v, q_p = forward, forward * height_m * cp
-        det = m_vv * m_pp - m_vp**2
-        s[V] += (m_pp * q_v - m_vp * q_p) / det
-        s[PITCH_RATE] += (m_vv * q_p - m_vp * q_v) / det
+        dv, dpitch_rate = push_velocity_change(self.params, forward, height_m, float(s[PITCH]))
+        s[V] += dv
+        s[PITCH_RATE] += dpitch_rate
         mass = b.body_mass + 2.0 * b.wheel_mass
         held = sim.tyre_friction * mass * GRAVITY * sim.push_duration_s
         excess = math.copysign(max(0.0, abs(side) - held), side)
