@@ -1,8 +1,9 @@
-"""A full-state discrete LQR beside the cascade (``--controller lqr``); the robot multiplies.
+"""Full-state discrete state feedback beside the cascade (``--controller lqr``); the robot
+multiplies.
 
 The gains come from a gain profile file (``lqr_gains.json`` beside this module, made on the
-laptop by ``lqr_design.py`` with python-control); this module reads it with ``json`` alone, so
-the robot's install never needs python-control or SciPy.
+laptop by ``lqr_design.py`` with python-control: LQR and pole placement); this module reads
+it with ``json`` alone, so the robot's install never needs python-control or SciPy.
 
 State (``STATE``), each an error from its reference:
 
@@ -10,18 +11,29 @@ State (``STATE``), each an error from its reference:
   absolute) minus the mark, the position where the robot was when ``v_ref`` last became 0, m;
 - ``pitch``: pitch minus the reference lean (``pitch_offset``, the trajectory tracker's lean
   feed-forward, plus the small steady lean a speed needs), rad;
-- ``speed``: the cascade's filtered speed minus ``v_ref``, m/s;
+- ``speed``: the speed observer's estimate (:class:`SpeedObserver`; without one in the
+  profile, the cascade's low-passed speed) minus ``v_ref``, m/s;
 - ``pitch_rate``: pitch gyro (bias removed), rad/s;
 - ``heading``: the integral of the yaw gyro minus that of ``omega_ref`` since arming, rad;
 - ``turn_rate``: the cascade's turn rate minus ``omega_ref``, rad/s;
 - ``position_integral``: the integral of ``position``, m s (the hold's integral action).
 
-Two modes, two gains from the same design: ``hold`` while ``v_ref`` is 0 (``gain``, all seven
-states: the mark is held with integral action, ROB550's hold test) and ``drive`` otherwise
-(``drive_gain``: no position or integral feedback, the mark follows the robot and the integral
-is cleared). Tracking a moving position reference instead would overshoot every speed change:
-the robot lags the reference while it leans, then has to catch up (a 0.5 m/s step overshot by
-29 % that way, and settled in 2.1 s).
+The speed observer is a steady-state Kalman filter of (position, speed): each period it
+predicts with the model's acceleration from last period's measured pitch, pitch rate and turn
+rate and the duties the motors got, then corrects with the rolled position. Unlike the
+cascade's 10 Hz low-pass it adds no lag, which fast speed feedback cannot bear (the lag put a
+poorly damped pole at the Nyquist frequency into the loop), and it smooths the encoder's
+count steps.
+
+Two modes: ``hold`` while ``v_ref`` is 0 (``gain``, all seven states: the mark is held with
+integral action, ROB550's hold test) and ``drive`` otherwise (``drive_gain``: no position or
+integral feedback, the mark follows the robot and the integral is cleared). Tracking a moving
+position reference instead would overshoot every speed change: the robot lags the reference
+while it leans, then has to catch up (a 0.5 m/s step overshot by 29 % that way, and settled
+in 2.1 s). Push recovery (:class:`Recovery`), in ``hold``: when the common duty has been at
+its bound ``after_periods`` periods in a row, the gentler recovery gains (on the low-passed
+speed) take over until the pitch, pitch rate and speed are calm, then the hold gains come
+back linearly over ``blend_periods`` (bumpless: both laws run on the same states).
 
 Law: ``(u_common, u_diff) = -K s + F (v_ref, omega_ref)``; the duties are then
 ``u_common -+ u_diff`` with the cascade's saturation (common duty clamped to +-1 first, the

@@ -20,7 +20,7 @@ row's yaw terms, and places the common row's longitudinal poles (``HOLD_POLES``,
 position, pitch, speed, pitch rate and the integral, ``control.acker`` on the discrete model):
 fast balance and speed modes, so a pitch impulse settles within 0.4 s, and a slow position
 return (0.6 s^-1), so coming back to the mark needs a lean too small to count. Those gains need
-a speed without lag: the cascade's 10 Hz low-pass put a pole near -0.87 (the Nyquist
+a speed without lag: the cascade's 10 Hz low-pass put a pole at z = -0.87 (the Nyquist
 frequency) into the loop, and every fast design chattered at +-1. The speed comes from
 ``SPEED_OBSERVER`` instead: a steady-state Kalman filter of (position, speed) driven by the
 model's acceleration (measured pitch, pitch rate, turn rate and the applied duties) and
