@@ -10,8 +10,9 @@ unknown keys, wrong types, NaN or infinite numbers and values out of their range
   the wheel-diameter mismatch, floor slip, IMU gyro biases and mounting offset, sensor latency.
 - ``battery:`` a LiPo whose voltage sags with the current and over the run
   (``controller/sim/battery.py``).
-- ``events:`` at a time or at a gate pass: a push, an obstacle that appears, a gate that moves,
-  a motion-capture dropout.
+- ``events:`` at a time or at a gate pass: a push, an obstacle that appears (where it is said,
+  or on the path ahead of the robot), a gate that moves (a named one, or the next), a
+  motion-capture dropout.
 
 Pure data: ``controller/sim/world.py`` applies a world to the simulator.
 """
@@ -33,7 +34,9 @@ SCALE_RANGE = (0.5, 2.0)
 """Every ``*_scale`` factor, dimensionless (a robot half or twice as heavy is another robot)."""
 
 TOP_KEYS = ("version", "name", "description", "robot", "battery", "events")
-EVENT_KINDS = ("push", "obstacle", "gate_moves", "mocap_dropout")
+EVENT_KINDS = ("push", "obstacle", "obstacle_ahead", "gate_moves", "mocap_dropout")
+NEXT_GATE = "next"
+"""``gate_moves.gate`` naming the gate the robot drives toward when the event comes."""
 
 
 @dataclass(frozen=True)
@@ -99,8 +102,20 @@ class ObstacleAppears:
 
 
 @dataclass(frozen=True)
+class ObstacleAhead:
+    """A round obstacle put down on the path the robot is driving, ``distance_m`` along it
+    from where the robot truly is (a person putting a box in its way, whatever the course)."""
+
+    distance_m: float
+    """Along the path ahead, m."""
+    radius: float
+    """m."""
+
+
+@dataclass(frozen=True)
 class GateMoves:
     gate: str
+    """A gate's name, or :data:`NEXT_GATE`: the one the robot drives toward then."""
     offset: tuple[float, float]
     """Both posts move by this, m (world frame)."""
 
@@ -115,7 +130,7 @@ class Event:
     """One event: ``what`` happens at ``time_s`` (s from the mission's start) or when the robot
     passes ``gate`` on lap ``lap``."""
 
-    what: Push | ObstacleAppears | GateMoves | MocapDropout
+    what: Push | ObstacleAppears | ObstacleAhead | GateMoves | MocapDropout
     time_s: float | None = None
     gate: str | None = None
     lap: int = 1
@@ -125,6 +140,7 @@ class Event:
         return {
             Push: "push",
             ObstacleAppears: "obstacle",
+            ObstacleAhead: "obstacle_ahead",
             GateMoves: "gate_moves",
             MocapDropout: "mocap_dropout",
         }[type(self.what)]
@@ -145,7 +161,8 @@ class World:
         for i, event in enumerate(self.events):
             if event.gate is not None and event.gate not in gates:
                 problems.add(f"events[{i}].at.gate", _no_gate(event.gate, scenario))
-            if isinstance(event.what, GateMoves) and event.what.gate not in gates:
+            moves = isinstance(event.what, GateMoves) and event.what.gate != NEXT_GATE
+            if moves and event.what.gate not in gates:
                 problems.add(f"events[{i}].gate_moves.gate", _no_gate(event.what.gate, scenario))
         if problems.items:
             raise BalanceBotError(problems.items)
@@ -198,6 +215,7 @@ PUSH_FIELDS: dict[str, tuple[float, float]] = {
     "height_m": (0.0, 0.5),
     "direction_rad": (-2.0 * math.pi, 2.0 * math.pi),
 }
+AHEAD_FIELDS: dict[str, tuple[float, float]] = {"distance_m": (0.1, 5.0), "radius": (0.01, 0.5)}
 MAX_EVENT_TIME_S = 3600.0
 MAX_GATE_OFFSET_M = 2.0
 MAX_DROPOUT_S = 600.0
@@ -370,6 +388,14 @@ def _obstacle(problems: _WorldProblems, path: str, value: object) -> ObstacleApp
     return None if shape is None else ObstacleAppears(shape)
 
 
+def _obstacle_ahead(problems: _WorldProblems, path: str, value: object) -> ObstacleAhead | None:
+    keys = tuple(AHEAD_FIELDS)
+    if problems.mapping(path, value, required=keys) is None or not set(keys) <= set(value):
+        return None
+    read = {k: problems.ranged(f"{path}.{k}", value[k], *AHEAD_FIELDS[k]) for k in keys}
+    return None if None in read.values() else ObstacleAhead(**read)
+
+
 def _gate_moves(problems: _WorldProblems, path: str, value: object) -> GateMoves | None:
     if problems.mapping(path, value, required=("gate", "offset")) is None:
         return None
@@ -394,6 +420,7 @@ def _dropout(problems: _WorldProblems, path: str, value: object) -> MocapDropout
 _WHAT = {
     "push": _push,
     "obstacle": _obstacle,
+    "obstacle_ahead": _obstacle_ahead,
     "gate_moves": _gate_moves,
     "mocap_dropout": _dropout,
 }

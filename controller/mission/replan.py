@@ -82,8 +82,42 @@ MAX_FRUITLESS = 3
 until a gate is passed (a robot stuck behind an obstacle would otherwise replan for ever)."""
 BLOCKED_LOOK_S = 2.0
 """Seconds of the trajectory ahead checked against a changed arena."""
+CHECK_PERIOD_S = 0.1
+"""Seconds between two checks of the trajectory ahead while a replan is out."""
 STOP_DECEL_MPS2 = 0.6
-"""Braking of a stop on the path, m/s^2 (gentle: the balancer must lean back first)."""
+"""Braking of a stop on the path when there is room, m/s^2 (gentle: the balancer must lean
+back first); harder, up to the drive limits' braking, when the way is blocked sooner."""
+STOP_LAG_S = 0.3
+"""Seconds of driving on at speed a stop allows for before its braking takes hold (the
+balancer leans back first)."""
+STOP_SHORT_M = 0.05
+"""How far short of the first blocked point a stop on the path ends, m."""
+
+
+def blocked_at(points: np.ndarray, clear) -> float:
+    """Distance along ``points`` ((n, 2) m) to the first one whose footprint is not clear
+    (``clear(points) -> bool``), m; infinite when every one is."""
+    points = np.asarray(points, dtype=float)
+    if len(points) == 0:
+        return float("inf")
+    s = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(points, axis=0).T))])
+    for k, p in enumerate(points):
+        if not clear(p[None, :]):
+            return float(s[k])
+    return float("inf")
+
+
+def stop_decel(v0: float, room_m: float, most: float) -> float:
+    """Braking, m/s^2, to stop from ``v0`` m/s within ``room_m`` m of path (less the lag and
+    the margin): :data:`STOP_DECEL_MPS2` when that fits, harder when it must be, never more
+    than ``most`` (the drive limits' braking)."""
+    room = room_m - v0 * STOP_LAG_S - STOP_SHORT_M
+    if v0 <= 0.0 or not np.isfinite(room):
+        return STOP_DECEL_MPS2
+    need = v0**2 / (2.0 * max(room, 0.02))
+    return float(min(max(STOP_DECEL_MPS2, need), most))
+
+
 STOP_HOLD_S = 10.0
 """Seconds a stop on the path stands at its end, waiting for a replan."""
 
@@ -194,9 +228,20 @@ class Replanner:
     """
 
     def __init__(
-        self, runner, base: dict, ask, gates: int, laps: int, policy=None, say=None, on_adopt=None
+        self,
+        runner,
+        base: dict,
+        ask,
+        gates: int,
+        laps: int,
+        policy=None,
+        say=None,
+        on_adopt=None,
+        scenario=None,
     ) -> None:
         self.runner = runner
+        self.scenario = scenario
+        """The scenario as planned first (:meth:`world_is` tells the service what differs)."""
         self.on_adopt = on_adopt
         """Called with each plan swapped in (the node shares it with the viewers)."""
         self.say = say if say is not None else _log.info
@@ -209,6 +254,9 @@ class Replanner:
         self.last_error: str | None = None
         self._fetch = None
         self._asked_at = 0.0
+        self._asked_now = 0.0  # the clock of ``now`` (wall time in the node) at the ask
+        self._took = 0.0  # that clock's time the answer took
+        self._checked_at = -float("inf")
         self._gates_at_ask = 0
         self._previous = runner.state
         self._ready = True
@@ -256,27 +304,64 @@ class Replanner:
             return
         self._send(now, reason)
 
+    def world_is(self, world, reason: str) -> None:
+        """The arena is ``world`` now: the replans carry the obstacles and the moved gates the
+        controller knows of (the service may not know them), and one is due."""
+        original = self.scenario
+        known = world.to_mapping()["obstacles"][len(original.obstacles) :]
+        gates = [
+            {"name": g.name, "left": list(g.left), "right": list(g.right)}
+            for g, old in zip(world.gates, original.gates, strict=True)
+            if g != old
+        ]
+        self.base = {**self.base, "obstacles": known, "gates": gates}
+        self.world_changed(reason)
+
     def world_changed(self, reason: str) -> None:
         """The arena changed: replan, and if the trajectory ahead now runs into something,
         brake to rest along it (and stand) until the replan comes."""
         self.policy.invalidate(reason)
+        self._brake_if_blocked(reason)
+
+    def _keep_clear(self, t: float) -> None:
+        """While a replan is out, every :data:`CHECK_PERIOD_S`: the trajectory driven is still
+        valid against the world known now, else the robot brakes along it."""
+        if self._stop is not None or t - self._checked_at < CHECK_PERIOD_S - 1e-9:
+            return
+        self._checked_at = t
+        reason = "the trajectory ahead runs into the arena as it is now"
+        if self._brake_if_blocked(reason):
+            # The replan out starts where the robot was, not where it stops: ask again.
+            self._fetch = None
+            self.policy.answered(t, used=False)
+            self.policy.invalidate(reason)
+
+    def _brake_if_blocked(self, reason: str) -> bool:
+        """If the trajectory ahead runs into the arena known now: brake to rest along it, in
+        the room there is, and stand (True)."""
         runner = self.runner
         tracker = runner.tracker
         if runner.guard is None or not hasattr(tracker, "ahead") or runner.trajectory is None:
-            return
-        if runner.guard.path_clear(tracker.ahead(runner.rig.pose, BLOCKED_LOOK_S)):
-            return
+            return False
+        ahead = tracker.ahead(runner.rig.pose, BLOCKED_LOOK_S)
+        if runner.guard.path_clear(ahead):
+            return False
         from balancebot.interface.plan import Waypoint
 
         v = max(0.0, float(getattr(runner.rig, "speed", 0.0) or 0.0))
-        rows = stop_on_path(runner.trajectory, tracker.tau, v, STOP_DECEL_MPS2, runner.rig.dt)
+        decel = stop_decel(v, blocked_at(ahead, runner.guard.path_clear), runner.limits.decel_mps2)
+        rows = stop_on_path(runner.trajectory, tracker.tau, v, decel, runner.rig.dt)
         ends = [Waypoint(*rows[0, 1:3], kind="start"), Waypoint(*rows[-1, 1:3])]
         runner.adopt_plan(ends, rows, tau=0.0)
         rest = float(rows[np.flatnonzero(rows[:, 4] > 0.0)[-1] + 1, 0]) if v > 0.0 else 0.0
         end = (float(rows[-1, 1]), float(rows[-1, 2]), float(rows[-1, 3]))
         self._stop = (end, runner.rig.t + rest)
         self._tracker = None
-        self.say(f"the way ahead is blocked ({reason}): stopping on it until the replan comes")
+        self.say(
+            f"the way ahead is blocked ({reason}): stopping on it at {decel:.2f} m/s^2 "
+            "until the replan comes"
+        )
+        return True
 
     def request(self) -> dict:
         """The replan request for where the robot is now."""
@@ -294,9 +379,17 @@ class Replanner:
             "progress": {"next_gate": gate, "lap": lap + 1},
         }
 
+    @property
+    def out_since(self) -> tuple[float, float] | None:
+        """While a replan is out: the robot time and the ``now`` it was asked at (a simulator
+        faster than the wall clock waits on the answer: ``controller/node/loop.py``)."""
+        if self._fetch is None or self._answer is not None:
+            return None
+        return self._asked_at, self._asked_now
+
     def _send(self, now: float, reason: str) -> None:
         self._fetch = self.ask(self.request(), now)
-        self._asked_at = self.runner.rig.t
+        self._asked_at, self._asked_now = self.runner.rig.t, now
         self._gates_at_ask = self.runner.gates_passed
         self.policy.sent(self._asked_at, reason)
         self.last_reason = reason
@@ -312,6 +405,7 @@ class Replanner:
             try:
                 plan = self._fetch.poll(now)
                 self._answer = None if plan is None else (plan, *decode_plan(plan))
+                self._took = now - self._asked_now
             except BalanceBotError as exc:
                 self._fetch, self._stop = None, None
                 self.last_error = f"{exc.code}: {exc.message}"
@@ -319,7 +413,10 @@ class Replanner:
                 self.say(f"the replan was refused ({self.last_error}); driving on")
                 return
         if self._answer is None:
+            self._keep_clear(t)
             return
+        if t - self._asked_at < self._took - 1e-9:
+            return  # the robot lives the replan's latency as the clock of ``now`` took it
         if self._stop is not None and t < self._stop[1]:
             return  # swapped in once the robot stands where the replan starts
         (plan, decoded, trajectory), at_rest = self._answer, self._stop is not None

@@ -261,7 +261,7 @@ class MissionRunner:
             self.rig.step(0.0, 0.0)
             return 0.0, 0.0
         if self.world is not None and self.started_at is not None:
-            self.world.update(self.rig, self.rig.t - self.started_at)
+            self.world.update(self.rig, self.rig.t - self.started_at, self._path_ahead)
         v, omega = self._references(now)
         manual = self.state == MissionState.MANUAL
         ahead = self._tracker.ahead(self.rig.pose) if self._lean_applies() else None
@@ -273,6 +273,14 @@ class MissionRunner:
             self.message = "the robot fell"
             self.finished_at = self.rig.t
         return v, omega
+
+    def _path_ahead(self) -> np.ndarray | None:
+        """The path the trajectory tracker is about to drive from the true pose (4 s of it; a
+        simulator's world puts an obstacle on it), or None."""
+        tracker, truth = self._tracker, getattr(self.rig, "truth", None)
+        if not hasattr(tracker, "ahead") or truth is None:
+            return None
+        return tracker.ahead((truth.x, truth.y, truth.theta), 4.0)
 
     def _references(self, now: float) -> tuple[float, float]:
         if not self._ready():

@@ -9,7 +9,8 @@ message is published, the log finalised and the session closed, each even if ano
 (a log that fails, disk full, is said once and stops; the loop never stops for it). Around each
 period the :class:`~balancebot.controller.node.mocap_link.MocapLink` hands the external poses
 that arrived to the rig's estimator, and (``mocap``, a simulated plant) publishes the
-stand-in's captures.
+stand-in's captures. While a replan is out a simulated robot keeps to the wall clock
+(:meth:`ControlLoop._lockstep`), so a replan's latency costs it what it costs the robot.
 """
 
 from __future__ import annotations
@@ -199,6 +200,7 @@ class ControlLoop:
             self.pose_score.add_rig(rig)
             self._publish(link, log)
             self._timed()
+            self._lockstep()
             if runner.finished:
                 self._say()
                 return
@@ -211,6 +213,23 @@ class ControlLoop:
             self.pace.wait(rig.t)
         self.interrupted = True
         logger.info("balancebot control: stopping")
+
+    def _lockstep(self) -> None:
+        """While a replan is out, a simulated robot lives no more robot time than the wall
+        time that has passed since it was asked: a simulator faster than real time (``--rate``
+        above 1, or 0) waits for the answer as a real robot would drive on meanwhile, at one
+        robot second per wall second (and the Replanner swaps an answer in no sooner, in robot
+        time, than it took in wall time). Without it a replan costs the simulated robot
+        ``rate`` times what it costs the robot. The pace and the timing start afresh after."""
+        out = None if self.replanner is None else self.replanner.out_since
+        if not self.simulated or out is None:
+            return
+        asked_t, asked_wall = out
+        ahead = (self.rig.t - asked_t) - (time.monotonic() - asked_wall)
+        if ahead > 0.0:
+            self.stop.wait(ahead)
+            self.pace.reset()
+            self.timing.reset()
 
     def _timed(self) -> None:
         self.timing.end(self.rig.plant)
@@ -273,15 +292,7 @@ class ControlLoop:
             self._share.scenario = world
             self._share.publish(self._share.message.get("plan"), self.rig.t)
         if self.replanner is not None:
-            # The replans carry the obstacles the controller knows of (the service may not).
-            known = world.to_mapping()["obstacles"][len(self.scenario.obstacles) :]
-            gates = [
-                {"name": g.name, "left": list(g.left), "right": list(g.right)}
-                for g, old in zip(world.gates, self.scenario.gates, strict=True)
-                if g != old
-            ]
-            self.replanner.base = {**self.replanner.base, "obstacles": known, "gates": gates}
-            self.replanner.world_changed(reason)
+            self.replanner.world_is(world, reason)
 
     def prepare(self, plan: dict) -> PreparedPlan:
         """A plan as it arrives, on the plan fetch's thread (all of this grows with the plan,
@@ -352,7 +363,14 @@ def make_replanner(loop: ControlLoop, link: ControlLink):
             loop._share.publish(plan, loop.rig.t)
 
     return Replanner(
-        runner, request, ask, len(scenario.gates), scenario.laps, say=say, on_adopt=adopted
+        runner,
+        request,
+        ask,
+        len(scenario.gates),
+        scenario.laps,
+        say=say,
+        on_adopt=adopted,
+        scenario=scenario,
     )
 
 

@@ -14,9 +14,11 @@
 
 :class:`WorldEvents` applies ``events:`` while a mission is driven, at their time or when the
 true path passes their gate, and records each: a push (``DynamicPlant.apply_push``), an
-obstacle that appears and a gate that moves (in the true world, which the score measures
-clearance against from then on), a motion-capture dropout (the simulated capture system, when
-the mission steers by it). Reacting to the last three is the replanning issue's.
+obstacle that appears (where the world says, or on the path ahead of the robot's true
+position) and a gate that moves (a named one, or the next on the true path) in the true world,
+which the score measures clearance against from then on, and a motion-capture dropout (the
+simulated capture system, when the mission steers by it). The controller learns of a changed
+world at once, as if it had been published on NS/arena/update (``controller/node/process.py``).
 """
 
 from __future__ import annotations
@@ -26,11 +28,13 @@ from dataclasses import replace
 import numpy as np
 
 from balancebot.model.params import BatteryParams, RobotParams
-from balancebot.scenario.model import GateSpec, Scenario
+from balancebot.scenario.model import CircleObstacle, GateSpec, Scenario
 from balancebot.scenario.world import (
+    NEXT_GATE,
     Event,
     GateMoves,
     MocapDropout,
+    ObstacleAhead,
     ObstacleAppears,
     Push,
     World,
@@ -114,16 +118,20 @@ class WorldEvents:
         self.changes: list[tuple[float, Scenario]] = []
         """(time, the true world from then on) for each obstacle or gate change."""
         self._done = [False] * len(self.events)
+        self._path = None
         self._scorer = None
-        if any(e.gate is not None for e in self.events):
+        if any(e.gate is not None or _next_gate(e.what) for e in self.events):
             from balancebot.controller.mission.gate_scoring import GateScorer
 
             self._scorer = GateScorer.for_scenario(scenario)
 
-    def update(self, rig, t: float) -> None:
-        """Apply the events due at mission time ``t`` (s), the rig's truth having moved."""
+    def update(self, rig, t: float, path=None) -> None:
+        """Apply the events due at mission time ``t`` (s), the rig's truth having moved.
+        ``path()``: the path the robot is driving, (n, 2) m from near its pose on (None: not
+        driving a path; an obstacle ahead then goes straight along the true heading)."""
         if not self.events:
             return
+        self._path = path
         truth = rig.truth
         passes = 0
         if self._scorer is not None and truth is not None:
@@ -157,12 +165,19 @@ class WorldEvents:
         if isinstance(what, ObstacleAppears):
             scenario = replace(self.scenario, obstacles=(*self.scenario.obstacles, what.obstacle))
             return self._change(t, scenario)
+        if isinstance(what, ObstacleAhead):
+            center = self._ahead(rig, what.distance_m)
+            obstacle = CircleObstacle(center, what.radius)
+            scenario = replace(self.scenario, obstacles=(*self.scenario.obstacles, obstacle))
+            return {**self._change(t, scenario), "center": list(center)}
         if isinstance(what, GateMoves):
             dx, dy = what.offset
-            gates = tuple(
-                _moved(g, dx, dy) if g.name == what.gate else g for g in self.scenario.gates
-            )
-            return self._change(t, replace(self.scenario, gates=gates))
+            name = what.gate
+            if name == NEXT_GATE:
+                gates = self.scenario.gates
+                name = gates[self._scorer.next_index % len(gates)].name
+            gates = tuple(_moved(g, dx, dy) if g.name == name else g for g in self.scenario.gates)
+            return {**self._change(t, replace(self.scenario, gates=gates)), "gate": name}
         assert isinstance(what, MocapDropout)
         standin = getattr(rig.estimator, "standin", None)
         if standin is None:
@@ -170,12 +185,32 @@ class WorldEvents:
         standin.black_out(rig.t, what.duration_s)
         return {"applied": True}
 
+    def _ahead(self, rig, distance: float) -> tuple[float, float]:
+        """The point ``distance`` m along the path ahead of the robot's true position."""
+        truth = rig.truth
+        here = np.array([truth.x, truth.y])
+        path = None if self._path is None else np.asarray(self._path(), dtype=float)
+        if path is None or len(path) < 2:
+            heading = np.array([np.cos(truth.theta), np.sin(truth.theta)])
+            return tuple(float(c) for c in here + distance * heading)
+        points = np.vstack([here, path])
+        s = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(points, axis=0).T))])
+        if s[-1] < distance:  # the path ends sooner: on along its last direction
+            last = points[-1] - points[-2]
+            last = last / max(float(np.hypot(*last)), 1e-9)
+            return tuple(float(c) for c in points[-1] + (distance - s[-1]) * last)
+        return tuple(float(np.interp(distance, s, points[:, k])) for k in (0, 1))
+
     def _change(self, t: float, scenario: Scenario) -> dict:
         self.scenario = scenario
         self.changes.append((t, scenario))
         if self._on_change is not None:
             self._on_change(scenario)
         return {"applied": True}
+
+
+def _next_gate(what) -> bool:
+    return isinstance(what, GateMoves) and what.gate == NEXT_GATE
 
 
 def _moved(gate: GateSpec, dx: float, dy: float) -> GateSpec:

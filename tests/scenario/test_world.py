@@ -115,3 +115,26 @@ def test_events_must_name_gates_the_scenario_has() -> None:
         world.check_scenario(load_scenario("task4-gates-3laps"))
     fields = [p.field for p in info.value.problems]
     assert fields == ["events[0].at.gate", "events[1].gate_moves.gate"]
+
+
+def test_an_obstacle_ahead_and_the_next_gate_need_no_scenario_of_their_own() -> None:
+    from balancebot.scenario.world import NEXT_GATE, ObstacleAhead
+
+    world = parse_world(
+        {
+            "events": [
+                {"at": {"time_s": 3.0}, "obstacle_ahead": {"distance_m": 1.0, "radius": 0.05}},
+                {"at": {"time_s": 4.0}, "gate_moves": {"gate": "next", "offset": [0.0, 0.2]}},
+            ]
+        }
+    )
+    assert world.events[0].what == ObstacleAhead(1.0, 0.05)
+    assert world.events[0].kind == "obstacle_ahead"
+    assert world.events[1].what.gate == NEXT_GATE
+    for name in ("task4-gates-3laps", "slalom", "u-turns"):
+        world.check_scenario(load_scenario(name))  # "next" is every scenario's
+    found = problems(
+        {"events": [{"at": {"time_s": 1.0}, "obstacle_ahead": {"distance_m": 9.0, "radius": 0}}]}
+    )
+    assert "events[0].obstacle_ahead.distance_m" in found
+    assert "events[0].obstacle_ahead.radius" in found

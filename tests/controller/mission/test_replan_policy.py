@@ -73,6 +73,10 @@ def test_time_behind_counts_as_straying():
     assert policy.due(0.0, 0.0, 1.5) == "1.5 s behind the trajectory"
 
 
+from balancebot.controller.mission.options import task_robot  # noqa: E402
+from balancebot.model.limits import derive_limits  # noqa: E402
+
+
 class _Rig:
     def __init__(self) -> None:
         self.t, self.pose, self.speed, self.ready = 0.0, (0.1, 0.2, 0.3), 0.4, True
@@ -88,6 +92,7 @@ class _Runner:
     def __init__(self) -> None:
         self.rig, self.state, self.tracker = _Rig(), "holding", _Tracker()
         self.gates_passed, self.started_at, self.adopted = 5, 0.0, []
+        self.limits = derive_limits(task_robot())
 
     def adopt_plan(self, waypoints, rows, tau) -> None:
         self.adopted.append((len(waypoints), len(rows), tau))
@@ -187,3 +192,101 @@ def test_replans_that_pass_no_gate_stop_after_three():
             runner.tracker = _Tracker()
     assert len(asked) == MAX_FRUITLESS
     assert all("behind" in r.reason for r in replanner.policy.log.records)
+
+
+def test_a_stop_brakes_hard_enough_to_end_short_of_what_blocks_it():
+    """A box 1.1 m ahead at 1.3 m/s: the gentle 0.6 m/s^2 needs 1.4 m; the stop brakes harder,
+    within the drive limits, so that lag, braking and margin fit in the room there is."""
+    from balancebot.controller.mission.replan import (
+        STOP_DECEL_MPS2,
+        STOP_LAG_S,
+        STOP_SHORT_M,
+        stop_decel,
+    )
+
+    most = derive_limits(task_robot()).decel_mps2
+    assert stop_decel(0.5, 3.0, most) == STOP_DECEL_MPS2  # room: gentle
+    decel = stop_decel(1.3, 1.1, most)
+    assert STOP_DECEL_MPS2 < decel <= most
+    assert 1.3 * STOP_LAG_S + 1.3**2 / (2 * decel) + STOP_SHORT_M <= 1.1 + 1e-9
+    assert stop_decel(1.3, 0.3, most) == most  # no room: the most the limits allow
+
+
+def test_a_way_blocked_while_a_replan_is_out_brakes_and_asks_again_from_the_stop():
+    """The trajectory is checked against the world known now while a replan is out: when it
+    runs into something, the robot brakes along it, the replan out (asked from where the robot
+    was) is dropped and one is asked from where the stop ends."""
+    import numpy as np
+
+    from balancebot.controller.mission.replan import Replanner
+
+    class Guard:
+        clear = True
+
+        def path_clear(self, points):
+            return self.clear
+
+    class Tracker(_Tracker):
+        tau = 0.5
+
+        def ahead(self, pose, seconds):
+            return np.column_stack([np.linspace(0.5, 2.0, 20), np.zeros(20)])
+
+    class Out:
+        def poll(self, _now):
+            return None
+
+    runner = _Runner()
+    runner.state, runner.tracker, runner.guard = "driving", Tracker(), Guard()
+    runner.trajectory = np.array([[k * 0.02, k * 0.02, 0.0, 0.0, 1.0, 0.0] for k in range(200)])
+    runner.rig.dt = 0.01
+    asked = []
+    replanner = Replanner(runner, {}, lambda req, now: asked.append(req) or Out(), 4, 3, say=str)
+    replanner.policy.invalidate("a test")
+    replanner.step(0.0)
+    assert len(asked) == 1 and runner.adopted == []
+    runner.rig.t = 0.2
+    replanner.step(0.2)  # still clear: drives on
+    assert runner.adopted == []
+    runner.guard.clear = False  # the world it knows now blocks the way
+    runner.rig.t = 0.4
+    replanner.step(0.4)
+    assert len(runner.adopted) == 1  # braking along the path
+    assert replanner.policy.log.records[0].used is False
+    runner.rig.t = 1.0
+    replanner.step(1.0)
+    assert len(asked) == 2 and asked[1]["state"]["v"] == 0.0
+
+
+def test_an_answer_is_swapped_in_no_sooner_in_robot_time_than_it_took(monkeypatch):
+    """Lockstep: an answer that took 0.3 s of the clock ``now`` runs on is driven once 0.3 s of
+    robot time have passed since the ask, even if the simulator got it sooner."""
+    import types
+
+    import numpy as np
+
+    from balancebot.controller.mission.replan import Replanner
+    from balancebot.interface import plan_check
+
+    rows = np.array([[k * 0.1, k * 0.1, 0.0, 0.0, 1.0, 0.0] for k in range(30)])
+    decoded = types.SimpleNamespace(waypoints=("start", "end"))
+    trajectory = types.SimpleNamespace(rows=lambda: rows)
+    monkeypatch.setattr(plan_check, "decode_plan", lambda plan: (decoded, trajectory))
+
+    class Answer:
+        def poll(self, now):
+            return {"a": "plan"} if now >= 0.3 else None
+
+    runner = _Runner()
+    runner.state, runner.tracker = "driving", _Tracker()
+    replanner = Replanner(runner, {}, lambda req, now: Answer(), 4, 3, say=str)
+    runner.adopt_plan = lambda w, r, tau, gates_done=0: runner.adopted.append(tau)
+    replanner.policy.invalidate("a test")
+    replanner.step(0.0)
+    runner.rig.t = 0.05
+    replanner.step(0.3)  # the answer is there at wall 0.3, robot time only 0.05 since the ask
+    assert runner.adopted == [] and replanner.out_since is None
+    runner.rig.t = 0.31
+    replanner.step(0.31)
+    assert runner.adopted == [0.31]  # driven from its age
+    assert np.isclose(replanner.policy.log.records[0].took_s, 0.31)

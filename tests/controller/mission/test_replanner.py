@@ -5,7 +5,6 @@ its planning time has passed in simulated time, as a service's answer would be."
 from __future__ import annotations
 
 import json
-import time
 
 import numpy as np
 
@@ -21,8 +20,8 @@ from balancebot.controller.mission.runner import (
 from balancebot.controller.node.process import make_rig
 from balancebot.controller.sim.dynamics import X, Y
 from balancebot.controller.sim.mocap import MocapFaults
-from balancebot.errors import BalanceBotError
 from balancebot.evaluation.gates_task import PLAN_MARGIN
+from balancebot.evaluation.replan_drive import LocalFetch
 from balancebot.interface import plan_request as wire
 from balancebot.interface.plan_check import decode_plan
 from balancebot.planner_service.mission.planner import plan_mission
@@ -30,31 +29,6 @@ from balancebot.planner_service.service import intake
 from balancebot.scenario.loader import load_scenario
 
 SCENARIO = "seed-gates-x10"
-
-
-class LocalFetch:
-    """A replan answered in process, ready once its planning time has passed in robot time."""
-
-    def __init__(self, rig, request: dict) -> None:
-        from balancebot.planner_service.mission.replan import plan_from_state
-
-        decoded = wire.decode_request(json.dumps(request).encode())
-        scenario, options = intake.resolve(decoded)
-        began = time.perf_counter()
-        self.plan, self.error = None, None
-        try:
-            self.plan = plan_from_state(scenario, options, **decoded.replan_args()).to_json()
-        except BalanceBotError as exc:
-            self.error = exc
-        self.ready_at = rig.t + (time.perf_counter() - began)
-        self.rig = rig
-
-    def poll(self, _now: float):
-        if self.rig.t < self.ready_at:
-            return None
-        if self.error is not None:
-            raise self.error
-        return self.plan
 
 
 def _drive(shove_m: float, at_s: float = 2.0, *, mocap: bool = False, scenario_name=SCENARIO):
