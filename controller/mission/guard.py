@@ -187,6 +187,29 @@ class MissionGuard:
         bars = np.zeros(len(self.scorer.gates), dtype=bool)
         return all(self._monitor.clearances(x, y, bars).min() > 0.0 for x, y in points)
 
+    def path_keeps_order(self, points) -> bool:
+        """Whether the path ``points`` ((n, 2) m, from where the robot is) passes the gate due
+        next, where it is now, before any other gate line, if it meets a gate line at all (a
+        trajectory planned before a gate moved may pass beside it or cross another first).
+        Scored on a copy of the scorer: the count is not touched."""
+        import copy
+
+        scorer = copy.deepcopy(self.scorer)
+        if not scorer.gates:
+            return True
+        gate = scorer.gates[scorer.next_index]
+        right, normal, tangent = (np.asarray(v) for v in (gate.right, gate.normal, gate.tangent))
+        side = (np.asarray(points, dtype=float) - right) @ normal
+        for k, (x, y) in enumerate(points):
+            crossings = scorer.update(0.0, float(x), float(y))
+            if crossings:
+                return crossings[0].result == "counted"
+            if k and side[k - 1] < 0.0 <= side[k]:  # across its line, in its direction...
+                along = float((np.asarray((x, y)) - right) @ tangent)
+                if not 0.0 <= along <= gate.width:  # ...beside its posts
+                    return False
+        return True
+
     @property
     def verdict(self):
         return self._guards[self.kind].verdict

@@ -82,6 +82,9 @@ MAX_FRUITLESS = 3
 until a gate is passed (a robot stuck behind an obstacle would otherwise replan for ever)."""
 BLOCKED_LOOK_S = 2.0
 """Seconds of the trajectory ahead checked against a changed arena."""
+ORDER_LOOK_S = 5.0
+"""Seconds of the trajectory ahead checked, when the arena changes, for passing the next gate
+where it is now."""
 CHECK_PERIOD_S = 0.1
 """Seconds between two checks of the trajectory ahead while a replan is out."""
 STOP_DECEL_MPS2 = 0.6
@@ -223,6 +226,10 @@ class Replanner:
     ``base`` is the mission's plan request (a replan adds ``state`` and ``progress`` to it);
     ``ask(request, now)`` starts one and returns an object whose ``poll(now)`` gives the plan
     once it has come, None meanwhile, or raises BalanceBotError (the node's ``PlanFetch``).
+    The node's fetch gives it prepared off the loop, on its own thread
+    (:class:`~balancebot.controller.mission.plan_intake.PreparedPlan`: decoded, checked against
+    the drive limits, its track's lookups built); a plain plan object is prepared here. The swap
+    itself costs the period a tracker's construction only, whatever the plan's length.
     While a replan is out the robot drives on its current trajectory. ``gates`` and ``laps``
     are the scenario's: the progress sent is the runner's gate count.
     """
@@ -292,10 +299,10 @@ class Replanner:
         if reason is None:
             return
         strayed = reason.startswith(("strayed", f"{behind:.1f} s behind"))
-        if strayed and runner.gates_passed == self._gates_at_stray:
+        if strayed and self.passed() == self._gates_at_stray:
             self._fruitless += 1
         elif strayed:
-            self._gates_at_stray, self._fruitless = runner.gates_passed, 0
+            self._gates_at_stray, self._fruitless = self.passed(), 0
         if strayed and self._fruitless >= MAX_FRUITLESS:
             if self._fruitless == MAX_FRUITLESS:
                 self.say(f"{MAX_FRUITLESS} replans passed no gate: no more until one is passed")
@@ -321,7 +328,12 @@ class Replanner:
         """The arena changed: replan, and if the trajectory ahead now runs into something,
         brake to rest along it (and stand) until the replan comes."""
         self.policy.invalidate(reason)
-        self._brake_if_blocked(reason)
+        self._brake_if_blocked(reason, order=True)
+
+    def _gate_look(self, tracker) -> np.ndarray:
+        """The trajectory's positions for :data:`ORDER_LOOK_S` ahead, about 5 cm apart."""
+        points = tracker.ahead(self.runner.rig.pose, ORDER_LOOK_S)
+        return points[:: max(1, len(points) // int(ORDER_LOOK_S * 40))]
 
     def _keep_clear(self, t: float) -> None:
         """While a replan is out, every :data:`CHECK_PERIOD_S`: the trajectory driven is still
@@ -336,16 +348,20 @@ class Replanner:
             self.policy.answered(t, used=False)
             self.policy.invalidate(reason)
 
-    def _brake_if_blocked(self, reason: str) -> bool:
-        """If the trajectory ahead runs into the arena known now: brake to rest along it, in
-        the room there is, and stand (True)."""
+    def _brake_if_blocked(self, reason: str, order: bool = False) -> bool:
+        """If the trajectory ahead runs into the arena known now (``order``: or no longer
+        passes the next gate where it is now, before any other, within
+        :data:`ORDER_LOOK_S`): brake to rest along it, in the room there is, and stand (True)."""
         runner = self.runner
         tracker = runner.tracker
         if runner.guard is None or not hasattr(tracker, "ahead") or runner.trajectory is None:
             return False
         ahead = tracker.ahead(runner.rig.pose, BLOCKED_LOOK_S)
-        if runner.guard.path_clear(ahead):
+        clear = runner.guard.path_clear(ahead)
+        if clear and (not order or runner.guard.path_keeps_order(self._gate_look(tracker))):
             return False
+        if clear:
+            reason = f"{reason}; the trajectory no longer passes the next gate where it is"
         from balancebot.interface.plan import Waypoint
 
         v = max(0.0, float(getattr(runner.rig, "speed", 0.0) or 0.0))
@@ -363,14 +379,37 @@ class Replanner:
         )
         return True
 
+    def passed(self) -> int:
+        """Gates passed so far as the robot scores them from its pose at the gates where they
+        are now (the guard's scorer); the plan's own count without a guard. A moved gate the
+        old plan's reference had crossed already is not passed: the replan must go through it
+        where it is now."""
+        scorer = getattr(getattr(self.runner, "guard", None), "scorer", None)
+        return self.runner.gates_passed if scorer is None else scorer.gates_passed
+
+    def _passed_at_stop(self) -> int:
+        """Gates passed once the robot stands where its stop on the path ends: the guard's
+        count, and the gate lines the way there crosses (scored on a copy of the guard's
+        scorer, from where the robot is to the stop's end: a short stretch along the path)."""
+        import copy
+
+        scorer = getattr(getattr(self.runner, "guard", None), "scorer", None)
+        if scorer is None:
+            return self.passed()
+        ahead = copy.deepcopy(scorer)
+        x, y = self._stop[0][:2]
+        ahead.update(self._stop[1], x, y)
+        return ahead.gates_passed
+
     def request(self) -> dict:
         """The replan request for where the robot is now."""
-        runner, rig = self.runner, self.runner.rig
+        rig = self.runner.rig
         x, y, theta = rig.pose
         v = max(0.0, float(getattr(rig, "speed", 0.0) or 0.0))
         if self._stop is not None:  # stopping: the replan starts where the stop ends, at rest
             (x, y, theta), v = self._stop[0], 0.0
-        lap, gate = divmod(runner.gates_passed, max(1, self.gates))
+        passed = self.passed() if self._stop is None else self._passed_at_stop()
+        lap, gate = divmod(passed, max(1, self.gates))
         if lap >= self.laps:
             lap, gate = self.laps - 1, self.gates
         return {
@@ -390,21 +429,23 @@ class Replanner:
     def _send(self, now: float, reason: str) -> None:
         self._fetch = self.ask(self.request(), now)
         self._asked_at, self._asked_now = self.runner.rig.t, now
-        self._gates_at_ask = self.runner.gates_passed
+        self._gates_at_ask = self.passed()
         self.policy.sent(self._asked_at, reason)
         self.last_reason = reason
         self.say(f"replanning: {reason}")
 
     def _take(self, now: float) -> None:
+        from balancebot.controller.mission.plan_intake import PreparedPlan, prepare_plan
         from balancebot.controller.mission.runner import MissionState
         from balancebot.errors import BalanceBotError
-        from balancebot.interface.plan_check import decode_plan
 
         runner, t = self.runner, self.runner.rig.t
         if self._answer is None:
             try:
                 plan = self._fetch.poll(now)
-                self._answer = None if plan is None else (plan, *decode_plan(plan))
+                if plan is not None and not isinstance(plan, PreparedPlan):
+                    plan = prepare_plan(plan, runner.limits)  # an in-process answer
+                self._answer = plan
                 self._took = now - self._asked_now
             except BalanceBotError as exc:
                 self._fetch, self._stop = None, None
@@ -419,17 +460,17 @@ class Replanner:
             return  # the robot lives the replan's latency as the clock of ``now`` took it
         if self._stop is not None and t < self._stop[1]:
             return  # swapped in once the robot stands where the replan starts
-        (plan, decoded, trajectory), at_rest = self._answer, self._stop is not None
+        prepared, at_rest = self._answer, self._stop is not None
         self._fetch, self._stop, self._answer = None, None, None
-        used = runner.state == MissionState.DRIVING and trajectory is not None
+        used = runner.state == MissionState.DRIVING and prepared.track is not None
         if used:
             age = 0.0 if at_rest else t - self._asked_at
             # Gates passed while the replan was out are behind its plan's start already.
-            done = runner.gates_passed - self._gates_at_ask
-            runner.adopt_plan(list(decoded.waypoints), trajectory.rows(), tau=age, gates_done=done)
+            done = self.passed() - self._gates_at_ask
+            runner.adopt_plan(prepared.waypoints, prepared.track, tau=age, gates_done=done)
             self._tracker = None
             if self.on_adopt is not None:
-                self.on_adopt(plan)
+                self.on_adopt(prepared.plan)
         self.policy.answered(t, used=used)
         self.say(f"replan {'driven' if used else 'not used'} after {t - self._asked_at:.2f} s")
 

@@ -165,12 +165,13 @@ class MissionRunner:
     def adopt_plan(
         self,
         waypoints: Sequence[Waypoint],
-        trajectory: np.ndarray,
+        trajectory: TimedTrack | np.ndarray,
         tau: float,
         gates_done: int = 0,
     ) -> None:
         """A replan's plan (:mod:`.replan`), swapped in at this period boundary: its trajectory
-        driven from reference time ``tau`` (its age) at full rate; gates and laps counted on.
+        (a ``TimedTrack`` prepared off the loop, or rows) driven from reference time ``tau`` (its
+        age) at full rate; gates and laps counted on.
 
         ``gates_done``: gates counted while the replan was out (its request's progress did not
         know them): the plan's first ``gates_done`` gate passes are behind the robot already
@@ -180,7 +181,9 @@ class MissionRunner:
             passes = [i for i, w in enumerate(self.waypoints) if w.kind == self._gate_kind]
             if passes:
                 self.reached = passes[min(gates_done, len(passes)) - 1] + 1
-        self.track = prepare_track(trajectory, [(w.x, w.y) for w in self.waypoints[1:]])
+        if not isinstance(trajectory, TimedTrack):  # rows: prepared here (a short stop's)
+            trajectory = prepare_track(trajectory, [(w.x, w.y) for w in self.waypoints[1:]])
+        self.track = trajectory
         self._targets = range(1, len(self.waypoints))
         self._tracker = TrajectoryTracker(self.track, start_tau=tau)
         self._tau = max(tau, 1e-9)

@@ -17,6 +17,8 @@ from __future__ import annotations
 
 import contextlib
 import logging
+import sys
+import threading
 import time
 from pathlib import Path
 
@@ -27,7 +29,7 @@ from balancebot.controller.mission.pose_score import PoseScore
 from balancebot.controller.mission.replan import Replanner
 from balancebot.controller.mission.report import telemetry_message
 from balancebot.controller.mission.runner import MissionState
-from balancebot.controller.node.link import ControlLink, HealthMonitor, PlanFetch
+from balancebot.controller.node.link import READ_SWITCH_S, ControlLink, HealthMonitor, PlanFetch
 from balancebot.controller.node.mocap_link import MocapLink
 from balancebot.controller.node.plan_share import PlanShare
 from balancebot.controller.node.telemetry_log import TelemetryLog
@@ -290,9 +292,26 @@ class ControlLoop:
             self.runner.guard.update_world(world)
         if self._share is not None:
             self._share.scenario = world
-            self._share.publish(self._share.message.get("plan"), self.rig.t)
+            self.share_soon(self._share.message.get("plan"))
         if self.replanner is not None:
             self.replanner.world_is(world, reason)
+
+    def share_soon(self, plan: dict | None) -> None:
+        """Share ``plan`` with the viewers and the log off the loop (encoding a plan grows with
+        it): on a thread of its own, the interpreter handed back as a plan fetch's reading does."""
+        if self._share is None:
+            return
+        share, t = self._share, self.rig.t
+
+        def publish() -> None:
+            interval = sys.getswitchinterval()
+            sys.setswitchinterval(READ_SWITCH_S)
+            try:
+                share.publish(plan, t)
+            finally:
+                sys.setswitchinterval(interval)
+
+        threading.Thread(target=publish, name="plan-share", daemon=True).start()
 
     def prepare(self, plan: dict) -> PreparedPlan:
         """A plan as it arrives, on the plan fetch's thread (all of this grows with the plan,
@@ -352,15 +371,17 @@ def make_replanner(loop: ControlLoop, link: ControlLink):
     if scenario.waypoints:
         return None
 
-    def ask(replan: dict, now: float) -> PlanFetch:
-        return PlanFetch(link.planner(), replan, REPLAN_TIMEOUT_S, now, "a replan")
+    def ask(replan: dict, now: float) -> PlanFetch:  # prepared on the fetch's thread
+        def prepare(plan: dict) -> PreparedPlan:
+            return prepare_plan(plan, runner.limits)
+
+        return PlanFetch(link.planner(), replan, REPLAN_TIMEOUT_S, now, "a replan", prepare)
 
     def say(message: str) -> None:
         logger.info("balancebot control: %s", message)
 
     def adopted(plan: dict) -> None:  # the viewers draw the trajectory now driven
-        if loop._share is not None:
-            loop._share.publish(plan, loop.rig.t)
+        loop.share_soon(plan)
 
     return Replanner(
         runner,

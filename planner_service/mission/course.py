@@ -117,13 +117,18 @@ def offset_rejoin(xy: np.ndarray, near: int, j: int, p0, h0) -> np.ndarray:
 
 
 NOT_CLEAR = "not clear"
+COUNT_LAG_M = 0.05
+"""How far across a gate's line, m, a robot whose count does not have it yet passes it where it
+stands (the controller counts from the pose every period, and from where a stop on the path
+ends: a few periods at speed at most)."""
 
 
 def gate_passage(curve: np.ndarray, world: Scenario, spec):
     """How ``curve`` meets the gate: the point where it crosses the gate's line between the
     posts in the gate's direction (once, never back), None if it stays before the line, or
-    :data:`NOT_CLEAR` for anything else. A robot already across the line, in the passage
-    (its count lagged), passes it where it stands."""
+    :data:`NOT_CLEAR` for anything else. A robot just across the line, in the passage (within
+    :data:`COUNT_LAG_M`: its count lagged a period), passes it where it stands; one further
+    across has not passed it (a gate moved past the robot is still to be driven through)."""
 
     gate = make_gate(spec, world.robot.radius)
     a, b, normal = np.asarray(gate.right), np.asarray(gate.left), np.asarray(gate.normal)
@@ -146,7 +151,7 @@ def gate_passage(curve: np.ndarray, world: Scenario, spec):
         return NOT_CLEAR
     if ups:
         return (float(ups[0][0]), float(ups[0][1]))
-    if 0.0 <= side[0] <= 2.0 * world.robot.radius and between(curve[0]):
+    if 0.0 <= side[0] <= COUNT_LAG_M and between(curve[0]):
         return (float(curve[0][0]), float(curve[0][1]))
     return None
 

@@ -148,6 +148,8 @@ def test_a_blocked_way_ahead_stops_the_robot_until_the_replan_comes():
     from balancebot.controller.mission.replan import Replanner
 
     class Guard:
+        scorer = None  # no scoring: the plan's count
+
         def path_clear(self, points):
             return False  # a box was put down on the path
 
@@ -221,7 +223,7 @@ def test_a_way_blocked_while_a_replan_is_out_brakes_and_asks_again_from_the_stop
     from balancebot.controller.mission.replan import Replanner
 
     class Guard:
-        clear = True
+        clear, scorer = True, None
 
         def path_clear(self, points):
             return self.clear
@@ -258,24 +260,21 @@ def test_a_way_blocked_while_a_replan_is_out_brakes_and_asks_again_from_the_stop
     assert len(asked) == 2 and asked[1]["state"]["v"] == 0.0
 
 
-def test_an_answer_is_swapped_in_no_sooner_in_robot_time_than_it_took(monkeypatch):
+def test_an_answer_is_swapped_in_no_sooner_in_robot_time_than_it_took():
     """Lockstep: an answer that took 0.3 s of the clock ``now`` runs on is driven once 0.3 s of
     robot time have passed since the ask, even if the simulator got it sooner."""
     import types
 
     import numpy as np
 
+    from balancebot.controller.mission.plan_intake import PreparedPlan
     from balancebot.controller.mission.replan import Replanner
-    from balancebot.interface import plan_check
 
-    rows = np.array([[k * 0.1, k * 0.1, 0.0, 0.0, 1.0, 0.0] for k in range(30)])
-    decoded = types.SimpleNamespace(waypoints=("start", "end"))
-    trajectory = types.SimpleNamespace(rows=lambda: rows)
-    monkeypatch.setattr(plan_check, "decode_plan", lambda plan: (decoded, trajectory))
+    prepared = PreparedPlan({"a": "plan"}, ("start", "end"), track=types.SimpleNamespace())
 
-    class Answer:
+    class Answer:  # as the node's fetch gives it: prepared off the loop
         def poll(self, now):
-            return {"a": "plan"} if now >= 0.3 else None
+            return prepared if now >= 0.3 else None
 
     runner = _Runner()
     runner.state, runner.tracker = "driving", _Tracker()
@@ -290,3 +289,23 @@ def test_an_answer_is_swapped_in_no_sooner_in_robot_time_than_it_took(monkeypatc
     replanner.step(0.31)
     assert runner.adopted == [0.31]  # driven from its age
     assert np.isclose(replanner.policy.log.records[0].took_s, 0.31)
+
+
+def test_the_progress_asked_is_the_pose_scored_one_at_the_gates_where_they_are_now():
+    """A gate moved before the robot got to it: the old plan's reference crossed it where it
+    was (the plan counts it), the robot did not cross it where it is now. The replan must go
+    through it: its progress is the guard's count, not the plan's."""
+    import types
+
+    from balancebot.controller.mission.replan import Replanner
+
+    runner, asked = _Runner(), []
+    runner.gates_passed = 5  # the plan's count
+    runner.guard = types.SimpleNamespace(scorer=types.SimpleNamespace(gates_passed=4))
+    replanner = Replanner(
+        runner, {}, lambda req, now: asked.append(req) or _Refused(), 4, 3, say=str
+    )
+    runner.state = "driving"
+    replanner.policy.invalidate("a gate moved")
+    replanner.step(0.0)
+    assert asked[0]["progress"] == {"next_gate": 0, "lap": 2}

@@ -243,3 +243,14 @@ def test_a_replan_passes_a_moved_gate_where_it_is_now():
     g3 = [w for w in body["waypoints"] if w["kind"] == "cross" and w["gate"] == "g3"]
     assert len(g3) == 3
     assert all(-1.01 < w["x"] < -0.44 and abs(w["y"] + 0.62) < 0.02 for w in g3)
+
+
+def test_a_robot_well_across_a_gate_it_has_not_passed_is_not_counted_through_it():
+    """A gate moved past the robot leaves it on the exit side without a crossing: only a robot
+    just across the line (its count lagged a period) passes it where it stands; one 0.14 m
+    across (within two footprint radii, which counted before) must still drive through it."""
+    scenario = load_scenario("task4-gates-3laps")
+    g1 = scenario.gates[0]  # the line x = 0.62, driven through towards -x
+    for across, passed in ((0.02, True), (0.14, False)):
+        curve = np.array([[0.62 - across, -0.3], [0.62 - across - 0.2, -0.3]])
+        assert (course.gate_passage(curve, scenario, g1) is not None) == passed, across
