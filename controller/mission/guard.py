@@ -185,7 +185,7 @@ class MissionGuard:
         """Whether the footprint along ``points`` ((n, 2) m) clears every post, obstacle and wall
         (bars open: a planned path may cross gates the rule opens on the way)."""
         bars = np.zeros(len(self.scorer.gates), dtype=bool)
-        return all(self._monitor.clearances(x, y, bars).min() > 0.0 for x, y in points)
+        return bool(np.all(self._monitor.path_clearances(points, bars) > 0.0))
 
     def path_keeps_order(self, points) -> bool:
         """Whether the path ``points`` ((n, 2) m, from where the robot is) passes the gate due

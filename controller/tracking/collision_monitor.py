@@ -217,10 +217,19 @@ class CollisionMonitor:
         +inf for an open bar."""
         return self._clearances(x, y, self._open_mask(bars_closed))
 
-    def _clearances(self, x: float, y: float, mask: np.ndarray) -> np.ndarray:
+    def path_clearances(self, points, bars_closed: np.ndarray | None = None) -> np.ndarray:
+        """The footprint's least clearance at each of ``points`` ((n, 2) m) from every
+        obstacle, m (one array operation: a path checked whole)."""
+        pts = np.asarray(points, dtype=float).reshape(-1, 2)
+        if not len(self._reach):
+            return np.full(len(pts), np.inf)
+        found = self._clearances(pts[:, :1], pts[:, 1:], self._open_mask(bars_closed))
+        return found.min(axis=1)
+
+    def _clearances(self, x, y, mask: np.ndarray) -> np.ndarray:
         circles = np.hypot(x - self._cx, y - self._cy)
         segments = point_segment_distance(x, y, self._ax, self._ay, self._bx, self._by)
-        return np.concatenate((circles, segments)) - self._reach + mask
+        return np.concatenate((circles, segments), axis=-1) - self._reach + mask
 
     def check(
         self,

@@ -304,3 +304,21 @@ def test_a_margin_that_shrinks_with_speed_lets_a_creep_pass_a_post_closer_than_i
     path = unicycle_path(pose, creep, 0.0, PLAN_MONITOR.braking_distance(creep))
     least = oracle_clearance(ONE_POST, path, []).min()
     assert least >= stop_margin(creep) - 2 * SAGITTA_BOUND
+
+
+def test_a_path_checked_whole_agrees_with_each_point_checked_alone():
+    """path_clearances (one array operation, the replanner's check of the way ahead) against
+    clearances point by point (the oracle), bars closed and open."""
+    import numpy as np
+
+    from balancebot.controller.tracking.collision_monitor import CollisionMonitor, MonitorParams
+    from balancebot.controller.tracking.monitor_obstacles import monitor_obstacles
+    from balancebot.scenario.loader import load_scenario
+
+    monitor = CollisionMonitor(monitor_obstacles(load_scenario("cluttered-field")), MonitorParams())
+    rng = np.random.default_rng(3)
+    points = rng.uniform(-1.5, 1.5, size=(50, 2))
+    for bars in (None, np.zeros(monitor.obstacles.bar_count, dtype=bool)):
+        whole = monitor.path_clearances(points, bars)
+        alone = [monitor.clearances(x, y, bars).min() for x, y in points]
+        assert np.allclose(whole, alone)
