@@ -49,6 +49,8 @@ SUMMARY_KEYS = (
     "mocap",
     "battery",
     "events",
+    "gates_passed",
+    "replan",
 )
 """What the demo's summary takes from the controller's."""
 

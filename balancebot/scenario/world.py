@@ -127,13 +127,15 @@ class MocapDropout:
 
 @dataclass(frozen=True)
 class Event:
-    """One event: ``what`` happens at ``time_s`` (s from the mission's start) or when the robot
-    passes ``gate`` on lap ``lap``."""
+    """One event: ``what`` happens at ``time_s`` (s from the mission's start), when the robot
+    passes ``gate`` on lap ``lap``, or once it has passed ``passed`` gates."""
 
     what: Push | ObstacleAppears | ObstacleAhead | GateMoves | MocapDropout
     time_s: float | None = None
     gate: str | None = None
     lap: int = 1
+    passed: int | None = None
+    """When the true path has passed this many gates of the mission (any scenario's)."""
 
     @property
     def kind(self) -> str:
@@ -345,17 +347,20 @@ def _events(problems: _WorldProblems, value: object) -> list[Event]:
 
 
 def _at(problems: _WorldProblems, path: str, value: object) -> tuple | None:
-    if problems.mapping(path, value, optional=("time_s", "gate", "lap")) is None:
+    if problems.mapping(path, value, optional=("time_s", "gate", "lap", "passed")) is None:
         return None
-    if ("time_s" in value) == ("gate" in value):
-        problems.add(path, "give exactly one of time_s and gate")
+    if sum(k in value for k in ("time_s", "gate", "passed")) != 1:
+        problems.add(path, "give exactly one of time_s, gate and passed")
+        return None
+    if "lap" in value and "gate" not in value:
+        problems.add(f"{path}.lap", "lap goes with gate, not with time_s or passed")
         return None
     if "time_s" in value:
-        if "lap" in value:
-            problems.add(f"{path}.lap", "lap goes with gate, not with time_s")
-            return None
         t = problems.ranged(f"{path}.time_s", value["time_s"], 0.0, MAX_EVENT_TIME_S)
         return None if t is None else (t, None, 1)
+    if "passed" in value:
+        passed = problems.integer(f"{path}.passed", value["passed"], minimum=1)
+        return None if passed is None else (None, None, 1, passed)
     gate = problems.text(f"{path}.gate", value["gate"])
     lap = problems.integer(f"{path}.lap", value.get("lap", 1), minimum=1)
     return None if gate is None or lap is None else (None, gate, lap)

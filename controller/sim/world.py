@@ -120,7 +120,7 @@ class WorldEvents:
         self._done = [False] * len(self.events)
         self._path = None
         self._scorer = None
-        if any(e.gate is not None or _next_gate(e.what) for e in self.events):
+        if any(e.gate is not None or e.passed or _next_gate(e.what) for e in self.events):
             from balancebot.controller.mission.gate_scoring import GateScorer
 
             self._scorer = GateScorer.for_scenario(scenario)
@@ -149,6 +149,8 @@ class WorldEvents:
             return t >= event.time_s - 1e-9
         if self._scorer is None or passes == 0:
             return False
+        if event.passed is not None:
+            return self._scorer.gates_passed >= event.passed
         n = len(self.scenario.gates)
         index = next(k for k, g in enumerate(self.scenario.gates) if g.name == event.gate)
         # The pass just counted: gates_passed - 1, lap by lap in the scenario's order.

@@ -78,7 +78,7 @@ def test_every_problem_is_reported_at_once_with_its_path() -> None:
     assert "expected a number" in found["robot.left_motor.resistance_scale"]
     assert "[9, 12.6]" in found["battery.initial_voltage"]
     assert "battery.internal_resistance" in found
-    assert "exactly one of time_s and gate" in found["events[0].at"]
+    assert "exactly one of time_s, gate and passed" in found["events[0].at"]
     assert "[0, 5]" in found["events[1].push.impulse_ns"]
     assert "exactly one of push" in found["events[2]"]
     assert "events[3].at.lap" in found and "events[3].mocap_dropout.duration_s" in found

@@ -45,3 +45,16 @@ def test_the_next_gate_moves_where_the_robot_drives_toward():
     moved = [g.name for g, old in pairs if g != old]
     assert moved == [scenario.gates[0].name] == [events.applied[0]["gate"]]
     assert np.allclose(np.subtract(events.scenario.gates[0].left, scenario.gates[0].left), (0, 0.2))
+
+
+def test_an_event_after_so_many_gates_comes_on_the_pass_that_makes_them():
+    world = parse_world(
+        {"events": [{"at": {"passed": 1}, "gate_moves": {"gate": "next", "offset": [0.0, 0.2]}}]}
+    )
+    scenario = load_scenario("task4-gates-3laps")
+    events = WorldEvents(world, scenario)
+    g1 = scenario.gates[0]  # x = 0.62, driven through towards -x
+    events.update(_rig(0.8, -0.3, np.pi), 0.0)
+    assert not events.applied
+    events.update(_rig(0.4, -0.3, np.pi), 0.5)  # through g1: one gate passed
+    assert events.applied[0]["gate"] == scenario.gates[1].name != g1.name
