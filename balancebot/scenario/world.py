@@ -136,6 +136,8 @@ class Event:
     lap: int = 1
     passed: int | None = None
     """When the true path has passed this many gates of the mission (any scenario's)."""
+    after_s: float = 0.0
+    """Seconds after ``gate`` or ``passed`` is met (somewhere between two gates)."""
 
     @property
     def kind(self) -> str:
@@ -347,7 +349,8 @@ def _events(problems: _WorldProblems, value: object) -> list[Event]:
 
 
 def _at(problems: _WorldProblems, path: str, value: object) -> tuple | None:
-    if problems.mapping(path, value, optional=("time_s", "gate", "lap", "passed")) is None:
+    keys = ("time_s", "gate", "lap", "passed", "after_s")
+    if problems.mapping(path, value, optional=keys) is None:
         return None
     if sum(k in value for k in ("time_s", "gate", "passed")) != 1:
         problems.add(path, "give exactly one of time_s, gate and passed")
@@ -355,15 +358,23 @@ def _at(problems: _WorldProblems, path: str, value: object) -> tuple | None:
     if "lap" in value and "gate" not in value:
         problems.add(f"{path}.lap", "lap goes with gate, not with time_s or passed")
         return None
+    after = 0.0
+    if "after_s" in value:
+        if "time_s" in value:
+            problems.add(f"{path}.after_s", "after_s goes with gate or passed, not with time_s")
+            return None
+        after = problems.ranged(f"{path}.after_s", value["after_s"], 0.0, MAX_EVENT_TIME_S)
+        if after is None:
+            return None
     if "time_s" in value:
         t = problems.ranged(f"{path}.time_s", value["time_s"], 0.0, MAX_EVENT_TIME_S)
         return None if t is None else (t, None, 1)
     if "passed" in value:
         passed = problems.integer(f"{path}.passed", value["passed"], minimum=1)
-        return None if passed is None else (None, None, 1, passed)
+        return None if passed is None else (None, None, 1, passed, after)
     gate = problems.text(f"{path}.gate", value["gate"])
     lap = problems.integer(f"{path}.lap", value.get("lap", 1), minimum=1)
-    return None if gate is None or lap is None else (None, gate, lap)
+    return None if gate is None or lap is None else (None, gate, lap, None, after)
 
 
 def _push(problems: _WorldProblems, path: str, value: object) -> Push | None:

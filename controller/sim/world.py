@@ -118,6 +118,7 @@ class WorldEvents:
         self.changes: list[tuple[float, Scenario]] = []
         """(time, the true world from then on) for each obstacle or gate change."""
         self._done = [False] * len(self.events)
+        self._met: list[float | None] = [None] * len(self.events)
         self._path = None
         self._scorer = None
         if any(e.gate is not None or e.passed or _next_gate(e.what) for e in self.events):
@@ -139,7 +140,11 @@ class WorldEvents:
             self._scorer.update(t, truth.x, truth.y)
             passes = self._scorer.gates_passed - before
         for i, event in enumerate(self.events):
-            if self._done[i] or not self._due(event, t, passes):
+            if self._done[i]:
+                continue
+            if self._met[i] is None and self._due(event, t, passes):
+                self._met[i] = t  # its gate or count came: due after_s from now
+            if self._met[i] is None or t < self._met[i] + event.after_s - 1e-9:
                 continue
             self._done[i] = True
             self.applied.append({"t": t, "kind": event.kind, **self._apply(event.what, rig, t)})

@@ -58,3 +58,23 @@ def test_an_event_after_so_many_gates_comes_on_the_pass_that_makes_them():
     assert not events.applied
     events.update(_rig(0.4, -0.3, np.pi), 0.5)  # through g1: one gate passed
     assert events.applied[0]["gate"] == scenario.gates[1].name != g1.name
+
+
+def test_an_event_after_a_pass_can_wait_for_the_robot_to_be_between_gates():
+    world = parse_world(
+        {
+            "events": [
+                {
+                    "at": {"passed": 1, "after_s": 0.5},
+                    "obstacle_ahead": {"distance_m": 1.0, "radius": 0.05},
+                }
+            ]
+        }
+    )
+    events = WorldEvents(world, load_scenario("task4-gates-3laps"))
+    events.update(_rig(0.8, -0.3, np.pi), 0.0)
+    events.update(_rig(0.4, -0.3, np.pi), 1.0)  # through g1
+    events.update(_rig(0.3, -0.3, np.pi), 1.4)
+    assert not events.applied
+    events.update(_rig(0.2, -0.3, np.pi), 1.5)
+    assert events.applied[0]["t"] == 1.5
