@@ -85,6 +85,8 @@ BLOCKED_LOOK_S = 2.0
 ORDER_LOOK_S = 5.0
 """Seconds of the trajectory ahead checked, when the arena changes, for passing the next gate
 where it is now."""
+RETRY_S = 2.0
+"""Seconds a robot stopped on its path waits after a refused replan before it asks again."""
 CHECK_PERIOD_S = 0.1
 """Seconds between two checks of the trajectory ahead while a replan is out."""
 STOP_DECEL_MPS2 = 0.6
@@ -204,6 +206,11 @@ class ReplanPolicy:
         self._last_asked = t
         self._out = ReplanRecord(reason, t)
         self.log.records.append(self._out)
+
+    def retry_after(self, t: float, delay_s: float, reason: str) -> None:
+        """Ask again for ``reason`` once ``delay_s`` have passed since robot time ``t``."""
+        self._pending = reason
+        self._last_asked = t + delay_s - self.params.min_interval_s
 
     def skip(self, t: float) -> None:
         """A replan that was due is not asked (at robot time ``t``): throttled and re-armed
@@ -335,6 +342,20 @@ class Replanner:
         points = tracker.ahead(self.runner.rig.pose, ORDER_LOOK_S)
         return points[:: max(1, len(points) // int(ORDER_LOOK_S * 40))]
 
+    def _stand(self, t: float) -> None:
+        """Stand where the stop on the path ends, for another :data:`STOP_HOLD_S`, and ask
+        again from there in :data:`RETRY_S` (a refusal while stopped)."""
+        from balancebot.interface.plan import Waypoint
+
+        runner = self.runner
+        end, rest = self._stop
+        if runner.trajectory is not None and t >= rest:  # at rest: a fresh stand from here
+            rows = stop_on_path(runner.trajectory[-2:], 0.0, 0.0, STOP_DECEL_MPS2, runner.rig.dt)
+            runner.adopt_plan([Waypoint(*end[:2], kind="start"), Waypoint(*end[:2])], rows, 0.0)
+            self._tracker = None
+            self._stop = (end, t)
+        self.policy.retry_after(t, RETRY_S, "after a refusal: asking again from the stop")
+
     def _keep_clear(self, t: float) -> None:
         """While a replan is out, every :data:`CHECK_PERIOD_S`: the trajectory driven is still
         valid against the world known now, else the robot brakes along it."""
@@ -448,9 +469,15 @@ class Replanner:
                 self._answer = plan
                 self._took = now - self._asked_now
             except BalanceBotError as exc:
-                self._fetch, self._stop = None, None
+                self._fetch = None
                 self.last_error = f"{exc.code}: {exc.message}"
                 self.policy.answered(t, used=False)
+                if self._stop is not None:
+                    # Stopped because the way ahead was blocked: the robot stands (a stop when
+                    # no way exists) and asks again from where it stands.
+                    self._stand(t)
+                    self.say(f"the replan was refused ({self.last_error}); standing, asking again")
+                    return
                 self.say(f"the replan was refused ({self.last_error}); driving on")
                 return
         if self._answer is None:

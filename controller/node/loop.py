@@ -48,6 +48,8 @@ MAX_LAG_S = 0.25
 """A loop this far behind its pace starts afresh from now instead of sprinting to catch up."""
 REPLAN_TIMEOUT_S = 2.0
 """Seconds a replan may take, retries included, before it counts as refused (driving on)."""
+REST_REPLAN_TIMEOUT_S = 10.0
+"""The same for a replan asked at rest (the robot stands on its stop while it waits)."""
 
 logger = logging.getLogger(__name__)
 
@@ -375,7 +377,10 @@ def make_replanner(loop: ControlLoop, link: ControlLink):
         def prepare(plan: dict) -> PreparedPlan:
             return prepare_plan(plan, runner.limits)
 
-        return PlanFetch(link.planner(), replan, REPLAN_TIMEOUT_S, now, "a replan", prepare)
+        # A robot at rest (stopped where the way was blocked) stands while it waits: no hurry.
+        at_rest = replan["state"].get("v", 0.0) <= 0.0
+        timeout = REST_REPLAN_TIMEOUT_S if at_rest else REPLAN_TIMEOUT_S
+        return PlanFetch(link.planner(), replan, timeout, now, "a replan", prepare)
 
     def say(message: str) -> None:
         logger.info("balancebot control: %s", message)

@@ -309,3 +309,45 @@ def test_the_progress_asked_is_the_pose_scored_one_at_the_gates_where_they_are_n
     replanner.policy.invalidate("a gate moved")
     replanner.step(0.0)
     assert asked[0]["progress"] == {"next_gate": 0, "lap": 2}
+
+
+def test_a_refusal_while_stopped_keeps_the_robot_standing_and_asks_again():
+    """The way ahead was blocked and the robot stopped; the replan is refused (no way, or the
+    service too slow): it does not drive on its stop to the stop's end (a mission 'done' short
+    of its gates) but stands and asks again, from where it stands, every RETRY_S."""
+    import numpy as np
+
+    from balancebot.controller.mission.replan import RETRY_S, Replanner
+
+    class Guard:
+        scorer = None
+
+        def path_clear(self, points):
+            return False
+
+    class Tracker(_Tracker):
+        tau = 0.5
+
+        def ahead(self, pose, seconds):
+            return np.zeros((3, 2))
+
+    runner = _Runner()
+    runner.state, runner.tracker, runner.guard = "driving", Tracker(), Guard()
+    runner.trajectory = np.array([[k * 0.02, k * 0.02, 0.0, 0.0, 1.0, 0.0] for k in range(200)])
+    runner.rig.dt = 0.01
+    asked = []
+    replanner = Replanner(runner, {}, lambda req, now: asked.append(req) or _Refused(), 4, 3)
+    replanner.world_changed("a box")
+    replanner.step(0.0)  # asked from the stop's end
+    runner.rig.t = 3.0  # at rest by now
+    replanner.step(3.0)  # refused
+    assert len(runner.adopted) == 2  # the stop, then a fresh stand where it ends
+    assert replanner.telemetry()["outstanding"] is False
+    for t in np.arange(3.01, 3.0 + RETRY_S, 0.1):
+        runner.rig.t = float(t)
+        replanner.step(float(t))
+    assert len(asked) == 1
+    runner.rig.t = 3.0 + RETRY_S + 0.01
+    replanner.step(runner.rig.t)
+    assert len(asked) == 2 and asked[1]["state"]["v"] == 0.0
+    assert asked[1]["state"]["x"] == asked[0]["state"]["x"]
