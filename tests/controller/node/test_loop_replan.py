@@ -92,3 +92,39 @@ def _rows(plan):
     from balancebot.interface.plan_check import decode_plan
 
     return decode_plan(plan.to_json())[1].rows()
+
+
+def test_a_swap_keeps_the_references_continuous():
+    """A plan swapped in at a period boundary whose reference is far from the old one (here the
+    same plan from its start again, 2 s back): the references the cascade gets still change
+    by no more than the trajectory tracker's slew rates allow in a period."""
+    import json
+
+    import numpy as np
+
+    from balancebot.controller.mission.command_bound import plan_rates
+    from balancebot.controller.mission.options import TaskOptions, task_robot
+    from balancebot.controller.mission.plan_intake import prepare_plan
+    from balancebot.controller.mission.runner import MissionRunner
+    from balancebot.controller.node.process import make_rig
+    from balancebot.interface import plan_request as wire
+    from balancebot.planner_service.mission.planner import plan_mission
+    from balancebot.planner_service.service import intake
+    from balancebot.scenario.loader import load_scenario
+
+    scenario = load_scenario("seed-gates-x10")
+    request = wire.build_request("seed-gates-x10", objective="time")
+    plan = plan_mission(*intake.resolve(wire.decode_request(json.dumps(request).encode())))
+    options = TaskOptions(plant="kinematic", tracker="trajectory", robot=task_robot())
+    rig = make_rig("kinematic", scenario, options)
+    runner = MissionRunner(rig, options)
+    prepared = prepare_plan(plan.to_json(), runner.limits)
+    runner.set_plan(list(prepared.waypoints), prepared.track)
+    rig.start()
+    refs = [runner.step(k * rig.dt) for k in range(200)]
+    runner.adopt_plan(prepared.waypoints, prepared.track, tau=0.0)
+    refs += [runner.step((200 + k) * rig.dt) for k in range(50)]
+    rates = plan_rates(runner.limits)
+    steps = np.abs(np.diff(np.array(refs), axis=0))
+    assert steps[195:, 0].max() <= rates.linear * rig.dt + 1e-9
+    assert steps[195:, 1].max() <= rates.angular * rig.dt + 1e-9
