@@ -82,8 +82,47 @@ MAX_FRUITLESS = 3
 until a gate is passed (a robot stuck behind an obstacle would otherwise replan for ever)."""
 BLOCKED_LOOK_S = 2.0
 """Seconds of the trajectory ahead checked against a changed arena."""
+ORDER_LOOK_S = 5.0
+"""Seconds of the trajectory ahead checked, when the arena changes, for passing the next gate
+where it is now."""
+RETRY_S = 2.0
+"""Seconds a robot stopped on its path waits after a refused replan before it asks again."""
+CHECK_PERIOD_S = 0.1
+"""Seconds between two checks of the trajectory ahead while a replan is out."""
 STOP_DECEL_MPS2 = 0.6
-"""Braking of a stop on the path, m/s^2 (gentle: the balancer must lean back first)."""
+"""Braking of a stop on the path when there is room, m/s^2 (gentle: the balancer must lean
+back first); harder, up to the drive limits' braking, when the way is blocked sooner."""
+STOP_LAG_S = 0.3
+"""Seconds of driving on at speed a stop allows for before its braking takes hold (the
+balancer leans back first)."""
+STOP_SHORT_M = 0.05
+"""How far short of the first blocked point a stop on the path ends, m."""
+
+
+def blocked_at(points: np.ndarray, clear) -> float:
+    """Distance along ``points`` ((n, 2) m) to the first one whose footprint is not clear
+    (``clear(points) -> bool``), m; infinite when every one is."""
+    points = np.asarray(points, dtype=float)
+    if len(points) == 0:
+        return float("inf")
+    s = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(points, axis=0).T))])
+    for k, p in enumerate(points):
+        if not clear(p[None, :]):
+            return float(s[k])
+    return float("inf")
+
+
+def stop_decel(v0: float, room_m: float, most: float) -> float:
+    """Braking, m/s^2, to stop from ``v0`` m/s within ``room_m`` m of path (less the lag and
+    the margin): :data:`STOP_DECEL_MPS2` when that fits, harder when it must be, never more
+    than ``most`` (the drive limits' braking)."""
+    room = room_m - v0 * STOP_LAG_S - STOP_SHORT_M
+    if v0 <= 0.0 or not np.isfinite(room):
+        return STOP_DECEL_MPS2
+    need = v0**2 / (2.0 * max(room, 0.02))
+    return float(min(max(STOP_DECEL_MPS2, need), most))
+
+
 STOP_HOLD_S = 10.0
 """Seconds a stop on the path stands at its end, waiting for a replan."""
 
@@ -168,6 +207,11 @@ class ReplanPolicy:
         self._out = ReplanRecord(reason, t)
         self.log.records.append(self._out)
 
+    def retry_after(self, t: float, delay_s: float, reason: str) -> None:
+        """Ask again for ``reason`` once ``delay_s`` have passed since robot time ``t``."""
+        self._pending = reason
+        self._last_asked = t + delay_s - self.params.min_interval_s
+
     def skip(self, t: float) -> None:
         """A replan that was due is not asked (at robot time ``t``): throttled and re-armed
         as if it had been."""
@@ -189,14 +233,29 @@ class Replanner:
     ``base`` is the mission's plan request (a replan adds ``state`` and ``progress`` to it);
     ``ask(request, now)`` starts one and returns an object whose ``poll(now)`` gives the plan
     once it has come, None meanwhile, or raises BalanceBotError (the node's ``PlanFetch``).
+    The node's fetch gives it prepared off the loop, on its own thread
+    (:class:`~balancebot.controller.mission.plan_intake.PreparedPlan`: decoded, checked against
+    the drive limits, its track's lookups built); a plain plan object is prepared here. The swap
+    itself costs the period a tracker's construction only, whatever the plan's length.
     While a replan is out the robot drives on its current trajectory. ``gates`` and ``laps``
     are the scenario's: the progress sent is the runner's gate count.
     """
 
     def __init__(
-        self, runner, base: dict, ask, gates: int, laps: int, policy=None, say=None, on_adopt=None
+        self,
+        runner,
+        base: dict,
+        ask,
+        gates: int,
+        laps: int,
+        policy=None,
+        say=None,
+        on_adopt=None,
+        scenario=None,
     ) -> None:
         self.runner = runner
+        self.scenario = scenario
+        """The scenario as planned first (:meth:`world_is` tells the service what differs)."""
         self.on_adopt = on_adopt
         """Called with each plan swapped in (the node shares it with the viewers)."""
         self.say = say if say is not None else _log.info
@@ -209,6 +268,9 @@ class Replanner:
         self.last_error: str | None = None
         self._fetch = None
         self._asked_at = 0.0
+        self._asked_now = 0.0  # the clock of ``now`` (wall time in the node) at the ask
+        self._took = 0.0  # that clock's time the answer took
+        self._checked_at = -float("inf")
         self._gates_at_ask = 0
         self._previous = runner.state
         self._ready = True
@@ -244,10 +306,10 @@ class Replanner:
         if reason is None:
             return
         strayed = reason.startswith(("strayed", f"{behind:.1f} s behind"))
-        if strayed and runner.gates_passed == self._gates_at_stray:
+        if strayed and self.passed() == self._gates_at_stray:
             self._fruitless += 1
         elif strayed:
-            self._gates_at_stray, self._fruitless = runner.gates_passed, 0
+            self._gates_at_stray, self._fruitless = self.passed(), 0
         if strayed and self._fruitless >= MAX_FRUITLESS:
             if self._fruitless == MAX_FRUITLESS:
                 self.say(f"{MAX_FRUITLESS} replans passed no gate: no more until one is passed")
@@ -256,36 +318,119 @@ class Replanner:
             return
         self._send(now, reason)
 
+    def world_is(self, world, reason: str) -> None:
+        """The arena is ``world`` now: the replans carry the obstacles and the moved gates the
+        controller knows of (the service may not know them), and one is due."""
+        original = self.scenario
+        known = world.to_mapping()["obstacles"][len(original.obstacles) :]
+        gates = [
+            {"name": g.name, "left": list(g.left), "right": list(g.right)}
+            for g, old in zip(world.gates, original.gates, strict=True)
+            if g != old
+        ]
+        self.base = {**self.base, "obstacles": known, "gates": gates}
+        self.world_changed(reason)
+
     def world_changed(self, reason: str) -> None:
         """The arena changed: replan, and if the trajectory ahead now runs into something,
         brake to rest along it (and stand) until the replan comes."""
         self.policy.invalidate(reason)
+        self._brake_if_blocked(reason, order=True)
+
+    def _gate_look(self, tracker) -> np.ndarray:
+        """The trajectory's positions for :data:`ORDER_LOOK_S` ahead, about 5 cm apart."""
+        points = tracker.ahead(self.runner.rig.pose, ORDER_LOOK_S)
+        return points[:: max(1, len(points) // int(ORDER_LOOK_S * 40))]
+
+    def _stand(self, t: float) -> None:
+        """Stand where the stop on the path ends, for another :data:`STOP_HOLD_S`, and ask
+        again from there in :data:`RETRY_S` (a refusal while stopped)."""
+        from balancebot.interface.plan import Waypoint
+
+        runner = self.runner
+        end, rest = self._stop
+        if runner.trajectory is not None and t >= rest:  # at rest: a fresh stand from here
+            rows = stop_on_path(runner.trajectory[-2:], 0.0, 0.0, STOP_DECEL_MPS2, runner.rig.dt)
+            runner.adopt_plan([Waypoint(*end[:2], kind="start"), Waypoint(*end[:2])], rows, 0.0)
+            self._tracker = None
+            self._stop = (end, t)
+        self.policy.retry_after(t, RETRY_S, "after a refusal: asking again from the stop")
+
+    def _keep_clear(self, t: float) -> None:
+        """While a replan is out, every :data:`CHECK_PERIOD_S`: the trajectory driven is still
+        valid against the world known now, else the robot brakes along it."""
+        if self._stop is not None or t - self._checked_at < CHECK_PERIOD_S - 1e-9:
+            return
+        self._checked_at = t
+        reason = "the trajectory ahead runs into the arena as it is now"
+        if self._brake_if_blocked(reason):
+            # The replan out starts where the robot was, not where it stops: ask again.
+            self._fetch = None
+            self.policy.answered(t, used=False)
+            self.policy.invalidate(reason)
+
+    def _brake_if_blocked(self, reason: str, order: bool = False) -> bool:
+        """If the trajectory ahead runs into the arena known now (``order``: or no longer
+        passes the next gate where it is now, before any other, within
+        :data:`ORDER_LOOK_S`): brake to rest along it, in the room there is, and stand (True)."""
         runner = self.runner
         tracker = runner.tracker
         if runner.guard is None or not hasattr(tracker, "ahead") or runner.trajectory is None:
-            return
-        if runner.guard.path_clear(tracker.ahead(runner.rig.pose, BLOCKED_LOOK_S)):
-            return
+            return False
+        ahead = tracker.ahead(runner.rig.pose, BLOCKED_LOOK_S)
+        clear = runner.guard.path_clear(ahead)
+        if clear and (not order or runner.guard.path_keeps_order(self._gate_look(tracker))):
+            return False
+        if clear:
+            reason = f"{reason}; the trajectory no longer passes the next gate where it is"
         from balancebot.interface.plan import Waypoint
 
         v = max(0.0, float(getattr(runner.rig, "speed", 0.0) or 0.0))
-        rows = stop_on_path(runner.trajectory, tracker.tau, v, STOP_DECEL_MPS2, runner.rig.dt)
+        decel = stop_decel(v, blocked_at(ahead, runner.guard.path_clear), runner.limits.decel_mps2)
+        rows = stop_on_path(runner.trajectory, tracker.tau, v, decel, runner.rig.dt)
         ends = [Waypoint(*rows[0, 1:3], kind="start"), Waypoint(*rows[-1, 1:3])]
         runner.adopt_plan(ends, rows, tau=0.0)
         rest = float(rows[np.flatnonzero(rows[:, 4] > 0.0)[-1] + 1, 0]) if v > 0.0 else 0.0
         end = (float(rows[-1, 1]), float(rows[-1, 2]), float(rows[-1, 3]))
         self._stop = (end, runner.rig.t + rest)
         self._tracker = None
-        self.say(f"the way ahead is blocked ({reason}): stopping on it until the replan comes")
+        self.say(
+            f"the way ahead is blocked ({reason}): stopping on it at {decel:.2f} m/s^2 "
+            "until the replan comes"
+        )
+        return True
+
+    def passed(self) -> int:
+        """Gates passed so far as the robot scores them from its pose at the gates where they
+        are now (the guard's scorer); the plan's own count without a guard. A moved gate the
+        old plan's reference had crossed already is not passed: the replan must go through it
+        where it is now."""
+        scorer = getattr(getattr(self.runner, "guard", None), "scorer", None)
+        return self.runner.gates_passed if scorer is None else scorer.gates_passed
+
+    def _passed_at_stop(self) -> int:
+        """Gates passed once the robot stands where its stop on the path ends: the guard's
+        count, and the gate lines the way there crosses (scored on a copy of the guard's
+        scorer, from where the robot is to the stop's end: a short stretch along the path)."""
+        import copy
+
+        scorer = getattr(getattr(self.runner, "guard", None), "scorer", None)
+        if scorer is None:
+            return self.passed()
+        ahead = copy.deepcopy(scorer)
+        x, y = self._stop[0][:2]
+        ahead.update(self._stop[1], x, y)
+        return ahead.gates_passed
 
     def request(self) -> dict:
         """The replan request for where the robot is now."""
-        runner, rig = self.runner, self.runner.rig
+        rig = self.runner.rig
         x, y, theta = rig.pose
         v = max(0.0, float(getattr(rig, "speed", 0.0) or 0.0))
         if self._stop is not None:  # stopping: the replan starts where the stop ends, at rest
             (x, y, theta), v = self._stop[0], 0.0
-        lap, gate = divmod(runner.gates_passed, max(1, self.gates))
+        passed = self.passed() if self._stop is None else self._passed_at_stop()
+        lap, gate = divmod(passed, max(1, self.gates))
         if lap >= self.laps:
             lap, gate = self.laps - 1, self.gates
         return {
@@ -294,45 +439,65 @@ class Replanner:
             "progress": {"next_gate": gate, "lap": lap + 1},
         }
 
+    @property
+    def out_since(self) -> tuple[float, float] | None:
+        """While a replan is out: the robot time and the ``now`` it was asked at (a simulator
+        faster than the wall clock waits on the answer: ``controller/node/loop.py``)."""
+        if self._fetch is None or self._answer is not None:
+            return None
+        return self._asked_at, self._asked_now
+
     def _send(self, now: float, reason: str) -> None:
         self._fetch = self.ask(self.request(), now)
-        self._asked_at = self.runner.rig.t
-        self._gates_at_ask = self.runner.gates_passed
+        self._asked_at, self._asked_now = self.runner.rig.t, now
+        self._gates_at_ask = self.passed()
         self.policy.sent(self._asked_at, reason)
         self.last_reason = reason
         self.say(f"replanning: {reason}")
 
     def _take(self, now: float) -> None:
+        from balancebot.controller.mission.plan_intake import PreparedPlan, prepare_plan
         from balancebot.controller.mission.runner import MissionState
         from balancebot.errors import BalanceBotError
-        from balancebot.interface.plan_check import decode_plan
 
         runner, t = self.runner, self.runner.rig.t
         if self._answer is None:
             try:
                 plan = self._fetch.poll(now)
-                self._answer = None if plan is None else (plan, *decode_plan(plan))
+                if plan is not None and not isinstance(plan, PreparedPlan):
+                    plan = prepare_plan(plan, runner.limits)  # an in-process answer
+                self._answer = plan
+                self._took = now - self._asked_now
             except BalanceBotError as exc:
-                self._fetch, self._stop = None, None
+                self._fetch = None
                 self.last_error = f"{exc.code}: {exc.message}"
                 self.policy.answered(t, used=False)
+                if self._stop is not None:
+                    # Stopped because the way ahead was blocked: the robot stands (a stop when
+                    # no way exists) and asks again from where it stands.
+                    self._stand(t)
+                    self.say(f"the replan was refused ({self.last_error}); standing, asking again")
+                    return
                 self.say(f"the replan was refused ({self.last_error}); driving on")
                 return
         if self._answer is None:
+            self._keep_clear(t)
             return
+        if t - self._asked_at < self._took - 1e-9:
+            return  # the robot lives the replan's latency as the clock of ``now`` took it
         if self._stop is not None and t < self._stop[1]:
             return  # swapped in once the robot stands where the replan starts
-        (plan, decoded, trajectory), at_rest = self._answer, self._stop is not None
+        prepared, at_rest = self._answer, self._stop is not None
         self._fetch, self._stop, self._answer = None, None, None
-        used = runner.state == MissionState.DRIVING and trajectory is not None
+        used = runner.state == MissionState.DRIVING and prepared.track is not None
         if used:
             age = 0.0 if at_rest else t - self._asked_at
             # Gates passed while the replan was out are behind its plan's start already.
-            done = runner.gates_passed - self._gates_at_ask
-            runner.adopt_plan(list(decoded.waypoints), trajectory.rows(), tau=age, gates_done=done)
+            done = self.passed() - self._gates_at_ask
+            runner.adopt_plan(prepared.waypoints, prepared.track, tau=age, gates_done=done)
             self._tracker = None
             if self.on_adopt is not None:
-                self.on_adopt(plan)
+                self.on_adopt(prepared.plan)
         self.policy.answered(t, used=used)
         self.say(f"replan {'driven' if used else 'not used'} after {t - self._asked_at:.2f} s")
 
