@@ -71,10 +71,10 @@ def register(sub) -> None:
     )
     parser.add_argument(
         "--every",
-        type=int,
+        type=bounded_int(1, 10_000),
         default=1,
         metavar="N",
-        help="keep every N-th case of each --set, from its first (default: 1, all of them)",
+        help="keep every N-th case of each --set, from its first (1: all of them)",
     )
     parser.add_argument(
         "--planner",
