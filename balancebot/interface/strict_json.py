@@ -16,6 +16,27 @@ class _NonFinite(ValueError):
     pass
 
 
+def _shape(byte: int) -> int:
+    char = chr(byte)
+    if "0" <= char <= "9":
+        return ord("0")
+    return ord({"e": "e", "E": "e", "+": "+", "-": "+"}.get(char, " "))
+
+
+_SHAPES = bytes(_shape(i) for i in range(256))
+"""Each byte as its part in a number: a digit, an exponent's mark or sign, or nothing."""
+_HUGE_SHAPES = (b"0" * 200, b"e000", b"e+000")
+"""What a number must hold to overflow a float: 200 digits in a row or an exponent of three
+digits (below both, a literal is under 1e299)."""
+
+
+def _maybe_huge(payload: bytes) -> bool:
+    """Whether a number of ``payload`` may overflow a float. A text that holds none is parsed
+    without a check per number, which costs as much as the parse itself for a trajectory."""
+    shapes = bytes(payload).translate(_SHAPES)
+    return any(shape in shapes for shape in _HUGE_SHAPES)
+
+
 def finite(obj: object) -> object:
     """``obj`` with every NaN and infinity replaced by None: JSON has neither, and every JSON
     this project writes (stdout, results files, telemetry) says null instead
@@ -57,7 +78,8 @@ def loads(payload: bytes | None, *, what: str, max_bytes: int, max_depth: int) -
             f"the payload is not UTF-8 text ({exc.reason} at byte {exc.start})"
         ) from None
     try:
-        data = json.loads(text, parse_constant=_reject_constant, parse_float=_finite_float)
+        checked = _finite_float if _maybe_huge(payload) else None
+        data = json.loads(text, parse_constant=_reject_constant, parse_float=checked)
     except _NonFinite as exc:
         raise _invalid(f"the payload holds a non-finite number: {exc}") from None
     except RecursionError:
@@ -86,15 +108,22 @@ def _finite_float(text: str) -> float:
 
 
 def _deeper_than(data: object, limit: int) -> bool:
-    stack = [(data, 1)]
-    while stack:
-        value, depth = stack.pop()
-        if isinstance(value, dict | list):
-            if depth > limit:
-                return True
-            children = value.values() if isinstance(value, dict) else value
-            stack.extend((child, depth + 1) for child in children)
+    """Whether ``data`` nests more than ``limit`` arrays and objects, level by level (only the
+    containers of each level are kept: the numbers of a trajectory's rows are looked at once)."""
+    level = [data] if type(data) in _CONTAINERS else []
+    depth = 1
+    while level:
+        if depth > limit:
+            return True
+        deeper: list = []
+        for value in level:
+            children = value.values() if type(value) is dict else value
+            deeper += [child for child in children if type(child) in _CONTAINERS]
+        level, depth = deeper, depth + 1
     return False
+
+
+_CONTAINERS = (dict, list)
 
 
 def _too_deep(max_depth: int) -> BalanceBotError:
