@@ -11,7 +11,8 @@ from __future__ import annotations
 
 import math
 from collections import OrderedDict
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
+from functools import cached_property
 
 import numpy as np
 
@@ -40,6 +41,15 @@ class Course:
     crossings: tuple[tuple[int, int, int], ...]
     junctions: tuple[int, ...]
     spaces: object
+    memo: dict = field(default_factory=dict, repr=False)
+    """What replans of this course derive from it alone and reuse (keyed by what it is of:
+    :mod:`.replan`'s waypoints of each stretch between two crossings)."""
+
+    @cached_property
+    def s(self) -> np.ndarray:
+        """Arc length at each point of :attr:`xy` from its first, m (a stretch's length is
+        the difference of its ends')."""
+        return np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(self.xy, axis=0).T))])
 
 
 _CACHE: OrderedDict[tuple, Course] = OrderedDict()

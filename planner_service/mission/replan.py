@@ -195,11 +195,11 @@ def _space(course, world, progress, state, lo, hi) -> ConfigurationSpace:
     closed = _closed(world, progress)
     n = len(world.gates)
     reach = PASSAGE_RADII * world.robot.radius + shaping.APPROACH_M
-    near = _nearest(course.xy, state, lo, hi)
-    if progress.next_gate < n and polyline_length(course.xy[near : hi + 1]) <= reach:
+    near, s = _nearest(course.xy, state, lo, hi), course.s
+    if progress.next_gate < n and s[hi] - s[near] <= reach:
         closed = closed - {world.gates[progress.next_gate].name}
     behind = n and (progress.next_gate > 0 or progress.lap > 1)
-    if behind and polyline_length(course.xy[lo : near + 1]) <= reach:
+    if behind and s[near] - s[lo] <= reach:
         closed = closed - {world.gates[progress.next_gate - 1].name}
     return course.spaces(closed)
 
@@ -231,7 +231,7 @@ def _rejoin(course, world, progress, space, state, lo, hi, limits):
     moving = state.v > REST_SPEED_MPS
     heading = np.array([math.cos(state.theta), math.sin(state.theta)])
     near = _nearest(xy, state, lo, hi)
-    s = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(xy[near:], axis=0).T))])
+    s = course.s[near:] - course.s[near]  # arc length ahead of the nearest point
     least = SPEED_REACH_S * max(state.v, 0.0)
     n = len(world.gates)
     gate = world.gates[progress.next_gate] if progress.next_gate < n else None
@@ -350,13 +350,25 @@ def _waypoints(world, course, state, start) -> list[Waypoint]:
     xy = course.xy
     prev = j
     for i, gate in marks:
-        out += _simplified(xy[prev : i + 1])
+        out += _stretch(course, prev, i + 1, prev != j)
         out.append(Waypoint(float(xy[i][0]), float(xy[i][1]), "cross", gate))
         prev = i
-    out += _simplified(xy[prev:])
+    out += _stretch(course, prev, len(xy), prev != j)
     end = world.goal.xy
     out.append(Waypoint(float(end[0]), float(end[1]), kind="goal"))
     return out
+
+
+def _stretch(course: Course, a: int, b: int, fixed: bool) -> list[Waypoint]:
+    """The simplified waypoints of the course's points ``a`` to ``b - 1``; a ``fixed`` stretch
+    (from one crossing to the next, or to the goal) is the same for every replan of the course,
+    so it is simplified once and kept in the course's memo."""
+    if not fixed:
+        return _simplified(course.xy[a:b])
+    key = ("stretch", a, b)
+    if key not in course.memo:
+        course.memo[key] = tuple(_simplified(course.xy[a:b]))
+    return list(course.memo[key])
 
 
 def _simplified(xy: np.ndarray) -> list[Waypoint]:
