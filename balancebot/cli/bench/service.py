@@ -102,6 +102,7 @@ class Tally:
     latencies_s: list[float] = field(default_factory=list)
     planning_s: list[float] = field(default_factory=list)
     replan_s: list[float] = field(default_factory=list)
+    replan_planning_s: list[float] = field(default_factory=list)
     replan_errors: int = 0
     errors: int = 0
     lost: int = 0
@@ -118,6 +119,7 @@ class Tally:
         with self.lock:
             if replan and error is None:
                 self.replan_s.append(latency_s)
+                self.replan_planning_s.append(plan["planning_time_s"])
             elif replan and not isinstance(error, NoReply):
                 self.replan_errors += 1
             if error is None:
@@ -136,6 +138,7 @@ def run(args) -> int:
         args.scenario, planner=args.planner, time_limit_s=args.time_limit
     )
     namespace = f"bench-{uuid.uuid4().hex[:8]}"
+    load_before = os.getloadavg()[0]
     config = zconfig.reporting_locators(zconfig.peer_config([], ["tcp/127.0.0.1:0"]))
     with contextlib.closing(zconfig.open_session(config, what="the benchmark")) as session:
         (endpoint,) = zconfig.listening_locators(session)
@@ -146,9 +149,12 @@ def run(args) -> int:
                     client.plan(request).result()
                 mix = _replan_mix(client, args) if args.replan > 0 else None
                 tally, elapsed = _drive(client, request, args.clients, args.seconds, mix)
+                fresh = _fresh_plans(client, mix) if mix is not None else []
             finally:
                 client.close()
     result = _report(args, tally, elapsed)
+    result["load_1m"] = [load_before, os.getloadavg()[0]]
+    result.update(_replan_figures(tally, fresh))
     if args.json:
         emit_json(result)
     else:
@@ -164,6 +170,12 @@ def run(args) -> int:
                 f"{result['replans']} replans, {result['replan_errors']} refused; replan "
                 f"latency p50 {r['p50']} ms, p95 {r['p95']} ms, p99 {r['p99']} ms"
             )
+            ratio, fresh_ms = result["replan_to_fresh"], result["fresh_plan_ms"]["p50"]
+            if ratio is not None:
+                print(
+                    f"replan p95 / fresh plan p50 ({fresh_ms:.1f} ms, same run): {ratio:.3f}; "
+                    f"load {result['load_1m'][0]:.1f} -> {result['load_1m'][1]:.1f}"
+                )
     return 0
 
 
@@ -258,6 +270,32 @@ def _crossing_times(rows: np.ndarray, gates: list[dict]) -> np.ndarray:
     from balancebot.controller.tracking.trajectory import waypoint_times
 
     return np.asarray(waypoint_times(rows, [(w["x"], w["y"]) for w in gates]))
+
+
+FRESH_PLANS = 3
+"""Fresh time plans of the replans' scenario timed after the replans, in the same run."""
+
+
+def _fresh_plans(client: PlannerClient, mix: ReplanMix) -> list[float]:
+    """Latencies of :data:`FRESH_PLANS` fresh time plans (the replans' base request), s: what
+    a replan saves, measured under the same load."""
+    out = []
+    for _ in range(FRESH_PLANS):
+        sent = time.perf_counter()
+        client.plan(mix.base).result()
+        out.append(time.perf_counter() - sent)
+    return out
+
+
+def _replan_figures(tally: Tally, fresh_s: list[float]) -> dict:
+    """The replans' own planning time, the fresh plans' latency and replan p95 over fresh p50."""
+    replan = _percentiles(tally.replan_s, (95,))["p95"]
+    fresh = _percentiles(fresh_s, (50,))["p50"]
+    return {
+        "replan_planning_ms": _percentiles(tally.replan_planning_s, (50, 95)),
+        "fresh_plan_ms": {"p50": fresh},
+        "replan_to_fresh": None if replan is None or not fresh else replan / fresh,
+    }
 
 
 def _replan_mix(client: PlannerClient, args) -> ReplanMix:

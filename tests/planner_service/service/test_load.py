@@ -128,3 +128,17 @@ def test_bench_service_holds_the_load(capsys):
         print(f"\nbench service: {json.dumps(result)}")
     assert (result["lost"], result["errors"]) == (0, 0)
     assert result["replies"] > 0 and result["latency_ms"]["p99"] is not None
+
+
+def test_bench_service_replan_mix_reports_the_ratio_to_a_fresh_plan(capsys):
+    """A replan mix reports the replans' own planning time, fresh plans timed in the same run,
+    the ratio of the two and the load it ran under (docs/interface.md, bench service)."""
+    argv = ["bench", "service", "--scenario", "task4-gates-3laps", "--replan", "1", "--seconds"]
+    assert main([*argv, "1", "--json"]) == 0
+    result = json.loads(capsys.readouterr().out)
+    assert result["replans"] > 0 and result["lost"] == 0
+    fresh, replan = result["fresh_plan_ms"]["p50"], result["replan_ms"]["p95"]
+    assert fresh > 0 and result["replan_to_fresh"] == pytest.approx(replan / fresh)
+    planning = result["replan_planning_ms"]
+    assert 0 < planning["p50"] <= planning["p95"] <= result["replan_ms"]["p99"]
+    assert len(result["load_1m"]) == 2 and min(result["load_1m"]) >= 0
