@@ -12,8 +12,16 @@ own). A replan then only finds a way back onto it: a cubic curve that leaves the
 heading (so the reference starts at the robot's speed: no stop to rejoin) and joins the course
 tangentially a little ahead, before the next gate's crossing, checked with the exact swept-disk
 test against the gates still closed. Candidates are tried from the nearest join outwards;
-the first whose trajectory can be driven from the robot's speed wins. A robot at rest (after a
-hold, a take-over, a re-arm) may turn in place first, toward the join.
+the first whose trajectory can be driven from the robot's speed (within :data:`ENTRY_SLACK`)
+wins, else the fastest entry found. A robot at rest (after a hold, a take-over, a re-arm) may
+turn in place first, toward the join.
+
+Per course the process also keeps (``Course.memo``) what every replan of it would otherwise
+recompute: the course's arc length, its braking speed at each point (the timing's backward
+pass to the goal, from which a candidate's entry speed is bounded by a backward pass over the
+connector alone) and the simplified waypoints of each stretch between two crossings. A
+candidate's entry speed is bounded before its exact collision check, which only runs for a
+candidate that would be faster than the best so far.
 
 The whole remaining path is then timed at the drive limits from the robot's speed
 (:func:`~balancebot.planner_service.trajectory.mission.time_mission`), and the plan's waypoints
@@ -66,12 +74,16 @@ ENTRY_RETRIES = (1.0 - 1e-6, 0.97, 0.9, 0.8)
 PASSAGE_RADII = 2.0
 """A robot within this many footprint radii (plus the shaping's approach) of a gate's crossing
 along the course is in its passage: the gate's bar is open to it, as the gate rule says."""
+SEAM_POINTS = 20
+"""Course points (about 1 cm apart) after a join timed with the connector when its entry speed
+is bounded: past the heading smoothing and the curvature's change at the seam, where the
+course's own braking speeds take over."""
+ENTRY_SLACK = 0.01
+"""A join whose entry speed is within this fraction of the robot's takes it whole: the search
+stops there (farther joins that might gain the last percent cost a replan its tail)."""
 HEADING_SLACK_RAD = 0.15
 """A robot heading this close to the course's tangent may start along the tangent, rad (the
 tracker takes the difference out)."""
-BRAKING_POINTS = 300
-"""Course points (about 1 cm apart) after a join that bound the entry speed: more than the
-robot needs to brake from its top speed."""
 
 
 def plan_from_state(
@@ -224,8 +236,6 @@ def _rejoin(course, world, progress, space, state, lo, hi, limits):
     that take it whole): ``(trajectory, connector, info)``. A join comes before the next
     gate's crossing, or after it when the connector itself passes the gate (straight through
     its posts, in its direction: a robot close to the gate)."""
-    from balancebot.planner_service.trajectory.timing import max_start_speed
-
     xy = course.xy
     p0 = np.array([state.x, state.y])
     moving = state.v > REST_SPEED_MPS
@@ -239,12 +249,17 @@ def _rejoin(course, world, progress, space, state, lo, hi, limits):
     after = _after_next(course, progress, n)
     through = course.spaces(space.closed_gates - {gate.name}) if gate is not None else space
     best = None  # (entry speed, curve, j, crossing): the fastest entry found
+    whole = (1.0 - ENTRY_SLACK) * state.v - 1e-9  # an entry that takes the robot's speed
+    tried: set[int] = set()
     for d in JOIN_DISTANCES_M:
         if d < least:
             continue
         j = min(near + int(np.searchsorted(s, d)), len(xy) - 2)
         if j >= after - 1:
             break
+        if j in tried:  # a long straight segment of the course: the same join again
+            continue
+        tried.add(j)
         passes = gate is not None and j >= hi - 1
         pj, tj = xy[j], tangent_at(xy, j)
         chord = float(np.hypot(*(pj - p0)))
@@ -263,17 +278,18 @@ def _rejoin(course, world, progress, space, state, lo, hi, limits):
             crossing = gate_passage(curve, world, gate) if gate is not None else None
             if gate is not None and (crossing is NOT_CLEAR or (crossing is None) == passes):
                 continue
-            if not _free(through, curve):
-                continue
             entry = state.v
             if moving:
-                ahead = np.vstack([curve, xy[j + 1 : j + 1 + BRAKING_POINTS]])
-                entry = min(state.v, max_start_speed(ahead, limits))
-            if best is None or entry > best[0] + 1e-9:
-                best = (entry, curve, j, crossing)
-            if entry >= state.v - 1e-9:
+                entry = min(state.v, _entry_bound(course, curve, j, limits))
+            # Only a faster entry can win: the exact collision check (the dearest) comes last.
+            if best is not None and entry <= best[0] + 1e-9:
+                continue
+            if not _free(through, curve):
+                continue
+            best = (entry, curve, j, crossing)
+            if entry >= whole:
                 break
-        if best is not None and best[0] >= state.v - 1e-9:
+        if best is not None and best[0] >= whole:
             break
     if best is None:
         raise BalanceBotError.of(
@@ -306,6 +322,79 @@ def _rejoin(course, world, progress, space, state, lo, hi, limits):
         "crossing": None if crossing is None else (crossing, gate.name),
     }
     return traj, curve, info
+
+
+def _entry_bound(course: Course, curve: np.ndarray, j: int, limits: DriveLimits) -> float:
+    """The highest speed, m/s, at which ``curve`` (ending at the course's point ``j``) may be
+    entered and the robot still brake to rest along the course after it: the backward pass of
+    the timing over the connector, from the course's own braking speed
+    (:func:`_braking`, kept per course) :data:`SEAM_POINTS` after the join. The whole path's
+    timing checks it (``ENTRY_RETRIES``)."""
+    from balancebot.planner_service.trajectory.path import densify, path_geometry
+    from balancebot.planner_service.trajectory.timing import (
+        HEADING_SMOOTHING_M,
+        MAX_SPACING_M,
+        speed_caps,
+    )
+
+    end = min(j + 1 + SEAM_POINTS, len(course.xy) - 1)
+    ahead = densify(np.vstack([curve, course.xy[j + 1 : end + 1]]), MAX_SPACING_M)
+    # The timing smooths headings over a number of nodes set by the whole path's mean spacing:
+    # the same here, or a connector sampled finer than the course would be smoothed more.
+    length = float(np.sum(np.hypot(*np.diff(ahead, axis=0).T)))
+    nodes = _dense_nodes(course)
+    whole_length = length + float(course.s[-1] - course.s[end])
+    whole_nodes = len(ahead) + int(nodes[-1] - nodes[end])
+    spacing = (length / (len(ahead) - 1)) / (whole_length / (whole_nodes - 1))
+    geometry = path_geometry(ahead, HEADING_SMOOTHING_M * spacing)
+    w = speed_caps(geometry, limits) ** 2
+    w[-1] = min(w[-1], _braking(course, limits)[end] ** 2)
+    return float(_backward(geometry, w, limits)[0])
+
+
+def _backward(geometry, w: np.ndarray, limits: DriveLimits) -> np.ndarray:
+    """The timing's backward pass over squared speed caps ``w`` at the nodes of ``geometry``
+    (braking as the timing does: less where the path curves hard, ``tangential_bounds``): the
+    highest speed at each node, m/s."""
+    from balancebot.planner_service.trajectory.timing import tangential_bounds
+
+    _, decel = tangential_bounds(geometry, limits)
+    step = 2.0 * decel * np.diff(geometry.s)
+    down = np.concatenate([np.cumsum(step[::-1])[::-1], [0.0]])
+    return np.sqrt(np.maximum(down + np.minimum.accumulate((w - down)[::-1])[::-1], 0.0))
+
+
+def _dense_nodes(course: Course) -> np.ndarray:
+    """Per point of the course, how many nodes the timing's path has up to it (``densify``
+    splits segments longer than its spacing and drops repeated points); kept per course."""
+    if "nodes" not in course.memo:
+        from balancebot.planner_service.trajectory.timing import MAX_SPACING_M
+
+        ds = np.diff(course.s)
+        split = np.where(ds > 1e-9, np.maximum(1, np.ceil(ds / MAX_SPACING_M - 1e-9)), 0)
+        course.memo["nodes"] = np.concatenate([[0], np.cumsum(split)])
+    return course.memo["nodes"]
+
+
+def _braking(course: Course, limits: DriveLimits) -> np.ndarray:
+    """Per point of the course, the highest speed, m/s, from which the robot can still brake
+    along the rest of it to rest at the goal (the backward pass over the course's speed caps);
+    computed once per course and limits."""
+    key = ("braking", limits)
+    if key not in course.memo:
+        from balancebot.planner_service.trajectory.path import densify, path_geometry
+        from balancebot.planner_service.trajectory.timing import (
+            HEADING_SMOOTHING_M,
+            MAX_SPACING_M,
+            speed_caps,
+        )
+
+        geometry = path_geometry(densify(course.xy, MAX_SPACING_M), HEADING_SMOOTHING_M)
+        w = speed_caps(geometry, limits) ** 2
+        w[-1] = 0.0
+        # The timing's nodes drop repeated points and split long segments: back by arc length.
+        course.memo[key] = np.interp(course.s, geometry.s, _backward(geometry, w, limits))
+    return course.memo[key]
 
 
 def _after_next(course: Course, progress: Progress, n: int) -> int:

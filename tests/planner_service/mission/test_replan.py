@@ -243,3 +243,43 @@ def test_a_replan_passes_a_moved_gate_where_it_is_now():
     g3 = [w for w in body["waypoints"] if w["kind"] == "cross" and w["gate"] == "g3"]
     assert len(g3) == 3
     assert all(-1.01 < w["x"] < -0.44 and abs(w["y"] + 0.62) < 0.02 for w in g3)
+
+
+def test_the_entry_bound_is_the_whole_paths_backward_pass(task4):
+    # Oracle: the bound a candidate gets from the connector and the course's kept braking
+    # speeds is the timing's own max_start_speed over the whole remaining path.
+    from balancebot.model.limits import derive_limits
+    from balancebot.planner_service.trajectory.timing import max_start_speed
+
+    scenario, traj = task4
+    limits = derive_limits(voltage=TIME.battery_v)
+    kept = course.shaped_course(scenario, TIME, limits)
+    rng = np.random.default_rng(3)
+    for t in rng.uniform(0.1, 0.9, 6) * traj.duration_s:
+        x, y, theta = _row_at(traj, t)[1:4]
+        near = replan._nearest(kept.xy, RobotState(x, y, theta), 0, len(kept.xy) - 1)
+        j = near + 60
+        side = 0.04 * np.array([-math.sin(theta), math.cos(theta)])
+        p0 = np.array([x, y]) + side
+        curve = course.bezier(
+            p0, course.tangent_at(kept.xy, near), kept.xy[j], course.tangent_at(kept.xy, j), 0.2
+        )
+        whole = np.vstack([curve, kept.xy[j + 1 :]])
+        assert replan._entry_bound(kept, curve, j, limits) == pytest.approx(
+            max_start_speed(whole, limits), rel=2e-3, abs=2e-3
+        )
+
+
+def test_a_replan_reuses_what_only_the_course_decides(task4, monkeypatch):
+    # The stretches between crossings are simplified once per course; a later replan of the
+    # same world simplifies only the stretch from its join.
+    scenario, traj = task4
+    row = _row_at(traj, 0.2 * traj.duration_s)
+    progress = _progress_at(scenario, traj, row[0])
+    first = plan_from_state(scenario, TIME, RobotState(*row[1:5]), progress)
+    calls = []
+    real = replan._simplified
+    monkeypatch.setattr(replan, "_simplified", lambda xy: calls.append(len(xy)) or real(xy))
+    again = plan_from_state(scenario, TIME, RobotState(*row[1:5]), progress)
+    assert len(calls) == 1
+    assert again.waypoints == first.waypoints
