@@ -8,6 +8,12 @@ An update is one JSON object::
      "remove": ["box0"],
      "gates": [{"name": "g2", "left": [-0.61, 0.85], "right": [0.02, 0.82]}]}
 
+A process that starts after some updates gets the arena as it is on ``NS/arena/state``: each
+process that follows the updates (the planning service, a controller) answers a query there with
+one reply per scenario it heard of, the whole arena as one update object (:meth:`ArenaState.
+snapshot`: every obstacle down, every gate moved, the last ``seq``); read with
+:func:`decode_state`, it replaces what the asker held if its ``seq`` is newer.
+
 Updates accumulate in an :class:`ArenaState`: ``add`` puts obstacles down under their ids (an id
 seen again replaces its obstacle), ``remove`` takes them away (an unknown id is no error: it is
 gone), ``gates`` moves gates of the scenario to new posts (their radius kept). ``seq`` orders
@@ -20,6 +26,7 @@ from __future__ import annotations
 
 import json
 import math
+import threading
 from dataclasses import dataclass, field, replace
 
 from balancebot.errors import BalanceBotError, ErrorCode
@@ -45,6 +52,8 @@ class ArenaUpdate:
     remove: tuple[str, ...] = ()
     gates: tuple[tuple[str, tuple[float, float], tuple[float, float]], ...] = ()
     raw: dict = field(default_factory=dict, compare=False, repr=False)
+    whole: bool = False
+    """A snapshot (``NS/arena/state``): the whole arena, which replaces what was held."""
 
     def to_json(self) -> dict:
         return self.raw
@@ -79,6 +88,12 @@ def decode_update(payload: bytes | None) -> ArenaUpdate:
     )
 
 
+def decode_state(payload: bytes | None) -> ArenaUpdate:
+    """A snapshot of ``NS/arena/state`` (an update object that is the whole arena), checked as
+    an update is; applied, it replaces what the state held."""
+    return replace(decode_update(payload), whole=True)
+
+
 def encode_update(update: dict) -> bytes:
     """An update object as its payload (checked: :func:`decode_update` accepts it)."""
     payload = json.dumps(update, allow_nan=False, separators=(",", ":")).encode("utf-8")
@@ -91,6 +106,11 @@ def arena_key(namespace: str) -> str:
     return f"{namespace}/arena/update"
 
 
+def state_key(namespace: str) -> str:
+    """The key expression where the arena as it is now is asked for (a queryable)."""
+    return f"{namespace}/arena/state"
+
+
 class ArenaState:
     """The updates heard so far: the obstacles down (by id, in the order put down) and the
     gates moved; ``seq`` is the last update's (-1 before any)."""
@@ -99,22 +119,46 @@ class ArenaState:
         self.seq = -1
         self.obstacles: dict[str, Obstacle] = {}
         self.gates: dict[str, tuple[tuple[float, float], tuple[float, float]]] = {}
+        self._shapes: dict[str, dict] = {}
+        """Each obstacle as its update wrote it (for :meth:`snapshot`)."""
 
     def apply(self, update: ArenaUpdate) -> bool:
-        """Apply ``update``; False (and nothing changes) if it is not newer than the last."""
+        """Apply ``update`` (a snapshot replaces everything); False (and nothing changes) if it
+        is not newer than the last."""
         if update.seq <= self.seq:
             return False
         # New mappings, never changed once made: readers on other threads see one or the other.
-        obstacles, gates = dict(self.obstacles), dict(self.gates)
+        keep = not update.whole
+        obstacles = dict(self.obstacles) if keep else {}
+        gates = dict(self.gates) if keep else {}
+        shapes = dict(self._shapes) if keep else {}
         for key in update.remove:
             obstacles.pop(key, None)
+            shapes.pop(key, None)
+        written = {item.get("id"): item for item in update.raw.get("add", [])}
         for key, obstacle in update.add:
             obstacles.pop(key, None)
             obstacles[key] = obstacle
+            shapes.pop(key, None)
+            shapes[key] = written.get(key) or _written(key, obstacle)
         for name, left, right in update.gates:
             gates[name] = (left, right)
+        self._shapes = shapes
         self.obstacles, self.gates, self.seq = obstacles, gates, update.seq
         return True
+
+    def snapshot(self, scenario: str) -> dict:
+        """The whole arena of ``scenario`` as one update object (``NS/arena/state``)."""
+        return {
+            "version": VERSION,
+            "scenario": scenario,
+            "seq": self.seq,
+            "add": list(self._shapes.values()),
+            "gates": [
+                {"name": name, "left": list(left), "right": list(right)}
+                for name, (left, right) in self.gates.items()
+            ],
+        }
 
     def world(self, scenario: Scenario) -> Scenario:
         """``scenario`` with the obstacles down and the gates moved (a gate it does not have:
@@ -133,6 +177,15 @@ class ArenaState:
         )
         extra = tuple(self.obstacles.values())
         return replace(scenario, gates=gates, obstacles=scenario.obstacles + extra)
+
+
+def _written(key: str, obstacle: Obstacle) -> dict:
+    """An obstacle as an update's ``add`` writes it."""
+    from balancebot.scenario.model import CircleObstacle
+
+    if isinstance(obstacle, CircleObstacle):
+        return {"id": key, "circle": {"center": list(obstacle.center), "radius": obstacle.radius}}
+    return {"id": key, "polygon": [list(v) for v in obstacle.vertices]}
 
 
 def _added(value: object) -> tuple[tuple[str, Obstacle], ...]:
@@ -213,10 +266,22 @@ class Arenas:
 
     def __init__(self) -> None:
         self._states: dict[str, ArenaState] = {}
+        self._lock = threading.Lock()
 
     def apply(self, update: ArenaUpdate) -> bool:
-        """Apply ``update`` to its scenario's state; False if it was old."""
-        return self._states.setdefault(update.scenario, ArenaState()).apply(update)
+        """Apply ``update`` to its scenario's state; False if it was old. Thread-safe (the
+        updates and the snapshots asked for arrive on Zenoh's threads)."""
+        with self._lock:
+            return self._states.setdefault(update.scenario, ArenaState()).apply(update)
+
+    def snapshots(self, scenario: str | None = None) -> list[dict]:
+        """The whole arena of each scenario heard of (only ``scenario``'s if given)."""
+        with self._lock:
+            return [
+                state.snapshot(name)
+                for name, state in self._states.items()
+                if scenario is None or name == scenario
+            ]
 
     def get(self, name: str) -> ArenaState | None:
         """The state of scenario ``name`` (None: no update for it yet)."""

@@ -32,7 +32,8 @@ from balancebot.interface.commands import parse_cmd_vel
 from balancebot.interface.keys import cmd_vel_key, estop_key, resume_key, telemetry_key
 from balancebot.interface.plan_check import malformed
 from balancebot.interface.plan_reply import MalformedReply
-from balancebot.scenario.arena_update import arena_key
+from balancebot.scenario.arena_update import Arenas, arena_key
+from balancebot.transport.arena_state import ask_state, declare_state
 from balancebot.transport.planner_client import NoReply, PlannerClient
 
 RETRY_S = 1.0
@@ -60,6 +61,8 @@ class Inbox:
         self._arena: list = []
         self.arena_refused: str | None = None
         """What was wrong with the last arena update that was not one."""
+        self.arenas = Arenas()
+        """Every scenario's arena as heard (answered on NS/arena/state to later processes)."""
 
     def on_arena(self, sample: zenoh.Sample) -> None:
         from balancebot.scenario.arena_update import decode_update
@@ -69,6 +72,11 @@ class Inbox:
         except BalanceBotError as exc:
             self.arena_refused = exc.message
             return
+        self.on_arena_state(update)
+
+    def on_arena_state(self, update) -> None:
+        """An update, or the whole arena as another process holds it (asked at start)."""
+        self.arenas.apply(update)
         with self._lock:
             self._arena.append(update)
 
@@ -129,6 +137,9 @@ class ControlLink:
                 (resume_key(namespace), self.inbox.on_resume),
             ):
                 self._entities.append(session.declare_subscriber(key, handler))
+            self._entities.append(declare_state(session, namespace, self.inbox.arenas))
+            self.arena_asked = ask_state(session, namespace, self.inbox.on_arena_state)
+            self._entities.append(self.arena_asked)
         except zenoh.ZError as exc:
             self.close()
             raise BalanceBotError.of(

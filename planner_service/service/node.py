@@ -37,6 +37,7 @@ from balancebot.interface.keys import (
 )
 from balancebot.planner_service.service.workers import Outcome, WorkerPool
 from balancebot.scenario.arena_update import Arenas, arena_key, decode_update
+from balancebot.transport.arena_state import ask_state, declare_state
 
 logger = logging.getLogger(__name__)
 
@@ -73,6 +74,11 @@ class PlanningService:
                 self.session.declare_queryable(key, partial(handler, key), complete=True)
             )
         self._declared.append(self.session.declare_subscriber(arena_key(ns), self._on_arena))
+        # The arena as it is (for processes started later) and, from those started before us,
+        # what was changed before we came (docs/interface.md, NS/arena/state).
+        self._declared.append(declare_state(self.session, ns, self.arenas))
+        self.arena_asked = ask_state(self.session, ns, self._on_arena_state)
+        self._declared.append(self.arena_asked)
         # Declared last, so a client that sees the token finds the queryables already there.
         self._declared.append(self.session.liveliness().declare_token(alive_key(ns, self.instance)))
 
@@ -108,6 +114,13 @@ class PlanningService:
         if self.arenas.apply(update):
             logger.info(
                 "balancebot serve: arena of %s updated (seq %d)", update.scenario, update.seq
+            )
+
+    def _on_arena_state(self, snapshot) -> None:
+        """The arena of a scenario as another process holds it (asked at start)."""
+        if self.arenas.apply(snapshot):
+            logger.info(
+                "balancebot serve: arena of %s as it is (seq %d)", snapshot.scenario, snapshot.seq
             )
 
     def _answer(self, key: str, query: zenoh.Query, outcome: Outcome) -> None:

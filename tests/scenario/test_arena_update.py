@@ -106,3 +106,39 @@ def test_encode_checks_what_it_writes():
     assert decode_update(encode_update(_update(remove=["a"]))).remove == ("a",)
     with pytest.raises(BalanceBotError):
         encode_update(_update(seq="one"))
+
+
+def test_a_snapshot_is_the_whole_arena_and_replaces_an_older_one():
+    from balancebot.scenario.arena_update import decode_state
+
+    scenario = load_scenario("task4-gates-3laps")
+    heard = ArenaState()
+    circle = {"center": [0.5, 0.2], "radius": 0.1}
+    heard.apply(_decoded(add=[{"id": "a", "circle": circle}, {"id": "b", "circle": circle}]))
+    heard.apply(
+        _decoded(
+            seq=4,
+            remove=["a"],
+            gates=[{"name": "g2", "left": [-0.61, 0.85], "right": [0.02, 0.82]}],
+        )
+    )
+    snapshot = heard.snapshot("task4-gates-3laps")
+    assert (snapshot["seq"], [o["id"] for o in snapshot["add"]]) == (4, ["b"])
+    # A late joiner that heard an older update ("c", seq 2) takes the snapshot whole.
+    late = ArenaState()
+    late.apply(_decoded(seq=2, add=[{"id": "c", "circle": circle}]))
+    assert late.apply(decode_state(encode_update(snapshot)))
+    assert late.world(scenario) == heard.world(scenario)
+    assert list(late.obstacles) == ["b"] and late.seq == 4
+    # An older snapshot is not taken; a newer update still applies on top.
+    assert not late.apply(decode_state(encode_update({**snapshot, "seq": 3, "add": []})))
+    assert late.apply(_decoded(seq=5, remove=["b"])) and late.obstacles == {}
+
+
+def test_arenas_answer_a_snapshot_per_scenario():
+    arenas = Arenas()
+    arenas.apply(_decoded(add=[{"id": "a", "circle": {"center": [0, 0], "radius": 0.1}}]))
+    arenas.apply(decode_update(json.dumps({"version": 1, "scenario": "slalom", "seq": 9}).encode()))
+    assert sorted(s["scenario"] for s in arenas.snapshots()) == ["slalom", "task4-gates-3laps"]
+    (only,) = arenas.snapshots("slalom")
+    assert (only["seq"], only["add"], only["gates"]) == (9, [], [])

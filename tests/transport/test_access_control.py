@@ -342,6 +342,44 @@ def test_only_the_operator_changes_the_arena(net, who, allowed):
     assert (payload in net.inbox["controller", ARENA].payloads) is allowed
 
 
+def test_only_the_service_and_the_controller_answer_the_arena_state(net):
+    # NS/arena/state (docs/interface.md, Arena updates): a late joiner takes the newest arena
+    # it is told of, so only the processes that follow the arena may tell; the operator and
+    # the viewers may ask, the others not even that.
+    key = f"{NS}/arena/state"
+    answering = ("controller", "service", "teleop", "operator", "viewer", "mocap")
+    queryables = [
+        net.sessions[who].declare_queryable(
+            key, lambda q, who=who: q.reply(key, json.dumps({"by": who}).encode())
+        )
+        for who in answering
+    ]
+    try:
+        for who in answering:
+            net.settle(who)
+
+        def answers(who: str) -> list[str]:
+            replies = net.sessions[who].get(
+                key,
+                target=zenoh.QueryTarget.ALL,
+                consolidation=zenoh.ConsolidationMode.NONE,
+                timeout=2.0,
+            )
+            by = [json.loads(r.ok.payload.to_bytes()).get("by") for r in replies if r.ok]
+            return sorted(b for b in by if b is not None and b != who)
+
+        for who in ("viewer", "operator"):
+            deadline, got = time.monotonic() + WAIT_S, []
+            while len(got) < 2 and time.monotonic() < deadline:
+                got = answers(who)
+            assert got == ["controller", "service"], who
+        for who in ("teleop", "mocap"):
+            assert answers(who) == [], who
+    finally:
+        for queryable in queryables:
+            queryable.undeclare()
+
+
 def test_nobody_but_the_controller_hears_the_robot_commands(net, home, router):
     listeners = ("teleop", "operator", "service", "viewer", "mocap")
     eavesdroppers = {who: Inbox(net.sessions[who], CMD_VEL) for who in listeners}
