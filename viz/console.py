@@ -11,6 +11,11 @@
   otherwise refused (403).
 - ``POST /api/resume``: tell a robot released after a take-over to go on with its plan (only
   with ``allow_drive``).
+- ``POST /api/arena`` with ``{"add": [...], "remove": [...], "gates": [...]}`` (any of them, as
+  an arena update holds them, docs/interface.md): one update of the shared scenario's arena on
+  ``NS/arena/update``. Only with ``allow_arena`` (``balancebot viz --allow-arena``, an
+  operator's right); otherwise refused (403). A bad change is 400 naming its field. The
+  ``arena`` event then lists what is down (each scenario's whole arena, as heard).
 
 A command's reply says whether it was delivered: 200 with ``"delivered": true`` when a
 subscriber (a controller the router lets the viewer reach) received it, else 503 with
@@ -59,6 +64,7 @@ TOKEN_COOKIE = "balancebot_token"
 _COOKIE_SAFE = re.compile(r"[A-Za-z0-9._~-]+")
 """Tokens that go in a cookie as they are (generated ones do; others stay in the URL)."""
 DRIVE_OFF = "driving from the console is off (start balancebot viz with --allow-drive)"
+ARENA_OFF = "changing the arena from the console is off (start balancebot viz with --allow-arena)"
 NOT_DELIVERED = (
     "not delivered: nothing subscribes (no controller, or the router does not let this "
     "viewer's identity reach one)"
@@ -151,11 +157,13 @@ class ConsoleServer(ThreadingHTTPServer):
         status,
         limits: ManualCaps = MANUAL,
         allow_drive: bool = False,
+        allow_arena: bool = False,
     ):
         self.bus, self.commands, self.token = bus, commands, token
-        self.status = lambda: {**status(), "drive": allow_drive}
+        self.status = lambda: {**status(), "drive": allow_drive, "arena": allow_arena}
         self.limits = limits
         self.allow_drive = allow_drive
+        self.allow_arena = allow_arena
         self.stopping = threading.Event()
         self.estops = 0
         self.set_points = 0
@@ -209,6 +217,10 @@ class ConsoleHandler(BaseHTTPRequestHandler):
         body = self.rfile.read(length)
         if path in ("/api/cmd_vel", "/api/resume") and not self.server.allow_drive:
             self._json(HTTPStatus.FORBIDDEN, {"ok": False, "error": DRIVE_OFF})
+        elif path == "/api/arena" and not self.server.allow_arena:
+            self._json(HTTPStatus.FORBIDDEN, {"ok": False, "error": ARENA_OFF})
+        elif path == "/api/arena":
+            self._arena(body)
         elif path == "/api/estop":
             self._command(self.server.commands.estop)
             self.server.estops += 1
@@ -224,6 +236,30 @@ class ConsoleHandler(BaseHTTPRequestHandler):
             self.server.set_points += 1
         else:
             self._json(HTTPStatus.NOT_FOUND, {"ok": False, "error": f"no endpoint {path}"})
+
+    def _arena(self, body: bytes) -> None:
+        """One arena update from the page's change; the reply says whether it was delivered."""
+        try:
+            change = json.loads(body.decode("utf-8"))
+            if not isinstance(change, dict):
+                raise ValueError("send a JSON object")
+        except (UnicodeDecodeError, ValueError) as exc:
+            self._json(HTTPStatus.BAD_REQUEST, {"ok": False, "error": f"not JSON: {exc}"})
+            return
+        try:
+            delivered, update = self.server.commands.arena(change)
+        except BalanceBotError as exc:
+            problem = exc.problems[0]
+            error = {"ok": False, "error": problem.message, "field": problem.field}
+            self._json(HTTPStatus.BAD_REQUEST, error)
+            return
+        except Exception as exc:  # the Zenoh session is closing: say so, keep serving
+            self._json(HTTPStatus.SERVICE_UNAVAILABLE, {"ok": False, "error": str(exc)})
+            return
+        reply = {"ok": delivered, "delivered": delivered, "update": update}
+        if not delivered:
+            reply["error"] = NOT_DELIVERED
+        self._json(HTTPStatus.OK if delivered else HTTPStatus.SERVICE_UNAVAILABLE, reply)
 
     def _command(self, send, *args) -> None:
         """Send a command; the browser hears whether a subscriber received it (a closing

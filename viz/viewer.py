@@ -39,6 +39,9 @@ class ViewerSetup:
     http_port: int = DEFAULT_HTTP_PORT
     token: str | None = None
     allow_drive: bool = False
+    allow_arena: bool = False
+    """Whether the console may change the arena (put obstacles down, take them away, move
+    gates): an operator's right, off by default."""
 
 
 class Viewer:
@@ -76,6 +79,8 @@ class Viewer:
             self.on_telemetry,
             self.on_plan,
             allow_drive=setup.allow_drive,
+            allow_arena=setup.allow_arena,
+            on_arena=self.on_arena,
         )
         self._closers.append(self.edge.close)
         self.console = ConsoleServer(
@@ -86,6 +91,7 @@ class Viewer:
             token=self.token,
             status=self.status,
             allow_drive=setup.allow_drive,
+            allow_arena=setup.allow_arena,
         )
         self._closers.append(self.console.close)
 
@@ -113,6 +119,10 @@ class Viewer:
             self.foxglove.send(records, ns)
         self.bus.publish("plan", message)
         self._logs(records)
+
+    def on_arena(self, snapshots: list[dict]) -> None:
+        """The arenas as heard (``--allow-arena``): the console lists what is down."""
+        self.bus.publish("arena", {"arenas": snapshots})
 
     def on_telemetry(self, message: dict) -> None:
         with self._lock:

@@ -5,9 +5,11 @@ Subscribes to NS/robot/telemetry and NS/robot/plan and serves a Foxglove WebSock
 /robot/pose_odom, /robot/state, /log, the telemetry log's) and a web console: the arena, the
 plan and the robot from above, plots of pitch, speed and turn rate, an E-STOP button and, with
 --allow-drive only, keyboard driving (arrows or WASD, 10 Hz while held, zero on release) and a
-button that resumes the plan after a take-over (the robot holds until told). The estop and the
-driving go out through this process's Zenoh session: with --zenoh-config, the router's access
-rules for its identity decide whether they arrive.
+button that resumes the plan after a take-over (the robot holds until told); with
+--allow-arena only, putting obstacles down on the map, taking them away and moving gates
+(NS/arena/update). The estop, the driving and the arena changes go out through this process's
+Zenoh session: with --zenoh-config, the router's access rules for its identity decide whether
+they arrive (only the operator's identity may change the arena).
 
 Both servers bind 127.0.0.1 unless --bind says otherwise; bound elsewhere, every client needs
 the token (--token, or one generated and printed). Port 0 picks a free port. SIGINT or SIGTERM
@@ -77,6 +79,12 @@ def register(sub) -> None:
         help="let the console drive (cmd_vel from the keys, the resume button); off: it may "
         "only watch and stop",
     )
+    parser.add_argument(
+        "--allow-arena",
+        action="store_true",
+        help="let the console change the arena (put obstacles down on the map, take them away, "
+        "move gates: NS/arena/update), an operator's right; off: refused (403)",
+    )
     add_json_flag(parser)
     parser.set_defaults(func=run)
 
@@ -113,6 +121,7 @@ def run(args) -> int:
         http_port=args.http_port,
         token=args.token,
         allow_drive=args.allow_drive,
+        allow_arena=args.allow_arena,
     )
 
     def announce(viewer) -> None:

@@ -1,6 +1,7 @@
 // The BalanceBot web console: live data from the viewer's /api/events (Server-Sent Events),
 // commands to /api/estop and, when the viewer allows driving (--allow-drive), /api/cmd_vel and
-// /api/resume. Plain JavaScript, no library, works offline.
+// /api/resume; when it allows changing the arena (--allow-arena), /api/arena from clicks on
+// the map. Plain JavaScript, no library, works offline.
 "use strict";
 
 const TOKEN = new URLSearchParams(location.search).get("token");
@@ -22,7 +23,9 @@ const bb = window.bbConsole = {
   telemetry: 0, plans: 0, rateHz: 0, robotPx: null, plotPoints: {}, cmdSent: 0,
   cmdDelivered: 0, cmdUndelivered: 0, drive: null, resumeSent: null,
   lastCmd: null, estopSent: false, state: null, v: null, lapTimes: [],
+  arenaAllowed: null, arenaSent: 0, arenaResult: null, arenaHeld: [], arenaLanded: 0,
 };
+let arenas = [];           // every scenario's arena as the viewer heard it (--allow-arena)
 let share = null;          // the latest NS/robot/plan message: {plan, scenario}
 let latest = null;         // the latest telemetry
 const trail = [];          // true (or odometry) positions
@@ -59,19 +62,110 @@ function connect() {
   events.addEventListener("telemetry", (e) => onTelemetry(JSON.parse(e.data)));
   events.addEventListener("log", (e) => onLog(JSON.parse(e.data)));
   events.addEventListener("status", (e) => onStatus(JSON.parse(e.data)));
+  events.addEventListener("arena", (e) => onArena(JSON.parse(e.data)));
 }
 
 function onPlan(message) {
   share = message;
   bb.plans += 1;
   fit();
+  gateChoices();
+  arenaList();
 }
+
+// ---------- changing the arena (--allow-arena) ----------
+function arenaDown() {
+  const name = share && share.scenario ? share.scenario.name : null;
+  const mine = arenas.find((a) => a.scenario === name);
+  return mine ? mine.add : [];
+}
+
+function landed(ob) {
+  // An obstacle put down lands when the controller's shared world holds it.
+  const have = (share && share.scenario && share.scenario.obstacles) || [];
+  return have.some((o) => JSON.stringify(o.circle || o.polygon) ===
+                          JSON.stringify(ob.circle || ob.polygon));
+}
+
+function onArena(message) {
+  arenas = message.arenas || [];
+  arenaList();
+}
+
+function gateChoices() {
+  const select = document.getElementById("arena-mode");
+  const gates = (share && share.scenario && share.scenario.gates) || [];
+  if (select.options.length === gates.length + 1) return;
+  select.replaceChildren(select.options[0], ...gates.map((g) => {
+    const option = document.createElement("option");
+    option.value = `gate:${g.name}`;
+    option.textContent = `move gate ${g.name}`;
+    return option;
+  }));
+}
+
+function arenaList() {
+  const down = arenaDown();
+  bb.arenaHeld = down.map((ob) => ob.id);
+  bb.arenaLanded = down.filter(landed).length;
+  const list = document.getElementById("arena-obstacles");
+  list.replaceChildren(...down.map((ob) => {
+    const item = document.createElement("li");
+    const where = ob.circle ? ob.circle.center.map((c) => c.toFixed(2)).join(", ") : "polygon";
+    item.textContent = `${ob.id} (${where}) ${landed(ob) ? "· in the robot's world" : "· sent"} `;
+    const remove = document.createElement("button");
+    remove.type = "button";
+    remove.textContent = "remove";
+    remove.className = "remove";
+    remove.dataset.id = ob.id;
+    remove.addEventListener("click", () => changeArena({ remove: [ob.id] }, `remove ${ob.id}`));
+    item.append(remove);
+    return item;
+  }));
+}
+
+async function changeArena(change, what) {
+  bb.arenaSent += 1;
+  const result = await post("/api/arena", change);
+  bb.arenaResult = result;
+  const line = document.getElementById("arena-state");
+  line.textContent = result.ok ? `${what}: delivered` : `${what}: ${result.error}`;
+  line.className = result.ok ? "" : "bad";
+}
+
+document.getElementById("arena").addEventListener("click", (e) => {
+  if (!bb.arenaAllowed || !share || !share.scenario) return;
+  const box = arena.getBoundingClientRect();
+  const u = (e.clientX - box.left) * arena.width / box.width;
+  const v = (e.clientY - box.top) * arena.height / box.height;
+  const x = +(u / view.scale + view.x0).toFixed(3), y = +(view.y0 - v / view.scale).toFixed(3);
+  const mode = document.getElementById("arena-mode").value;
+  if (mode === "obstacle") {
+    const radius = Number(document.getElementById("ob-radius").value) || 0.1;
+    const id = `ob-${Date.now() % 1000000}`;
+    changeArena({ add: [{ id, circle: { center: [x, y], radius } }] },
+                `put ${id} down at (${x.toFixed(2)}, ${y.toFixed(2)})`);
+    return;
+  }
+  const name = mode.slice("gate:".length);
+  const g = (share.scenario.gates || []).find((gate) => gate.name === name);
+  if (!g) return;
+  const dx = x - g.center[0], dy = y - g.center[1];
+  const moved = (p) => [+(p[0] + dx).toFixed(3), +(p[1] + dy).toFixed(3)];
+  changeArena({ gates: [{ name, left: moved(g.left), right: moved(g.right) }] },
+              `move gate ${name} to (${x.toFixed(2)}, ${y.toFixed(2)})`);
+});
 
 function onStatus(status) {
   if (bb.drive === null) {  // fixed for the viewer's life: --allow-drive
     bb.drive = status.drive === true;
     document.getElementById("drive").hidden = !bb.drive;
     document.getElementById("drive-off").hidden = bb.drive;
+  }
+  if (bb.arenaAllowed === null) {  // fixed for the viewer's life: --allow-arena
+    bb.arenaAllowed = status.arena === true;
+    document.getElementById("arena-edit").hidden = !bb.arenaAllowed;
+    arena.style.cursor = bb.arenaAllowed ? "crosshair" : "";
   }
   const link = document.getElementById("link");
   link.textContent = status.controller ? "live · controller reachable" : "live · no controller";
@@ -237,6 +331,21 @@ function drawScenario(s) {
   });
 }
 
+function drawHeld() {
+  // What the console's arena changes put down: a dashed outline until it lands, and its id.
+  ctx.font = "12px system-ui";
+  for (const ob of arenaDown()) {
+    if (!ob.circle) continue;
+    const [u, v] = px(...ob.circle.center);
+    if (!landed(ob)) {
+      ctx.strokeStyle = "#99663f"; ctx.lineWidth = 2; ctx.setLineDash([5, 4]);
+      ctx.beginPath(); ctx.arc(u, v, ob.circle.radius * view.scale, 0, 2 * Math.PI); ctx.stroke();
+      ctx.setLineDash([]);
+    }
+    ctx.fillStyle = "#d0d4dc"; ctx.fillText(ob.id, u + ob.circle.radius * view.scale + 3, v);
+  }
+}
+
 function drawPlan(plan) {
   const t = plan.trajectory;
   if (t && Array.isArray(t.columns) && Array.isArray(t.samples) && t.samples.length > 1) {
@@ -276,6 +385,7 @@ function drawView() {
     return;
   }
   drawScenario(share.scenario);
+  drawHeld();
   if (share.plan) drawPlan(share.plan);
   ctx.strokeStyle = "rgba(255,154,26,0.5)"; ctx.lineWidth = 1.5;
   if (trail.length > 1) { polyline(trail); ctx.stroke(); }
