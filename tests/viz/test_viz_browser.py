@@ -65,11 +65,11 @@ def viewer_and_controller(procs, service, *control_args, drive: bool = False):
     return viewer, urls, start(*control_args)
 
 
-def viewer_alone(procs, service, *, drive: bool):
+def viewer_alone(procs, service, *, drive: bool, arena: bool = False):
     """A viewer listening; and a function that starts a controller connected to it."""
     namespace, service_ep = service
     viz_ep = free_endpoint()
-    extra = ["--allow-drive"] if drive else []
+    extra = (["--allow-drive"] if drive else []) + (["--allow-arena"] if arena else [])
     viewer, urls = start_viewer(
         procs, namespace, "--listen", viz_ep, "--connect", service_ep, *extra
     )
@@ -197,4 +197,49 @@ def test_with_a_token_the_page_keeps_it_in_a_cookie_not_in_its_urls(procs, servi
     assert feeds and not any("token" in url for url in feeds)
     assert page.evaluate("document.cookie") == ""  # HttpOnly: no script reads it
     assert page.errors == []
+    assert procs.stop(viewer) == 0
+
+
+def test_the_operator_puts_an_obstacle_down_removes_it_and_moves_a_gate(
+    procs, service, page, tmp_path
+):
+    """``--allow-arena`` (docs/interface.md, balancebot viz): a click on the map puts a disk
+    down; it shows dashed, then filled once the controller's shared world holds it; its remove
+    button takes it away again; a gate picked and a click moves it there."""
+    viewer, urls, start = viewer_alone(procs, service, drive=False, arena=True)
+    control = start("--manual")
+    page.goto(urls["console"])
+    page.wait_for_function(
+        "bbConsole.arenaAllowed === true && bbConsole.plans > 0", timeout=WAIT_MS * 2
+    )
+    assert page.is_visible("#arena-edit")
+    before = page.evaluate("share.scenario.obstacles.length")
+    canvas = page.locator("#arena")
+    box = canvas.bounding_box()
+    scale = box["width"] / page.evaluate("document.getElementById('arena').width")
+    # A corner of the arena, off the course.
+    corner = page.evaluate("px(share.scenario.arena.xmin + 0.3, share.scenario.arena.ymin + 0.3)")
+    canvas.click(position={"x": corner[0] * scale, "y": corner[1] * scale})
+    page.wait_for_function("bbConsole.arenaHeld.length === 1", timeout=WAIT_MS)
+    assert page.evaluate("bbConsole.arenaResult.ok") is True
+    page.wait_for_function("bbConsole.arenaLanded === 1", timeout=WAIT_MS)  # as it lands
+    assert page.evaluate("share.scenario.obstacles.length") == before + 1
+    page.screenshot(path=tmp_path / "console-arena.png")
+    page.click("#arena-obstacles button.remove")
+    page.wait_for_function(
+        f"bbConsole.arenaHeld.length === 0 && share.scenario.obstacles.length === {before}",
+        timeout=WAIT_MS,
+    )
+    # Move g1: a click 0.1 m to the left of its middle, as drawn.
+    g1 = page.evaluate("share.scenario.gates[0]")
+    page.select_option("#arena-mode", "gate:" + g1["name"])
+    x, y = g1["center"][0] - 0.1, g1["center"][1]
+    target = page.evaluate(f"px({x}, {y})")
+    canvas.click(position={"x": target[0] * scale, "y": target[1] * scale})
+    page.wait_for_function(
+        f"Math.abs(share.scenario.gates[0].center[0] - {x}) < 0.02", timeout=WAIT_MS
+    )
+    assert page.evaluate("bbConsole.arenaResult.ok") is True
+    assert page.errors == []
+    assert procs.stop(control) == 0
     assert procs.stop(viewer) == 0
