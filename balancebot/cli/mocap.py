@@ -28,6 +28,7 @@ from balancebot.errors import BalanceBotError, ErrorCode
 from balancebot.interface.keys import mocap_key
 from balancebot.mocap.bridge import SYSTEMS, BridgeSetup, run_bridge, stop_on_signals
 from balancebot.mocap.frames import FrameConversion
+from balancebot.mocap.obstacles import ObstacleSetup, TrackedObstacle
 from balancebot.transport import zconfig
 
 DEFAULT_NAMESPACE = "balancebot"
@@ -100,6 +101,34 @@ def register(sub) -> None:
     parser.add_argument(
         "--raw", action="store_true", help="print the mapped pose twice a second; publish nothing"
     )
+    parser.add_argument(
+        "--obstacle",
+        nargs=2,
+        action="append",
+        default=[],
+        metavar=("BODY", "R"),
+        help="a rigid body that is an obstacle: a disk of radius R m where it is, sent as an "
+        "arena update (id mocap-BODY) of --arena-scenario's arena; repeatable%(default).0s",
+    )
+    parser.add_argument(
+        "--arena-scenario",
+        metavar="NAME",
+        help="the scenario whose arena the --obstacle bodies change%(default).0s",
+    )
+    parser.add_argument(
+        "--obstacle-period",
+        type=bounded_float(0.05, 60.0),
+        default=0.5,
+        metavar="S",
+        help="at most one arena update this often",
+    )
+    parser.add_argument(
+        "--obstacle-move",
+        type=bounded_float(0.0, 10.0),
+        default=0.03,
+        metavar="M",
+        help="an obstacle is sent again once it moved farther than this",
+    )
     add_zenoh_arguments(
         parser,
         listen_help="Zenoh endpoint to listen on, repeatable (default: none)",
@@ -122,6 +151,43 @@ def _options(pairs: list[str]) -> tuple[tuple[str, str], ...]:
             )
         options.append((key.strip(), value))
     return tuple(options)
+
+
+def _obstacles(args) -> ObstacleSetup | None:
+    """The bodies tracked as obstacles (``--obstacle``, ``--arena-scenario``), checked."""
+    if not args.obstacle:
+        return None
+    if not args.arena_scenario:
+        raise BalanceBotError.of(
+            ErrorCode.INVALID_REQUEST,
+            "--obstacle needs --arena-scenario: the scenario whose arena it changes",
+            "--arena-scenario",
+        )
+    tracked = []
+    for body, radius in args.obstacle:
+        try:
+            value = float(radius)
+        except ValueError:
+            value = math.nan
+        if not (math.isfinite(value) and 0.0 < value <= 5.0):
+            raise BalanceBotError.of(
+                ErrorCode.INVALID_REQUEST,
+                f"--obstacle {body}: the radius must be in (0, 5] m, got {radius}",
+                "--obstacle",
+            )
+        if body == args.body:
+            raise BalanceBotError.of(
+                ErrorCode.INVALID_REQUEST,
+                f"--obstacle {body} is the robot's own body (--body)",
+                "--obstacle",
+            )
+        tracked.append(TrackedObstacle(body, value))
+    return ObstacleSetup(
+        args.arena_scenario,
+        tuple(tracked),
+        min_period_s=args.obstacle_period,
+        move_m=args.obstacle_move,
+    )
 
 
 def setup_from_args(args) -> BridgeSetup:
@@ -147,6 +213,7 @@ def setup_from_args(args) -> BridgeSetup:
         field = "--axes" if "axes" in str(exc) or "axis" in str(exc) else "--origin"
         raise BalanceBotError.of(ErrorCode.INVALID_REQUEST, str(exc), field) from None
     return BridgeSetup(
+        obstacles=_obstacles(args),
         system=args.system,
         host=args.host,
         body=args.body,
@@ -177,6 +244,7 @@ def run(args) -> int:
         "published": stats.published,
         "missing": stats.missing,
         "bodies": list(stats.bodies),
+        "arena_updates": stats.arena_updates,
     }
     if args.json:
         emit_json(result)

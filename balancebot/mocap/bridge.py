@@ -7,7 +7,8 @@ option puts them. Each frame, the body's pose is converted to the arena's frame
 (:class:`~balancebot.mocap.frames.FrameConversion`), stamped with the frame's arrival time (UNIX
 seconds) minus the configured latency, and published at most ``rate_hz`` times a second. A
 frame without the body (occluded, or not tracked) publishes nothing: the controller's estimator
-goes on by odometry and says so.
+goes on by odometry and says so. Other bodies named as obstacles (``--obstacle``) become arena
+updates on NS/arena/update, throttled and with hysteresis (:mod:`.obstacles`).
 
 The library's ``waitForNextFrame`` blocks until the next frame (it releases the GIL), so the
 loop is paced by the capture system; a signal sets ``stop`` and the loop ends after the frame
@@ -30,6 +31,8 @@ from balancebot.errors import BalanceBotError, ErrorCode
 from balancebot.interface.keys import mocap_key
 from balancebot.interface.mocap import MocapSample, encode_mocap
 from balancebot.mocap.frames import FrameConversion
+from balancebot.mocap.obstacles import ObstacleSetup, ObstacleTracker
+from balancebot.scenario.arena_update import arena_key, encode_update
 from balancebot.transport import zconfig
 
 SYSTEMS: tuple[str, ...] = (
@@ -57,7 +60,8 @@ class BridgeSetup:
     many poses a second. latency_s: capture to arrival, subtracted from the stamp, s.
     options: more ``connect`` settings (``interface_ip``, ``port_command``, ``rigid_bodies``).
     duration_s: stop after this long (None: until a signal). raw: print the mapped pose (no
-    origin or offsets) twice a second instead of publishing, for calibration.
+    origin or offsets) twice a second instead of publishing, for calibration. obstacles: other
+    bodies that are obstacles (arena updates on NS/arena/update), or None.
     """
 
     system: str
@@ -69,6 +73,8 @@ class BridgeSetup:
     options: tuple[tuple[str, str], ...] = ()
     duration_s: float | None = None
     raw: bool = False
+    obstacles: ObstacleSetup | None = None
+    """Rigid bodies tracked as obstacles, published as arena updates (:mod:`.obstacles`)."""
 
 
 def connect(setup: BridgeSetup):
@@ -104,6 +110,8 @@ class BridgeStats:
     published: int = 0
     missing: int = 0
     """Frames without the body (or with a non-finite pose)."""
+    arena_updates: int = 0
+    """Arena updates published for the bodies tracked as obstacles."""
     bodies: tuple[str, ...] = ()
     """The rigid bodies of the last frame."""
 
@@ -118,9 +126,12 @@ class Bridge:
         setup: BridgeSetup,
         clock: Callable[[], float] = time.time,
         show: Callable[[str], None] | None = None,
+        publish_arena: Callable[[bytes], None] | None = None,
     ):
         self.capture = capture
         self.publish = publish
+        self.publish_arena = publish_arena
+        self.tracker = None if setup.obstacles is None else ObstacleTracker(setup.obstacles)
         self.setup = setup
         self.clock = clock
         self.show = show
@@ -135,6 +146,8 @@ class Bridge:
         self.stats.frames += 1
         bodies = self.capture.rigidBodies
         self.stats.bodies = tuple(bodies)
+        if self.tracker is not None and not self.setup.raw:
+            self._obstacles(bodies, arrived)
         sample = self._sample(bodies.get(self.setup.body), arrived - self.setup.latency_s)
         if sample is None:
             self.stats.missing += 1
@@ -151,7 +164,19 @@ class Bridge:
         self.stats.published += 1
         return sample
 
-    def _sample(self, body, t: float) -> MocapSample | None:
+    def _obstacles(self, bodies, arrived: float) -> None:
+        """The tracked obstacles' positions to the tracker; its update, if any, out."""
+        positions = {}
+        for tracked in self.tracker.setup.obstacles:
+            sample = self._sample(bodies.get(tracked.body), arrived, self.setup.conversion)
+            if sample is not None:
+                positions[tracked.body] = (sample.x, sample.y)
+        update = self.tracker.step(positions, arrived)
+        if update is not None and self.publish_arena is not None:
+            self.publish_arena(encode_update(update))
+            self.stats.arena_updates += 1
+
+    def _sample(self, body, t: float, conversion=None) -> MocapSample | None:
         if body is None:
             return None
         q = body.rotation
@@ -159,7 +184,8 @@ class Bridge:
         quaternion = (float(q.w), float(q.x), float(q.y), float(q.z))
         if not all(math.isfinite(v) for v in (*position, *quaternion)):
             return None
-        conversion = self._raw if self.setup.raw else self.setup.conversion
+        if conversion is None:
+            conversion = self._raw if self.setup.raw else self.setup.conversion
         try:
             x, y, theta = conversion.convert(position, quaternion)
         except ValueError:  # a zero quaternion, or a body pointing straight up
@@ -192,9 +218,25 @@ def run_bridge(
             raise BalanceBotError.of(
                 ErrorCode.INVALID_REQUEST, f"bad namespace {namespace!r}: {exc}", "--namespace"
             ) from None
+        arena = None
+        if setup.obstacles is not None:
+            arena = session.declare_publisher(
+                arena_key(namespace),
+                encoding=zenoh.Encoding.APPLICATION_JSON,
+                congestion_control=zenoh.CongestionControl.BLOCK,
+            )
         try:
-            return Bridge(capture, publisher.put, setup, show=show).run(stop)
+            bridge = Bridge(
+                capture,
+                publisher.put,
+                setup,
+                show=show,
+                publish_arena=None if arena is None else arena.put,
+            )
+            return bridge.run(stop)
         finally:
+            if arena is not None:
+                arena.undeclare()
             publisher.undeclare()
     finally:
         session.close()

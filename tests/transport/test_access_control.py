@@ -331,11 +331,11 @@ def test_only_the_authorised_identities_move_the_robot(net, who, key, allowed):
         ("operator", True),
         ("teleop", False),
         ("viewer", False),
-        ("mocap", False),
+        ("mocap", True),  # its tracked obstacles (balancebot mocap --obstacle)
         ("service", False),
     ],
 )
-def test_only_the_operator_changes_the_arena(net, who, allowed):
+def test_only_the_operator_and_the_capture_bridge_change_the_arena(net, who, allowed):
     payload = send(net.sessions[who], ARENA, f"{who}-arena")
     net.settle(who)
     net.drain("controller")
