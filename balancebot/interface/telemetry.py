@@ -39,6 +39,31 @@ TELEMETRY_SCHEMA: dict[str, Any] = {
         "duty_left": {**_NUMBER, "description": "left PWM duty in [-1, 1]"},
         "duty_right": {**_NUMBER, "description": "right PWM duty in [-1, 1]"},
         "state": {"type": "string", "description": "controller state"},
+        "replan": {
+            "description": "replanning (a timed plan of a gate course), else null",
+            "anyOf": [
+                {
+                    "type": "object",
+                    "properties": {
+                        "count": {"type": "integer", "description": "replans asked"},
+                        "used": {"type": "integer", "description": "replans swapped in"},
+                        "outstanding": {"type": "boolean"},
+                        "last_reason": {"type": ["string", "null"]},
+                        "last_error": {"type": ["string", "null"]},
+                        "last_took_s": {**_NUMBER, "description": "the last answer's time, s"},
+                        "last_lost_s": {
+                            **_NUMBER,
+                            "description": "time the last replanned event lost, s",
+                        },
+                        "lost_s": {
+                            **_NUMBER,
+                            "description": "time every replanned event lost, s",
+                        },
+                    },
+                },
+                {"type": "null"},
+            ],
+        },
     },
     "required": [
         "version",

@@ -45,12 +45,15 @@ class ReplanParams:
 @dataclass
 class ReplanRecord:
     """One replan: why, when it was asked (robot time, s), how long its answer took (s; None
-    while out) and whether its plan was used (None while out)."""
+    while out), whether its plan was used (None while out) and the time its event lost (s: how
+    much later the mission is due to end with the plan swapped in than it was before the
+    event; None unless used)."""
 
     reason: str
     asked_at: float
     took_s: float | None = None
     used: bool | None = None
+    lost_s: float | None = None
 
     def to_json(self) -> dict:
         return {
@@ -58,6 +61,7 @@ class ReplanRecord:
             "asked_at": self.asked_at,
             "took_s": self.took_s,
             "used": self.used,
+            "lost_s": self.lost_s,
         }
 
 
@@ -74,6 +78,7 @@ class ReplanLog:
             "replans_used": sum(1 for r in self.records if r.used),
             "replan_took_s": took,
             "replan_reasons": [r.reason for r in self.records],
+            "replan_lost_s": [r.lost_s for r in self.records if r.lost_s is not None],
         }
 
 
@@ -173,12 +178,14 @@ class ReplanPolicy:
         as if it had been."""
         self._pending, self._armed, self._last_asked = None, False, t
 
-    def answered(self, t: float, used: bool) -> None:
-        """The replan's answer came at robot time ``t``; ``used``: its plan was swapped in."""
+    def answered(self, t: float, used: bool, lost_s: float | None = None) -> None:
+        """The replan's answer came at robot time ``t``; ``used``: its plan was swapped in;
+        ``lost_s``: the time its event lost (:class:`ReplanRecord`)."""
         if self._out is None:
             return
         self._out.took_s = t - self._out.asked_at
         self._out.used = used
+        self._out.lost_s = lost_s
         self._out = None
 
 
@@ -219,6 +226,9 @@ class Replanner:
         self._stop: tuple[tuple[float, float, float], float] | None = None
         """A stop on the path: its end pose and the robot time it comes to rest there; the
         replan is asked from there, at rest, and swapped in once the robot stands."""
+        self._due_end: float | None = None
+        """Robot time the mission is due to end: the first plan's end, then each swapped-in
+        replan's (what each event lost is the difference)."""
 
     def step(self, now: float) -> None:
         """Once a period, before the runner's step: note interruptions, take an answer, ask."""
@@ -231,6 +241,10 @@ class Replanner:
         if ready and not self._ready and runner.started_at is not None:
             self.policy.after_interruption("re-arm")
         self._previous, self._ready = state, ready
+        if self._due_end is None and runner.started_at is not None:
+            rows = runner.trajectory
+            if rows is not None and len(rows):
+                self._due_end = runner.started_at + float(rows[-1, 0] - rows[0, 0])
         if self._fetch is not None:
             self._take(now)
             return
@@ -325,24 +339,38 @@ class Replanner:
         (plan, decoded, trajectory), at_rest = self._answer, self._stop is not None
         self._fetch, self._stop, self._answer = None, None, None
         used = runner.state == MissionState.DRIVING and trajectory is not None
+        lost = None
         if used:
             age = 0.0 if at_rest else t - self._asked_at
             # Gates passed while the replan was out are behind its plan's start already.
             done = runner.gates_passed - self._gates_at_ask
-            runner.adopt_plan(list(decoded.waypoints), trajectory.rows(), tau=age, gates_done=done)
+            rows = trajectory.rows()
+            runner.adopt_plan(list(decoded.waypoints), rows, tau=age, gates_done=done)
             self._tracker = None
+            end = t + float(rows[-1, 0] - rows[0, 0]) - age
+            if self._due_end is not None:
+                lost = end - self._due_end
+            self._due_end = end
             if self.on_adopt is not None:
                 self.on_adopt(plan)
-        self.policy.answered(t, used=used)
+        self.policy.answered(t, used=used, lost_s=lost)
         self.say(f"replan {'driven' if used else 'not used'} after {t - self._asked_at:.2f} s")
 
     def telemetry(self) -> dict:
-        """What the telemetry says of replanning: count, outstanding, the last reason."""
+        """What the telemetry says of replanning: count, outstanding, the last reason, and
+        how long the last answered one took, what its event lost and what all lost."""
+        records = self.policy.log.records
+        answered = [r for r in records if r.took_s is not None]
+        last = answered[-1] if answered else None
         return {
-            "count": len(self.policy.log.records),
+            "count": len(records),
+            "used": sum(1 for r in records if r.used),
             "outstanding": self.policy.outstanding,
             "last_reason": self.last_reason,
             "last_error": self.last_error,
+            "last_took_s": None if last is None else last.took_s,
+            "last_lost_s": None if last is None else last.lost_s,
+            "lost_s": sum(r.lost_s for r in records if r.lost_s is not None),
         }
 
 

@@ -13,6 +13,7 @@ temporary folder. Nothing is downloaded: the browser is the system's (``.ci/run`
 from __future__ import annotations
 
 import os
+import re
 import shutil
 from pathlib import Path
 
@@ -240,6 +241,37 @@ def test_the_operator_puts_an_obstacle_down_removes_it_and_moves_a_gate(
         f"Math.abs(share.scenario.gates[0].center[0] - {x}) < 0.02", timeout=WAIT_MS
     )
     assert page.evaluate("bbConsole.arenaResult.ok") is True
+    assert page.errors == []
+    assert procs.stop(control) == 0
+    assert procs.stop(viewer) == 0
+
+
+def test_a_replan_shows_its_time_and_the_time_its_event_lost(procs, service, page):
+    """An obstacle put down from the console changes the arena under a timed plan: the
+    controller replans, and the console's replans panel shows the count, what the replan took
+    and what the event lost (telemetry ``replan``, docs/interface.md)."""
+    viewer, urls, start = viewer_alone(procs, service, drive=False, arena=True)
+    control = start("--laps", "2")
+    page.goto(urls["console"])
+    page.wait_for_function(
+        "bbConsole.state === 'driving' && bbConsole.replan !== null", timeout=WAIT_MS * 2
+    )
+    assert page.is_visible("#replans") and page.evaluate("bbConsole.replan.count") == 0
+    canvas = page.locator("#arena")
+    scale = canvas.bounding_box()["width"] / page.evaluate("document.getElementById('arena').width")
+    corner = page.evaluate("px(share.scenario.arena.xmin + 0.3, share.scenario.arena.ymin + 0.3)")
+    canvas.click(position={"x": corner[0] * scale, "y": corner[1] * scale})
+    page.wait_for_function(
+        "bbConsole.replan.count >= 1 && bbConsole.replan.last_took_s !== null", timeout=WAIT_MS
+    )
+    replan = page.evaluate("bbConsole.replan")
+    assert 0.0 < replan["last_took_s"] < 2.0
+    assert replan["used"] == 0 or replan["last_lost_s"] is not None
+    # The arena's first (a swap may leave the robot off its new trajectory: more may follow).
+    assert re.match(r"(the arena changed|strayed|\d+\.\d s behind)", replan["last_reason"])
+    text = page.inner_text("#replans")
+    assert re.search(r"\d+ asked, \d+ driven; time lost -?\d+\.\d\d s", text), text
+    assert re.search(r"took \d+\.\d\d s, lost (-?\d+\.\d\d s|–)", text), text
     assert page.errors == []
     assert procs.stop(control) == 0
     assert procs.stop(viewer) == 0

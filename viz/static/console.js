@@ -24,6 +24,7 @@ const bb = window.bbConsole = {
   cmdDelivered: 0, cmdUndelivered: 0, drive: null, resumeSent: null,
   lastCmd: null, estopSent: false, state: null, v: null, lapTimes: [],
   arenaAllowed: null, arenaSent: 0, arenaResult: null, arenaHeld: [], arenaLanded: 0,
+  replan: null,
 };
 let arenas = [];           // every scenario's arena as the viewer heard it (--allow-arena)
 let share = null;          // the latest NS/robot/plan message: {plan, scenario}
@@ -196,7 +197,27 @@ function onTelemetry(m) {
     bb.plotPoints[name] = s.length;
   }
   laps(m);
+  replans(m.replan);
   header(m);
+}
+
+function secs(value) {
+  return typeof value === "number" ? `${value.toFixed(2)} s` : "–";
+}
+
+// The replans of a timed plan (telemetry "replan"): how many, what the last took and what
+// its event lost, and what every event lost so far.
+function replans(r) {
+  bb.replan = r || null;
+  document.getElementById("replans").hidden = !r;
+  if (!r) return;
+  document.getElementById("replan-count").textContent =
+    `${r.count} asked, ${r.used} driven${r.outstanding ? ", one out" : ""}; ` +
+    `time lost ${secs(r.lost_s)}`;
+  document.getElementById("replan-last").textContent = r.last_reason
+    ? `last: ${r.last_reason}; took ${secs(r.last_took_s)}, lost ${secs(r.last_lost_s)}` +
+      (r.last_error ? ` (${r.last_error})` : "")
+    : "none yet";
 }
 
 function laps(m) {

@@ -8,6 +8,7 @@ import json
 import time
 
 import numpy as np
+import pytest
 
 from balancebot.controller.mission.fused_pose import FusedPose
 from balancebot.controller.mission.guard import MissionGuard
@@ -107,6 +108,19 @@ def test_a_known_sideways_displacement_is_replanned_and_the_mission_finishes():
     assert not metrics.contact
     lost = (runner.finished_at - runner.started_at) - (calm.finished_at - calm.started_at)
     assert lost < 2.0
+    # What each event lost, as projected when its replan was swapped in (the live view's
+    # figure), adds up to what the finished run lost against its own first plan.
+    planned = runner.started_at + calm_plan_s(calm)
+    told = sum(log["replan_lost_s"])
+    assert len(log["replan_lost_s"]) == log["replans_used"]
+    assert told == pytest.approx(replanner.telemetry()["lost_s"])
+    assert abs(told - (runner.finished_at - planned)) < 0.3
+
+
+def calm_plan_s(calm) -> float:
+    """The undisturbed run's own plan's duration, s (the first plan of every run)."""
+    rows = calm.trajectory
+    return float(rows[-1, 0] - rows[0, 0])
 
 
 def test_a_skid_seen_only_by_capture_is_replanned_without_contact():
