@@ -28,11 +28,24 @@ def test_the_layout_is_a_foxglove_layout_of_our_topics():
     three_d = next(c for i, c in panels.items() if i.startswith("3D!"))
     assert set(three_d["topics"]) <= set(SCHEMAS) and three_d["followTf"] == "world"
     assert next(c for i, c in panels.items() if i.startswith("RosOut!"))["topicToRender"] == "/log"
-    fields = set(TELEMETRY_SCHEMA["properties"])
     paths = [p["value"] for i, c in panels.items() for p in c.get("paths", [])]
     assert paths, "no plotted path"
     for path in paths:
         topic, field = path.split(".", 1)
-        assert topic == STATE and field in fields, path
+        assert topic == STATE and in_schema(field), path
     plotted = {p.split(".", 1)[1] for p in paths}
     assert {"pitch", "v", "omega", "state"} <= plotted
+    # The replans (issue 25): how many, what the last took, what the events lost.
+    assert {"replan.count", "replan.last_took_s", "replan.lost_s"} <= plotted
+
+
+def in_schema(field: str) -> bool:
+    """Whether the telemetry's schema names ``field`` (dotted: a field of an object field)."""
+    node = TELEMETRY_SCHEMA
+    for name in field.split("."):
+        objects = [node, *node.get("anyOf", [])]
+        found = [o["properties"][name] for o in objects if name in o.get("properties", {})]
+        if not found:
+            return False
+        node = found[0]
+    return True
