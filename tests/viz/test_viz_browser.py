@@ -221,7 +221,9 @@ def test_the_operator_puts_an_obstacle_down_removes_it_and_moves_a_gate(
     # A corner of the arena, off the course.
     corner = page.evaluate("px(share.scenario.arena.xmin + 0.3, share.scenario.arena.ymin + 0.3)")
     canvas.click(position={"x": corner[0] * scale, "y": corner[1] * scale})
-    page.wait_for_function("bbConsole.arenaHeld.length === 1", timeout=WAIT_MS)
+    page.wait_for_function(
+        "bbConsole.arenaResult !== null && bbConsole.arenaHeld.length === 1", timeout=WAIT_MS
+    )
     assert page.evaluate("bbConsole.arenaResult.ok") is True
     page.wait_for_function("bbConsole.arenaLanded === 1", timeout=WAIT_MS)  # as it lands
     assert page.evaluate("share.scenario.obstacles.length") == before + 1
@@ -240,6 +242,7 @@ def test_the_operator_puts_an_obstacle_down_removes_it_and_moves_a_gate(
     page.wait_for_function(
         f"Math.abs(share.scenario.gates[0].center[0] - {x}) < 0.02", timeout=WAIT_MS
     )
+    assert page.evaluate("bbConsole.arenaSent") == 3
     assert page.evaluate("bbConsole.arenaResult.ok") is True
     assert page.errors == []
     assert procs.stop(control) == 0
@@ -262,7 +265,8 @@ def test_a_replan_shows_its_time_and_the_time_its_event_lost(procs, service, pag
     corner = page.evaluate("px(share.scenario.arena.xmin + 0.3, share.scenario.arena.ymin + 0.3)")
     canvas.click(position={"x": corner[0] * scale, "y": corner[1] * scale})
     page.wait_for_function(
-        "bbConsole.replan.count >= 1 && bbConsole.replan.last_took_s !== null", timeout=WAIT_MS
+        "bbConsole.replan && bbConsole.replan.count >= 1 && bbConsole.replan.last_took_s !== null",
+        timeout=WAIT_MS,
     )
     replan = page.evaluate("bbConsole.replan")
     assert 0.0 < replan["last_took_s"] < 2.0

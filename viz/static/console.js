@@ -208,7 +208,8 @@ function secs(value) {
 // The replans of a timed plan (telemetry "replan"): how many, what the last took and what
 // its event lost, and what every event lost so far.
 function replans(r) {
-  bb.replan = r || null;
+  if (r === undefined) return;  // a message that does not say: the panel keeps the last
+  bb.replan = r;
   document.getElementById("replans").hidden = !r;
   if (!r) return;
   document.getElementById("replan-count").textContent =
