@@ -242,7 +242,7 @@ class Replanner:
             self.policy.after_interruption("re-arm")
         self._previous, self._ready = state, ready
         if self._due_end is None and runner.started_at is not None:
-            rows = runner.trajectory
+            rows = getattr(runner, "trajectory", None)
             if rows is not None and len(rows):
                 self._due_end = runner.started_at + float(rows[-1, 0] - rows[0, 0])
         if self._fetch is not None:
