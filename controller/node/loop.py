@@ -9,13 +9,16 @@ message is published, the log finalised and the session closed, each even if ano
 (a log that fails, disk full, is said once and stops; the loop never stops for it). Around each
 period the :class:`~balancebot.controller.node.mocap_link.MocapLink` hands the external poses
 that arrived to the rig's estimator, and (``mocap``, a simulated plant) publishes the
-stand-in's captures.
+stand-in's captures. While a replan is out a simulated robot keeps to the wall clock
+(:meth:`ControlLoop._lockstep`), so a replan's latency costs it what it costs the robot.
 """
 
 from __future__ import annotations
 
 import contextlib
 import logging
+import sys
+import threading
 import time
 from pathlib import Path
 
@@ -26,7 +29,7 @@ from balancebot.controller.mission.pose_score import PoseScore
 from balancebot.controller.mission.replan import Replanner
 from balancebot.controller.mission.report import telemetry_message
 from balancebot.controller.mission.runner import MissionState
-from balancebot.controller.node.link import ControlLink, HealthMonitor, PlanFetch
+from balancebot.controller.node.link import READ_SWITCH_S, ControlLink, HealthMonitor, PlanFetch
 from balancebot.controller.node.mocap_link import MocapLink
 from balancebot.controller.node.plan_share import PlanShare
 from balancebot.controller.node.telemetry_log import TelemetryLog
@@ -45,6 +48,8 @@ MAX_LAG_S = 0.25
 """A loop this far behind its pace starts afresh from now instead of sprinting to catch up."""
 REPLAN_TIMEOUT_S = 2.0
 """Seconds a replan may take, retries included, before it counts as refused (driving on)."""
+REST_REPLAN_TIMEOUT_S = 10.0
+"""The same for a replan asked at rest (the robot stands on its stop while it waits)."""
 
 logger = logging.getLogger(__name__)
 
@@ -199,6 +204,7 @@ class ControlLoop:
             self.pose_score.add_rig(rig)
             self._publish(link, log)
             self._timed()
+            self._lockstep()
             if runner.finished:
                 self._say()
                 return
@@ -211,6 +217,23 @@ class ControlLoop:
             self.pace.wait(rig.t)
         self.interrupted = True
         logger.info("balancebot control: stopping")
+
+    def _lockstep(self) -> None:
+        """While a replan is out, a simulated robot lives no more robot time than the wall
+        time that has passed since it was asked: a simulator faster than real time (``--rate``
+        above 1, or 0) waits for the answer as a real robot would drive on meanwhile, at one
+        robot second per wall second (and the Replanner swaps an answer in no sooner, in robot
+        time, than it took in wall time). Without it a replan costs the simulated robot
+        ``rate`` times what it costs the robot. The pace and the timing start afresh after."""
+        out = None if self.replanner is None else self.replanner.out_since
+        if not self.simulated or out is None:
+            return
+        asked_t, asked_wall = out
+        ahead = (self.rig.t - asked_t) - (time.monotonic() - asked_wall)
+        if ahead > 0.0:
+            self.stop.wait(ahead)
+            self.pace.reset()
+            self.timing.reset()
 
     def _timed(self) -> None:
         self.timing.end(self.rig.plant)
@@ -271,17 +294,26 @@ class ControlLoop:
             self.runner.guard.update_world(world)
         if self._share is not None:
             self._share.scenario = world
-            self._share.publish(self._share.message.get("plan"), self.rig.t)
+            self.share_soon(self._share.message.get("plan"))
         if self.replanner is not None:
-            # The replans carry the obstacles the controller knows of (the service may not).
-            known = world.to_mapping()["obstacles"][len(self.scenario.obstacles) :]
-            gates = [
-                {"name": g.name, "left": list(g.left), "right": list(g.right)}
-                for g, old in zip(world.gates, self.scenario.gates, strict=True)
-                if g != old
-            ]
-            self.replanner.base = {**self.replanner.base, "obstacles": known, "gates": gates}
-            self.replanner.world_changed(reason)
+            self.replanner.world_is(world, reason)
+
+    def share_soon(self, plan: dict | None) -> None:
+        """Share ``plan`` with the viewers and the log off the loop (encoding a plan grows with
+        it): on a thread of its own, the interpreter handed back as a plan fetch's reading does."""
+        if self._share is None:
+            return
+        share, t = self._share, self.rig.t
+
+        def publish() -> None:
+            interval = sys.getswitchinterval()
+            sys.setswitchinterval(READ_SWITCH_S)
+            try:
+                share.publish(plan, t)
+            finally:
+                sys.setswitchinterval(interval)
+
+        threading.Thread(target=publish, name="plan-share", daemon=True).start()
 
     def prepare(self, plan: dict) -> PreparedPlan:
         """A plan as it arrives, on the plan fetch's thread (all of this grows with the plan,
@@ -341,18 +373,30 @@ def make_replanner(loop: ControlLoop, link: ControlLink):
     if scenario.waypoints:
         return None
 
-    def ask(replan: dict, now: float) -> PlanFetch:
-        return PlanFetch(link.planner(), replan, REPLAN_TIMEOUT_S, now, "a replan")
+    def ask(replan: dict, now: float) -> PlanFetch:  # prepared on the fetch's thread
+        def prepare(plan: dict) -> PreparedPlan:
+            return prepare_plan(plan, runner.limits)
+
+        # A robot at rest (stopped where the way was blocked) stands while it waits: no hurry.
+        at_rest = replan["state"].get("v", 0.0) <= 0.0
+        timeout = REST_REPLAN_TIMEOUT_S if at_rest else REPLAN_TIMEOUT_S
+        return PlanFetch(link.planner(), replan, timeout, now, "a replan", prepare)
 
     def say(message: str) -> None:
         logger.info("balancebot control: %s", message)
 
     def adopted(plan: dict) -> None:  # the viewers draw the trajectory now driven
-        if loop._share is not None:
-            loop._share.publish(plan, loop.rig.t)
+        loop.share_soon(plan)
 
     return Replanner(
-        runner, request, ask, len(scenario.gates), scenario.laps, say=say, on_adopt=adopted
+        runner,
+        request,
+        ask,
+        len(scenario.gates),
+        scenario.laps,
+        say=say,
+        on_adopt=adopted,
+        scenario=scenario,
     )
 
 
