@@ -511,10 +511,12 @@ class Replanner:
             done = self.passed() - self._gates_at_ask
             runner.adopt_plan(prepared.waypoints, prepared.track, tau=age, gates_done=done)
             self._tracker = None
-            end = t + prepared.track.duration - age
-            if self._due_end is not None:
-                lost = end - self._due_end
-            self._due_end = end
+            duration = getattr(prepared.track, "duration", None)
+            if duration is not None:
+                end = t + duration - age
+                if self._due_end is not None:
+                    lost = end - self._due_end
+                self._due_end = end
             if self.on_adopt is not None:
                 self.on_adopt(prepared.plan)
         self.policy.answered(t, used=used, lost_s=lost)
