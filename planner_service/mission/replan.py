@@ -255,7 +255,7 @@ def _rejoin(course, world, progress, space, state, lo, hi, limits):
         if d < least:
             continue
         j = min(near + int(np.searchsorted(s, d)), len(xy) - 2)
-        if j >= after - 1:
+        if j >= after - 1 or j <= near:  # past the next crossing, or the course's end is nearer
             break
         if j in tried:  # a long straight segment of the course: the same join again
             continue

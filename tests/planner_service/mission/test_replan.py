@@ -294,3 +294,17 @@ def test_a_robot_well_across_a_gate_it_has_not_passed_is_not_counted_through_it(
     for across, passed in ((0.02, True), (0.14, False)):
         curve = np.array([[0.62 - across, -0.3], [0.62 - across - 0.2, -0.3]])
         assert (course.gate_passage(curve, scenario, g1) is not None) == passed, across
+
+
+def test_a_robot_at_the_courses_end_gets_a_plan_or_a_refusal_never_a_crash():
+    # seed-gates-x10 ends where it starts: a robot there with every gate passed is nearest the
+    # course's last point, where no join lies ahead (an IndexError came back as INTERNAL).
+    scenario = load_scenario("seed-gates-x10")
+    n = len(scenario.gates)
+    for v in (0.0, 0.4):
+        try:
+            plan = plan_from_state(scenario, TIME, RobotState(0.0, 0.0, 0.0, v), Progress(n, 1))
+        except BalanceBotError as refused:
+            assert refused.code == ErrorCode.NO_VALID_PATH
+        else:
+            assert _crossed(plan) == []
