@@ -72,6 +72,8 @@ class GatesResult:
     """The pose score (``pose_score.pose_report``): mean_diff of the pose steered by, ..."""
     battery: dict | None = None
     """The battery watch's summary (``battery_watch.BatteryWatch.summary``)."""
+    effort: dict | None = None
+    """The effort watch's summary (``effort_watch.EffortWatch.summary``)."""
     events: tuple[dict, ...] = ()
     """The world's events as they were applied (``controller/sim/world.py``)."""
     true_wrong_way: int = 0
@@ -111,6 +113,7 @@ class GatesResult:
             "plan_length_m": self.plan_length_m,
             "plan_margin_m": self.plan_margin_m,
             "battery": self.battery,
+            "effort": self.effort,
             "events": list(self.events),
             **(self.guard or {}),
             "wrong_way": self.wrong_way,
@@ -194,6 +197,7 @@ def run_gates(
     The trajectory is time-scaled when the battery no longer allows its limits
     (``battery_watch.py``), and ``options.world``'s events are applied on the way."""
     from balancebot.controller.control.battery_watch import BatteryWatch
+    from balancebot.controller.control.effort_watch import EffortWatch
     from balancebot.controller.sim.world import WorldEvents
 
     start = (scenario.start.x, scenario.start.y, scenario.start.theta)
@@ -204,9 +208,10 @@ def run_gates(
     rig = task_rig(options, start)
     limits = plan_limits(plan)
     watch = None if limits is None else BatteryWatch(limits)
+    effort = None if limits is None or options.plant != "dynamic" else EffortWatch()
     world = WorldEvents(options.world, scenario)
     budget = timeout + 3.0 * len(waypoints)
-    result = drive(rig, tracker, budget, mission_guard, watch=watch, world=world)
+    result = drive(rig, tracker, budget, mission_guard, watch=watch, world=world, effort=effort)
     t = np.asarray(result.rig.trace.t) - rig.started_at
     xy = result.rig.trace.array("truth")[:, :2]
     laps, wrong_way = true_path_score(np.vstack([start[:2], xy]), scenario)
@@ -229,6 +234,7 @@ def run_gates(
         guard=mission_guard.summary(rig.started_at, rig.dt),
         pose=pose_report(result.rig),
         battery=None if watch is None else watch.summary(),
+        effort=None if effort is None else effort.summary(),
         events=tuple(world.applied),
         true_wrong_way=wrong_way,
     )

@@ -22,6 +22,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from balancebot.controller.control.effort_watch import trajectory_rate
 from balancebot.controller.control.odometry import OdometryParams
 from balancebot.controller.mission.fused_pose import FusedPose
 from balancebot.controller.mission.guard import guarded_step
@@ -59,16 +60,19 @@ def _references(rig: SimRig, tracker) -> tuple[float, float, float]:
     return v, omega, getattr(tracker, "pitch_offset", 0.0)
 
 
-def drive(rig: SimRig, tracker, timeout_s: float, guard=None, watch=None, world=None) -> Drive:
+def drive(
+    rig: SimRig, tracker, timeout_s: float, guard=None, watch=None, world=None, effort=None
+) -> Drive:
     """Step ``tracker`` on the odometry pose until done, fallen or timed out; then hold still.
     Every command goes through ``guard`` (a ``MissionGuard``, or None) to the cascade.
-    ``watch`` (a ``BatteryWatch``) time-scales a trajectory tracker to the battery's limits;
+    ``watch`` (a ``BatteryWatch``) time-scales a trajectory tracker to the battery's limits,
+    ``effort`` (an ``EffortWatch``) to the duty its balance loop has left;
     ``world`` (a ``WorldEvents``) applies a world's events to the simulated world."""
     rig.start()
     began = rig.t
     while not tracker.done and not rig.fallen and rig.t - began < timeout_s:
-        if watch is not None and hasattr(tracker, "rate_cap"):
-            tracker.rate_cap = watch.update(rig.t - began, rig.battery_v)
+        if hasattr(tracker, "rate_cap"):
+            tracker.rate_cap = trajectory_rate(rig.t - began, rig, watch, effort)
         if world is not None:
             world.update(rig, rig.t - began)
         v, omega, lean = _references(rig, tracker)

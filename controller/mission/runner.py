@@ -44,6 +44,7 @@ from enum import StrEnum
 import numpy as np
 
 from balancebot.controller.control.battery_watch import BatteryWatch, battery_fields
+from balancebot.controller.control.effort_watch import EffortWatch, effort_fields, trajectory_rate
 from balancebot.controller.mission.command_bound import CommandBound, SlewRates
 from balancebot.controller.mission.guard import guarded_step
 from balancebot.controller.mission.holds import Deadman, PoseHold
@@ -141,6 +142,7 @@ class MissionRunner:
         self._rearmed = False
         self._service_alive = True
         self.battery_watch: BatteryWatch | None = None  # time-scales to the battery's limits
+        self.effort_watch: EffortWatch | None = None  # ... and to the duty balancing has left
         self.world = None  # a simulator's WorldEvents (controller/sim/world.py) while driving
 
     # ----- inputs ------------------------------------------------------------------------------
@@ -156,6 +158,7 @@ class MissionRunner:
             trajectory = prepare_track(trajectory, [(w.x, w.y) for w in self.waypoints[1:]])
         self.track = trajectory
         self.battery_watch = None if limits is None else BatteryWatch(limits)
+        self.effort_watch = None if limits is None else EffortWatch()
         self.reached = 1
         if self.state == MissionState.WAITING_FOR_PLAN:
             self.message = "plan received: waiting for the robot to balance"
@@ -393,7 +396,7 @@ class MissionRunner:
             return self._hold.step(dt, self.rig.pose)
         if self._timed and self.battery_watch is not None:
             t = self.rig.t - (self.started_at or 0.0)
-            tracker.rate_cap = self.battery_watch.update(t, self.rig.battery_v)
+            tracker.rate_cap = trajectory_rate(t, self.rig, self.battery_watch, self.effort_watch)
         v, omega = tracker.step(dt, self.rig.pose)
         if self._timed:
             self._tau = max(self._tau, tracker.tau, 1e-9)
@@ -436,6 +439,7 @@ class MissionRunner:
             "control": self.control,
             "message": self.message,
             **battery_fields(self.battery_watch, getattr(self.rig, "battery_v", math.nan)),
+            **effort_fields(self.effort_watch),
         }
         if self.guard is not None:
             progress.update(self.guard.progress(self.started_at))

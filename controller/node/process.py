@@ -255,6 +255,7 @@ def summary(setup: NodeSetup, scenario: Scenario, loop, wall_s: float, tracker: 
         "replan": None if loop.replanner is None else loop.replanner.policy.log.summary(),
         "log": setup.log_path,
         "battery": None if runner.battery_watch is None else runner.battery_watch.summary(),
+        "effort": None if runner.effort_watch is None else runner.effort_watch.summary(),
         "events": [] if runner.world is None else list(runner.world.applied),
         "plan": plan,
     }

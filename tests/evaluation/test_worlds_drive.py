@@ -39,6 +39,19 @@ def test_a_low_battery_finishes_task4_slower_instead_of_falling(world: str) -> N
     assert low.battery["min_battery_v"] < plan.extra["trajectory"]["limits"]["battery_v"]
 
 
+def test_a_robot_weaker_than_its_model_in_ways_it_cannot_see_slows_down_and_keeps_clear() -> None:
+    """bench robust's seed 0 lost three worlds (a centre of mass 15-25 % higher, gearboxes
+    1.3-2x as stiff, 10 ms latency, 9.9-10.6 V); tall-stiff-laggy is them in one. On main it
+    touched a post (-4.0 cm) with every lap done. The effort watch sees the wheels' duty stay
+    saturated and slows the trajectory: no contact, slower."""
+    weak, _ = drive_world("tall-stiff-laggy")
+    low, _ = drive_world("battery-9v9")
+    assert weak.ok, weak.to_json()
+    assert weak.min_clearance_m > 0.01
+    assert weak.effort["min_effort_scale"] < 1.0 and weak.effort["effort_scale_changes"] >= 1
+    assert weak.duration_s > low.duration_s
+
+
 def test_the_hardest_shipped_course_at_9v9_keeps_clear_of_everything() -> None:
     result, _ = drive_world("battery-9v9", "cluttered-field")
     assert result.ok and result.min_clearance_m > 0.0

@@ -62,6 +62,12 @@ def register(sub) -> None:
         "--resume", action="store_true", help="keep the runs already in --results, do the rest"
     )
     parser.add_argument("--plot", metavar="FILE.png", help="times and outcomes%(default).0s")
+    parser.add_argument(
+        "--events",
+        action="store_true",
+        help="add two shoves and an obstacle put down on the path to every drawn world (the "
+        "documented distribution), and drive each world without them too for the time lost",
+    )
     add_world_argument(parser)
     add_controller_argument(parser)
     add_json_flag(parser)
@@ -87,7 +93,7 @@ def run(args: argparse.Namespace) -> int:
     done = {r["run"] for r in records}
     wanted = ["nominal", *range(args.runs)]
     jobs = [
-        robust.RobustJob(args.scenario, args.seed, i, extra, args.controller)
+        robust.RobustJob(args.scenario, args.seed, i, extra, args.controller, args.events)
         for i in wanted
         if i not in done
     ]
@@ -121,6 +127,10 @@ def run(args: argparse.Namespace) -> int:
         "results": args.results,
         "plot": args.plot,
         "distribution": {k: [s.lo, s.hi, s.why] for k, s in robust.DISTRIBUTION.items()},
+        "events": args.events,
+        "event_distribution": (
+            {k: [s.lo, s.hi, s.why] for k, s in robust.EVENTS.items()} if args.events else None
+        ),
     }
     if args.json:
         emit_json(result)
@@ -141,13 +151,20 @@ def _kept(args) -> list[dict]:
                 f"{args.results} is not a results file of bench robust",
                 "--results",
             )
-        mine = (args.scenario, args.seed, args.controller)
-        if (r.get("scenario"), r.get("seed"), r.get("controller", "cascade")) != mine:
+        mine = (args.scenario, args.seed, args.controller, args.events)
+        theirs = (
+            r.get("scenario"),
+            r.get("seed"),
+            r.get("controller", "cascade"),
+            r.get("with_events", False),
+        )
+        if theirs != mine:
             raise BalanceBotError.of(
                 ErrorCode.INVALID_REQUEST,
                 f"{args.results} holds runs of {r.get('scenario')} seed {r.get('seed')} "
-                f"({r.get('controller', 'cascade')}): resume with the same --scenario, --seed "
-                "and --controller, or start a new results file",
+                f"({r.get('controller', 'cascade')}, events {r.get('with_events', False)}): "
+                "resume with the same --scenario, --seed, --controller and --events, or start "
+                "a new results file",
                 "--results",
             )
     return records
@@ -199,7 +216,7 @@ def _line(r: dict) -> str:
     return (
         f"{r['outcome']}, {r['laps']}/{r['laps_requested']} laps, {r['time_s']:.2f} s, "
         f"clearance {100 * clear:.1f} cm, battery {r['plan_battery_v']:.2f} V, "
-        f"{r['wall_s']:.1f} s"
+        f"{r['replans']} replans, {r['wall_s']:.1f} s"
     )
 
 
@@ -227,4 +244,11 @@ def _print(result: dict) -> None:
         f"{num('nominal_time_s', ' s')}: p95 / nominal {num('p95_over_nominal', '', 3)}"
     )
     print(f"  least clearance {num('least_clearance_m', ' m', 4)}; wall {result['wall_s']:.0f} s")
+    print(
+        f"  replans {result['replans']} ({result['replans_used']} driven) in "
+        f"{result['runs_replanned']} runs; slowed for effort in {result['slowed_by_effort']}"
+    )
+    lost = result["time_lost_per_event_s"]
+    if lost is not None:
+        print(f"  time lost per event: median {lost['p50']:.2f} s, max {lost['max']:.2f} s")
     print(f"  targets met: {result['targets_met']}")

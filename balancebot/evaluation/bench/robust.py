@@ -63,6 +63,30 @@ DISTRIBUTION: dict[str, Spread] = {
 }
 """Each world parameter's range and why (the bench's documented distribution)."""
 
+EVENTS: dict[str, Spread] = {
+    "shove.time_s": Spread(2.0, 20.0, "mid-lap, on any of task4's three laps (23.6 s nominal)"),
+    "shove.impulse_ns": Spread(
+        0.05, 0.2, "a hand's shove at speed; the hold test's pushes at rest are 0.2-0.4 N s"
+    ),
+    "shove.height_m": Spread(0.08, 0.16, "somewhere on the body, the axle at 0"),
+    "shove.direction_rad": Spread(
+        -0.3,
+        0.3,
+        "from behind or the front (half the draws each), up to 17 degrees off the "
+        "heading: a sideways skid shows in no encoder, and the bench drives on odometry",
+    ),
+    "obstacle.time_s": Spread(3.0, 15.0, "within the first two laps"),
+    "obstacle.radius_m": Spread(0.03, 0.06, "a box or a bottle put down"),
+}
+"""``--events``: each run also gets :data:`SHOVES` shoves and one obstacle drawn from these
+ranges; the obstacle is put down on the plan's path where the robot should be
+:data:`OBSTACLE_AHEAD_S` later, at least :data:`OBSTACLE_CLEAR_M` from every gate post."""
+SHOVES = 2
+OBSTACLE_AHEAD_S = 1.0
+"""Seconds of the plan ahead of the event's time where the obstacle appears (about 1 m)."""
+OBSTACLE_CLEAR_M = 0.35
+"""Least distance from an obstacle put down to any gate post, m: the way around it stays open."""
+
 OUTCOMES = ("finished", "fell", "contact", "incomplete")
 
 
@@ -95,6 +119,44 @@ def draw_world(seed: int, run: int) -> tuple[World, dict[str, float]]:
     return World(f"robust-{seed}-{run}", "", robot, battery), v
 
 
+def draw_events(seed: int, run: int, scenario, rows: np.ndarray) -> tuple[tuple, dict]:
+    """Run ``run`` of ``seed``'s events (``--events``) on the plan whose trajectory is ``rows``
+    (t, x, y, theta, v, omega), and the values drawn."""
+    from balancebot.scenario.model import CircleObstacle
+    from balancebot.scenario.world import Event, ObstacleAppears, Push
+
+    rng = np.random.default_rng((seed, run, 1))
+    drawn: dict[str, float] = {}
+    events = []
+    for k in range(SHOVES):
+        v = {key: _draw(rng, f"shove.{key}") for key in _SHOVE_KEYS}
+        if rng.uniform() < 0.5:
+            v["direction_rad"] += math.pi
+        events.append(Event(Push(v["impulse_ns"], v["height_m"], v["direction_rad"]), v["time_s"]))
+        drawn.update({f"shove{k}.{key}": value for key, value in v.items()})
+    t_ob = _draw(rng, "obstacle.time_s")
+    radius = _draw(rng, "obstacle.radius_m")
+    posts = np.array([p for g in scenario.gates for p in (g.left, g.right)], dtype=float)
+    i = int(np.searchsorted(rows[:, 0], t_ob + OBSTACLE_AHEAD_S))
+    for j in range(min(i, len(rows) - 1), len(rows)):
+        xy = rows[j, 1:3]
+        if len(posts) == 0 or np.min(np.hypot(*(posts - xy).T)) >= OBSTACLE_CLEAR_M:
+            centre = (float(xy[0]), float(xy[1]))
+            events.append(Event(ObstacleAppears(CircleObstacle(centre, radius)), t_ob))
+            drawn.update({"obstacle.time_s": t_ob, "obstacle.radius_m": radius})
+            drawn.update({"obstacle.x": centre[0], "obstacle.y": centre[1]})
+            break
+    return tuple(events), drawn
+
+
+_SHOVE_KEYS = ("time_s", "impulse_ns", "height_m", "direction_rad")
+
+
+def _draw(rng: np.random.Generator, key: str) -> float:
+    spread = EVENTS[key]
+    return float(rng.uniform(spread.lo, spread.hi))
+
+
 @dataclass(frozen=True)
 class RobustJob:
     """One run to do: picklable, so processes and Dask workers take it as it is."""
@@ -107,13 +169,17 @@ class RobustJob:
     """A world file applied on top of every drawn one (``--world``: its events, say)."""
     controller: str = "cascade"
     """The balance controller (``cascade`` or ``lqr``)."""
+    events: bool = False
+    """Shoves and an obstacle drawn into the world (``--events``, :data:`EVENTS`), and the same
+    world driven without them for the time lost."""
 
 
 def run_job(job: RobustJob) -> dict:
     """Draw, plan, drive and score one world; the results file's record (docs/interface.md)."""
     from balancebot.controller.mission.options import TaskOptions, task_robot
     from balancebot.controller.sim.world import world_robot
-    from balancebot.evaluation.gates_task import plan_gates, plan_voltage, run_gates
+    from balancebot.evaluation.gates_task import PLAN_MARGIN, plan_voltage
+    from balancebot.evaluation.mission_drive import drive_mission, plan_request, timed_plan
     from balancebot.scenario.loader import load_scenario
 
     began, cpu = time.perf_counter(), time.process_time()
@@ -129,17 +195,28 @@ def run_job(job: RobustJob) -> dict:
     )
     scenario = load_scenario(job.scenario)
     volts = plan_voltage(options)
-    plan, margin = plan_gates(scenario, battery_v=volts)
-    result = run_gates(options, scenario, plan, margin)
-    return {
+    request = plan_request(scenario, volts, PLAN_MARGIN)
+    plan = timed_plan(request)
+    undisturbed, events = None, {}
+    if job.events and job.run != "nominal":
+        undisturbed = drive_mission(options, scenario, request, plan)
+        rows = _rows(plan)
+        extra, events = draw_events(job.seed, int(job.run), scenario, rows)
+        world = World(world.name, "", world.robot, world.battery, (*world.events, *extra))
+        options = TaskOptions(
+            tracker="trajectory", robot=robot, world=world, seed=job.seed, controller=job.controller
+        )
+    result = drive_mission(options, scenario, request, plan)
+    record = {
         "scenario": job.scenario,
         "seed": job.seed,
         "run": job.run,
         "controller": job.controller,
+        "with_events": job.events,
         "outcome": outcome(result),
         "laps": result.laps_completed,
         "laps_requested": result.laps_requested,
-        "time_s": result.duration_s,
+        "time_s": result.mission_time_s,
         "planned_time_s": result.planned_time_s,
         "min_clearance_m": result.min_clearance_m,
         "fell": result.fell,
@@ -147,10 +224,32 @@ def run_job(job: RobustJob) -> dict:
         "plan_battery_v": volts,
         "min_battery_v": (result.battery or {}).get("min_battery_v"),
         "min_time_scale": (result.battery or {}).get("min_time_scale"),
-        "world": drawn,
-        "wall_s": time.perf_counter() - began,
-        "cpu_s": time.process_time() - cpu,
+        "min_effort_scale": (result.effort or {}).get("min_effort_scale"),
+        "saturated_share": (result.effort or {}).get("saturated_share"),
+        "replans": result.replan["replans"],
+        "replans_used": result.replan["replans_used"],
+        "replan_took_s": result.replan["replan_took_s"],
+        "replan_compute_s": result.replan["replan_compute_s"],
+        "replan_reasons": result.replan["replan_reasons"],
+        "events": result.events,
+        "undisturbed_time_s": None if undisturbed is None else undisturbed.mission_time_s,
+        "time_lost_s": None,
+        "time_lost_per_event_s": None,
+        "world": {**drawn, **events},
     }
+    if undisturbed is not None and outcome(undisturbed) == "finished" and result.events:
+        lost = result.mission_time_s - undisturbed.mission_time_s
+        record["time_lost_s"] = lost
+        record["time_lost_per_event_s"] = lost / len(result.events)
+    record["wall_s"] = time.perf_counter() - began
+    record["cpu_s"] = time.process_time() - cpu
+    return record
+
+
+def _rows(plan: dict) -> np.ndarray:
+    from balancebot.interface.trajectory import from_wire
+
+    return from_wire(plan["trajectory"]).rows()
 
 
 def outcome(result) -> str:
@@ -159,7 +258,7 @@ def outcome(result) -> str:
         return "fell"
     if result.contact:
         return "contact"
-    return "finished" if result.laps_completed >= result.laps_requested else "incomplete"
+    return "finished" if result.ok else "incomplete"
 
 
 TARGETS = {"finish_rate": 0.99, "falls": 0, "contacts": 0, "p95_over_nominal": 1.15}
@@ -189,10 +288,15 @@ def summary(records: list[dict]) -> dict:
         "time_max_s": float(times.max()) if len(times) else None,
         "p95_over_nominal": ratio,
         "least_clearance_m": min(clearances) if clearances else None,
+        "p50_over_nominal": None,
         "lowest_battery_v": min((r["plan_battery_v"] for r in runs), default=None),
+        "slowed_by_effort": sum((r.get("min_effort_scale") or 1.0) < 1.0 for r in runs),
+        **replan_figures(runs),
         "run_wall_s": float(np.mean([r["wall_s"] for r in records])) if records else None,
         "run_cpu_s": float(np.mean([r["cpu_s"] for r in records])) if records else None,
     }
+    if figures["time_p50_s"] is not None and nominal_time:
+        figures["p50_over_nominal"] = figures["time_p50_s"] / nominal_time
     figures["targets_met"] = bool(
         runs
         and figures["finish_rate"] >= TARGETS["finish_rate"]
@@ -202,6 +306,29 @@ def summary(records: list[dict]) -> dict:
         and ratio <= TARGETS["p95_over_nominal"]
     )
     return figures
+
+
+def replan_figures(runs: list[dict]) -> dict:
+    """The replans over the runs: how many, how many were driven, the robot time each answer
+    took and the planner's compute time (p50, p95, max, s), and the time lost per event
+    against the same world undisturbed (``--events``; median and max, s)."""
+
+    def spread(values: list[float]) -> dict | None:
+        if not values:
+            return None
+        a = np.asarray(values, dtype=float)
+        return {"p50": float(np.median(a)), "p95": float(np.percentile(a, 95)), "max": a.max()}
+
+    lost = [r["time_lost_per_event_s"] for r in runs if r.get("time_lost_per_event_s") is not None]
+    return {
+        "replans": sum(r.get("replans", 0) for r in runs),
+        "replans_used": sum(r.get("replans_used", 0) for r in runs),
+        "runs_replanned": sum(r.get("replans", 0) > 0 for r in runs),
+        "replan_took_s": spread([t for r in runs for t in r.get("replan_took_s", [])]),
+        "replan_compute_s": spread([t for r in runs for t in r.get("replan_compute_s", [])]),
+        "events_applied": sum(len(r.get("events", [])) for r in runs),
+        "time_lost_per_event_s": spread(lost),
+    }
 
 
 def save_plot(records: list[dict], path) -> None:

@@ -101,6 +101,86 @@ def test_the_same_runs_on_a_dask_cluster(tmp_path, capsys) -> None:
     assert main([*argv, "--scheduler", "tcp://127.0.0.1:9"]) == 2
 
 
+def test_events_are_drawn_reproducibly_within_their_documented_ranges() -> None:
+    """--events: two shoves and an obstacle put down on the plan's path, clear of the posts."""
+    import numpy as np
+
+    from balancebot.scenario.loader import load_scenario
+    from balancebot.scenario.world import ObstacleAppears, Push
+
+    scenario = load_scenario("task4-gates-3laps")
+    t = np.arange(0.0, 24.0, 0.02)
+    rows = np.column_stack([t, np.cos(t / 4), np.sin(t / 4), t / 4, 0.25 + 0 * t, 0.25 + 0 * t])
+    events, drawn = robust.draw_events(0, 3, scenario, rows)
+    assert robust.draw_events(0, 3, scenario, rows) == (events, drawn)
+    assert robust.draw_events(0, 4, scenario, rows)[1] != drawn
+    pushes = [e for e in events if isinstance(e.what, Push)]
+    obstacles = [e for e in events if isinstance(e.what, ObstacleAppears)]
+    assert len(pushes) == robust.SHOVES and len(obstacles) == 1
+    for key, spread in robust.EVENTS.items():
+        kind, _, name = key.partition(".")
+        values = [v for k, v in drawn.items() if k.startswith(kind) and k.endswith(name)]
+        assert values and spread.why, key
+        for value in values:
+            if name == "direction_rad":  # from behind or from the front
+                value = (value + np.pi / 2) % np.pi - np.pi / 2
+            assert spread.lo <= value <= spread.hi, key
+    centre = np.array(obstacles[0].what.obstacle.center)
+    posts = np.array([p for g in scenario.gates for p in (g.left, g.right)])
+    assert np.min(np.hypot(*(posts - centre).T)) >= robust.OBSTACLE_CLEAR_M
+    assert np.min(np.hypot(*(rows[:, 1:3] - centre).T)) < 1e-9  # on the path
+
+
+def test_with_events_a_run_reports_its_replans_and_the_time_it_lost(capsys) -> None:
+    argv = ["bench", "robust", "--scenario", "task4-gates-3laps", "--seed", "0", "--runs", "1"]
+    assert main([*argv, "--workers", "1", "--events", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["events"] and out["event_distribution"].keys() == robust.EVENTS.keys()
+    assert out["events_applied"] == robust.SHOVES + 1 and out["falls"] == out["contacts"] == 0
+    assert out["replans"] >= 1 and out["replans_used"] >= 1  # the obstacle at least
+    assert out["replan_took_s"]["max"] > 0.0 and out["replan_compute_s"]["max"] > 0.0
+    lost = out["time_lost_per_event_s"]
+    assert lost is not None and -1.0 < lost["p50"] < 2.0
+
+
+def test_the_replan_figures_over_the_runs() -> None:
+    runs = [
+        {
+            **_record(0),
+            "replans": 2,
+            "replans_used": 1,
+            "replan_took_s": [0.1, 0.3],
+            "replan_compute_s": [0.02, 0.04],
+            "events": [{}, {}],
+            "time_lost_per_event_s": 0.5,
+        },
+        {
+            **_record(1),
+            "replans": 0,
+            "replans_used": 0,
+            "replan_took_s": [],
+            "replan_compute_s": [],
+            "events": [],
+            "time_lost_per_event_s": None,
+        },
+    ]
+    figures = robust.replan_figures(runs)
+    assert figures["replans"] == 2 and figures["replans_used"] == 1
+    assert figures["runs_replanned"] == 1 and figures["events_applied"] == 2
+    assert figures["replan_took_s"]["max"] == pytest.approx(0.3)
+    assert figures["time_lost_per_event_s"]["p50"] == pytest.approx(0.5)
+    assert robust.replan_figures(runs[1:])["time_lost_per_event_s"] is None
+
+
+def test_a_world_that_fell_on_main_is_slowed_for_its_effort_and_finishes() -> None:
+    # Seed 0's run 38 (9.95 V, centre of mass +16 %, pitch inertia +21 %, gearbox friction
+    # x1.95, 10 ms latency): on main both wheels sat at full duty in every bend, for 1.8 s on
+    # lap 2, and it fell on lap 3. The effort watch slows the trajectory as the duty saturates.
+    record = robust.run_job(robust.RobustJob("task4-gates-3laps", 0, 38))
+    assert record["outcome"] == "finished", record
+    assert record["min_effort_scale"] < 1.0 and record["min_clearance_m"] > 0.0
+
+
 @pytest.mark.parametrize("run", [7, 9])
 def test_the_worlds_that_touched_a_post_at_the_full_planned_acceleration_keep_clear(run):
     # Seed 0's runs 7 (10.0 V, gearbox friction x1.75) and 9 (friction x2, centre of mass
