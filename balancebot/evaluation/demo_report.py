@@ -48,6 +48,7 @@ SUMMARY_KEYS = (
     "max_pose_error_m",
     "mocap",
     "battery",
+    "effort",
     "events",
 )
 """What the demo's summary takes from the controller's."""
