@@ -50,6 +50,8 @@ SUMMARY_KEYS = (
     "battery",
     "effort",
     "events",
+    "gates_passed",
+    "replan",
 )
 """What the demo's summary takes from the controller's."""
 

@@ -5,9 +5,11 @@ asking the planner in this process, and a world's events applied on the way.
 The replan's answer is the planner's own ``plan_from_state``, computed at once and handed to the
 robot :data:`REPLAN_LATENCY_S` of robot time later (the service's replan p95 and a network hop,
 docs/interface.md "bench service"), so that a run does not depend on how busy the machine is;
-the compute time is recorded too. A world's obstacle that appears or gate that moves is told to
-the runner's guard and to the replanner as the controller's loop tells them
-(``controller/node/loop.py``'s ``world_is``: the simulator's events reach it as arena updates).
+the compute time is recorded too (``replan_drive.py`` keeps the lockstep of the chain instead:
+an answer costs the robot the wall time its planning took). A world's obstacle that appears or
+gate that moves is told to the runner's guard and to the replanner (``Replanner.world_is``).
+Unlike ``replan_drive.py`` the robot is any world's (``options.robot``) and the plan's limits
+reach the battery and effort watches.
 """
 
 from __future__ import annotations
@@ -128,20 +130,14 @@ def drive_mission(
         len(scenario.gates),
         scenario.laps,
         say=lambda _message: None,
+        scenario=scenario,
     )
     metrics = MissionMetrics(scenario)
 
-    def changed(world: Scenario) -> None:
+    def changed(world: Scenario) -> None:  # the simulator's event reaches the controller
         metrics.world_changed(world)
         runner.guard.update_world(world)
-        known = world.to_mapping()["obstacles"][len(scenario.obstacles) :]
-        gates = [
-            {"name": g.name, "left": list(g.left), "right": list(g.right)}
-            for g, old in zip(world.gates, scenario.gates, strict=True)
-            if g != old
-        ]
-        replanner.base = {**replanner.base, "obstacles": known, "gates": gates}
-        replanner.world_changed("the world changed (a simulator event)")
+        replanner.world_is(world, "the world changed (a simulator event)")
 
     runner.world = WorldEvents(options.world, scenario, on_change=changed)
     budget = SETTLE_BUDGET_S + 3.0 * trajectory.duration_s

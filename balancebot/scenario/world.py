@@ -10,8 +10,9 @@ unknown keys, wrong types, NaN or infinite numbers and values out of their range
   the wheel-diameter mismatch, floor slip, IMU gyro biases and mounting offset, sensor latency.
 - ``battery:`` a LiPo whose voltage sags with the current and over the run
   (``controller/sim/battery.py``).
-- ``events:`` at a time or at a gate pass: a push, an obstacle that appears, a gate that moves,
-  a motion-capture dropout.
+- ``events:`` at a time or at a gate pass: a push, an obstacle that appears (where it is said,
+  or on the path ahead of the robot), a gate that moves (a named one, or the next), a
+  motion-capture dropout.
 
 Pure data: ``controller/sim/world.py`` applies a world to the simulator.
 """
@@ -33,7 +34,9 @@ SCALE_RANGE = (0.5, 2.0)
 """Every ``*_scale`` factor, dimensionless (a robot half or twice as heavy is another robot)."""
 
 TOP_KEYS = ("version", "name", "description", "robot", "battery", "events")
-EVENT_KINDS = ("push", "obstacle", "gate_moves", "mocap_dropout")
+EVENT_KINDS = ("push", "obstacle", "obstacle_ahead", "gate_moves", "mocap_dropout")
+NEXT_GATE = "next"
+"""``gate_moves.gate`` naming the gate the robot drives toward when the event comes."""
 
 
 @dataclass(frozen=True)
@@ -99,8 +102,20 @@ class ObstacleAppears:
 
 
 @dataclass(frozen=True)
+class ObstacleAhead:
+    """A round obstacle put down on the path the robot is driving, ``distance_m`` along it
+    from where the robot truly is (a person putting a box in its way, whatever the course)."""
+
+    distance_m: float
+    """Along the path ahead, m."""
+    radius: float
+    """m."""
+
+
+@dataclass(frozen=True)
 class GateMoves:
     gate: str
+    """A gate's name, or :data:`NEXT_GATE`: the one the robot drives toward then."""
     offset: tuple[float, float]
     """Both posts move by this, m (world frame)."""
 
@@ -112,19 +127,24 @@ class MocapDropout:
 
 @dataclass(frozen=True)
 class Event:
-    """One event: ``what`` happens at ``time_s`` (s from the mission's start) or when the robot
-    passes ``gate`` on lap ``lap``."""
+    """One event: ``what`` happens at ``time_s`` (s from the mission's start), when the robot
+    passes ``gate`` on lap ``lap``, or once it has passed ``passed`` gates."""
 
-    what: Push | ObstacleAppears | GateMoves | MocapDropout
+    what: Push | ObstacleAppears | ObstacleAhead | GateMoves | MocapDropout
     time_s: float | None = None
     gate: str | None = None
     lap: int = 1
+    passed: int | None = None
+    """When the true path has passed this many gates of the mission (any scenario's)."""
+    after_s: float = 0.0
+    """Seconds after ``gate`` or ``passed`` is met (somewhere between two gates)."""
 
     @property
     def kind(self) -> str:
         return {
             Push: "push",
             ObstacleAppears: "obstacle",
+            ObstacleAhead: "obstacle_ahead",
             GateMoves: "gate_moves",
             MocapDropout: "mocap_dropout",
         }[type(self.what)]
@@ -145,7 +165,8 @@ class World:
         for i, event in enumerate(self.events):
             if event.gate is not None and event.gate not in gates:
                 problems.add(f"events[{i}].at.gate", _no_gate(event.gate, scenario))
-            if isinstance(event.what, GateMoves) and event.what.gate not in gates:
+            moves = isinstance(event.what, GateMoves) and event.what.gate != NEXT_GATE
+            if moves and event.what.gate not in gates:
                 problems.add(f"events[{i}].gate_moves.gate", _no_gate(event.what.gate, scenario))
         if problems.items:
             raise BalanceBotError(problems.items)
@@ -198,6 +219,7 @@ PUSH_FIELDS: dict[str, tuple[float, float]] = {
     "height_m": (0.0, 0.5),
     "direction_rad": (-2.0 * math.pi, 2.0 * math.pi),
 }
+AHEAD_FIELDS: dict[str, tuple[float, float]] = {"distance_m": (0.1, 5.0), "radius": (0.01, 0.5)}
 MAX_EVENT_TIME_S = 3600.0
 MAX_GATE_OFFSET_M = 2.0
 MAX_DROPOUT_S = 600.0
@@ -327,20 +349,32 @@ def _events(problems: _WorldProblems, value: object) -> list[Event]:
 
 
 def _at(problems: _WorldProblems, path: str, value: object) -> tuple | None:
-    if problems.mapping(path, value, optional=("time_s", "gate", "lap")) is None:
+    keys = ("time_s", "gate", "lap", "passed", "after_s")
+    if problems.mapping(path, value, optional=keys) is None:
         return None
-    if ("time_s" in value) == ("gate" in value):
-        problems.add(path, "give exactly one of time_s and gate")
+    if sum(k in value for k in ("time_s", "gate", "passed")) != 1:
+        problems.add(path, "give exactly one of time_s, gate and passed")
         return None
-    if "time_s" in value:
-        if "lap" in value:
-            problems.add(f"{path}.lap", "lap goes with gate, not with time_s")
+    if "lap" in value and "gate" not in value:
+        problems.add(f"{path}.lap", "lap goes with gate, not with time_s or passed")
+        return None
+    after = 0.0
+    if "after_s" in value:
+        if "time_s" in value:
+            problems.add(f"{path}.after_s", "after_s goes with gate or passed, not with time_s")
             return None
+        after = problems.ranged(f"{path}.after_s", value["after_s"], 0.0, MAX_EVENT_TIME_S)
+        if after is None:
+            return None
+    if "time_s" in value:
         t = problems.ranged(f"{path}.time_s", value["time_s"], 0.0, MAX_EVENT_TIME_S)
         return None if t is None else (t, None, 1)
+    if "passed" in value:
+        passed = problems.integer(f"{path}.passed", value["passed"], minimum=1)
+        return None if passed is None else (None, None, 1, passed, after)
     gate = problems.text(f"{path}.gate", value["gate"])
     lap = problems.integer(f"{path}.lap", value.get("lap", 1), minimum=1)
-    return None if gate is None or lap is None else (None, gate, lap)
+    return None if gate is None or lap is None else (None, gate, lap, None, after)
 
 
 def _push(problems: _WorldProblems, path: str, value: object) -> Push | None:
@@ -370,6 +404,14 @@ def _obstacle(problems: _WorldProblems, path: str, value: object) -> ObstacleApp
     return None if shape is None else ObstacleAppears(shape)
 
 
+def _obstacle_ahead(problems: _WorldProblems, path: str, value: object) -> ObstacleAhead | None:
+    keys = tuple(AHEAD_FIELDS)
+    if problems.mapping(path, value, required=keys) is None or not set(keys) <= set(value):
+        return None
+    read = {k: problems.ranged(f"{path}.{k}", value[k], *AHEAD_FIELDS[k]) for k in keys}
+    return None if None in read.values() else ObstacleAhead(**read)
+
+
 def _gate_moves(problems: _WorldProblems, path: str, value: object) -> GateMoves | None:
     if problems.mapping(path, value, required=("gate", "offset")) is None:
         return None
@@ -394,6 +436,7 @@ def _dropout(problems: _WorldProblems, path: str, value: object) -> MocapDropout
 _WHAT = {
     "push": _push,
     "obstacle": _obstacle,
+    "obstacle_ahead": _obstacle_ahead,
     "gate_moves": _gate_moves,
     "mocap_dropout": _dropout,
 }
