@@ -23,6 +23,8 @@ from balancebot.scenario.model import Scenario
 
 REPLAN_LATENCY_S = 0.1
 """Robot seconds between a replan's request and its answer in this process, s."""
+MAX_REFUSALS_KEPT = 5
+"""Replan refusals a run keeps (their codes and messages), the first ones."""
 SETTLE_BUDGET_S = 30.0
 """Robot seconds allowed beyond three times the plan's duration before the run is cut off."""
 
@@ -118,18 +120,28 @@ def drive_mission(
     from balancebot.interface.plan_check import decode_plan
 
     plan = plan if plan is not None else timed_plan(request)
+    from balancebot.model.limits import derive_limits
+
     rig = make_rig(options.plant, scenario, options)
-    runner = MissionRunner(rig, options, guard=MissionGuard(scenario))
+    # The controller's own limits are its nominal model's: a world's true robot is the
+    # simulator's secret (its replans would be refused against weaker true motors).
+    runner = MissionRunner(rig, options, guard=MissionGuard(scenario), limits=derive_limits())
     decoded, trajectory = decode_plan(plan)
     runner.set_plan(list(decoded.waypoints), trajectory.rows(), trajectory.limits)
     compute: list[float] = []
+    refusals: list[str] = []
+
+    def say(message: str) -> None:  # the replanner's words: the refusals are kept
+        if "refused" in message and len(refusals) < MAX_REFUSALS_KEPT:
+            refusals.append(replanner.last_error or message)
+
     replanner = Replanner(
         runner,
         request,
         lambda req, _now: LocalFetch(rig, req, compute),
         len(scenario.gates),
         scenario.laps,
-        say=lambda _message: None,
+        say=say,
         scenario=scenario,
     )
     metrics = MissionMetrics(scenario)
@@ -163,6 +175,6 @@ def drive_mission(
         at_goal=runner.at_goal,
         battery=None if runner.battery_watch is None else runner.battery_watch.summary(),
         effort=None if runner.effort_watch is None else runner.effort_watch.summary(),
-        replan={**log, "replan_compute_s": compute},
+        replan={**log, "replan_compute_s": compute, "replan_refusals": refusals},
         events=list(runner.world.applied),
     )

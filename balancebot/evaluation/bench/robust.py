@@ -231,6 +231,7 @@ def run_job(job: RobustJob) -> dict:
         "replan_took_s": result.replan["replan_took_s"],
         "replan_compute_s": result.replan["replan_compute_s"],
         "replan_reasons": result.replan["replan_reasons"],
+        "replan_refusals": result.replan["replan_refusals"],
         "events": result.events,
         "undisturbed_time_s": None if undisturbed is None else undisturbed.mission_time_s,
         "time_lost_s": None,
