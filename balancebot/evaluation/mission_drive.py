@@ -33,7 +33,7 @@ class LocalFetch:
     """A replan answered in this process, ready :data:`REPLAN_LATENCY_S` after it was asked."""
 
     def __init__(self, rig, request: dict, log: list[float]) -> None:
-        from balancebot.errors import BalanceBotError
+        from balancebot.errors import BalanceBotError, ErrorCode
         from balancebot.interface import plan_request as wire
         from balancebot.planner_service.mission.replan import plan_from_state
         from balancebot.planner_service.service import intake
@@ -46,6 +46,10 @@ class LocalFetch:
             self.plan = plan_from_state(scenario, options, **decoded.replan_args()).to_json()
         except BalanceBotError as exc:
             self.error = exc
+        except Exception as exc:  # the service answers INTERNAL to its own faults, as here
+            self.error = BalanceBotError.of(
+                ErrorCode.INTERNAL, f"internal error: {type(exc).__name__}: {exc}", None
+            )
         log.append(time.perf_counter() - began)
         self.ready_at = rig.t + REPLAN_LATENCY_S
         self.rig = rig
