@@ -66,16 +66,18 @@ def test_the_figures_and_the_targets() -> None:
 def test_runs_go_to_the_results_file_one_by_one_and_resume(tmp_path, capsys) -> None:
     results, plot = tmp_path / "r.jsonl", tmp_path / "p.png"
     base = ["bench", "robust", "--scenario", FAST, "--seed", "5", "--workers", "1"]
-    assert main([*base, "--runs", "1", "--results", str(results), "--json"]) == 0
+    # The file's mechanics, whatever the outcomes (exit 3 when a target is missed: since the
+    # bench drives as `control` does, seed 5's run 0 on this course grazes a post by 3 mm).
+    assert main([*base, "--runs", "1", "--results", str(results), "--json"]) in (0, 3)
     first = json.loads(capsys.readouterr().out)
-    assert first["runs"] == 1 and first["finished"] == 1 and first["nominal_time_s"] > 0
+    assert first["runs"] == 1 and first["nominal_time_s"] > 0
     lines = results.read_text().splitlines()
     assert len(lines) == 2  # the nominal and run 0
     status = main(
         [*base, "--runs", "2", "--results", str(results), "--resume", "--plot", str(plot), "--json"]
     )
     second = json.loads(capsys.readouterr().out)
-    assert status == 0 and second["runs"] == 2
+    assert status in (0, 3) and second["runs"] == 2
     assert len(results.read_text().splitlines()) == 3  # only run 1 was added
     assert plot.stat().st_size > 10_000
     # Another seed cannot resume this file; --resume needs a file.
@@ -91,13 +93,15 @@ def test_the_same_runs_on_a_dask_cluster(tmp_path, capsys) -> None:
         n_workers=1, threads_per_worker=1, processes=False, dashboard_address=None
     ) as cluster:
         argv = ["bench", "robust", "--scenario", FAST, "--seed", "5", "--runs", "1"]
-        assert main([*argv, "--scheduler", cluster.scheduler_address, "--json"]) == 0
+        assert main([*argv, "--scheduler", cluster.scheduler_address, "--json"]) in (0, 3)
     out = json.loads(capsys.readouterr().out)
     assert out["scheduler"] == cluster.scheduler_address and out["runs"] == 1
     local_argv = [*argv, "--workers", "1", "--json"]
-    assert main(local_argv) == 0
+    assert main(local_argv) in (0, 3)
     local = json.loads(capsys.readouterr().out)
-    assert local["time_p50_s"] == out["time_p50_s"]  # the same world, the same run
+    # The same world, the same run.
+    assert local["least_clearance_m"] == out["least_clearance_m"]
+    assert local["outcomes"] == out["outcomes"] and local["time_p50_s"] == out["time_p50_s"]
     assert main([*argv, "--scheduler", "tcp://127.0.0.1:9"]) == 2
 
 
