@@ -331,15 +331,53 @@ def test_only_the_authorised_identities_move_the_robot(net, who, key, allowed):
         ("operator", True),
         ("teleop", False),
         ("viewer", False),
-        ("mocap", False),
+        ("mocap", True),  # its tracked obstacles (balancebot mocap --obstacle)
         ("service", False),
     ],
 )
-def test_only_the_operator_changes_the_arena(net, who, allowed):
+def test_only_the_operator_and_the_capture_bridge_change_the_arena(net, who, allowed):
     payload = send(net.sessions[who], ARENA, f"{who}-arena")
     net.settle(who)
     net.drain("controller")
     assert (payload in net.inbox["controller", ARENA].payloads) is allowed
+
+
+def test_only_the_service_and_the_controller_answer_the_arena_state(net):
+    # NS/arena/state (docs/interface.md, Arena updates): a late joiner takes the newest arena
+    # it is told of, so only the processes that follow the arena may tell; the operator and
+    # the viewers may ask, the others not even that.
+    key = f"{NS}/arena/state"
+    answering = ("controller", "service", "teleop", "operator", "viewer", "mocap")
+    queryables = [
+        net.sessions[who].declare_queryable(
+            key, lambda q, who=who: q.reply(key, json.dumps({"by": who}).encode())
+        )
+        for who in answering
+    ]
+    try:
+        for who in answering:
+            net.settle(who)
+
+        def answers(who: str) -> list[str]:
+            replies = net.sessions[who].get(
+                key,
+                target=zenoh.QueryTarget.ALL,
+                consolidation=zenoh.ConsolidationMode.NONE,
+                timeout=2.0,
+            )
+            by = [json.loads(r.ok.payload.to_bytes()).get("by") for r in replies if r.ok]
+            return sorted(b for b in by if b is not None and b != who)
+
+        for who in ("viewer", "operator"):
+            deadline, got = time.monotonic() + WAIT_S, []
+            while len(got) < 2 and time.monotonic() < deadline:
+                got = answers(who)
+            assert got == ["controller", "service"], who
+        for who in ("teleop", "mocap"):
+            assert answers(who) == [], who
+    finally:
+        for queryable in queryables:
+            queryable.undeclare()
 
 
 def test_nobody_but_the_controller_hears_the_robot_commands(net, home, router):
