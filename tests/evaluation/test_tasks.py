@@ -149,6 +149,17 @@ def test_short_line_is_straight_and_stops_at_the_end():
     assert result.duration_s < 3.0 / 1.0 + 2.0
 
 
+def test_odometry_does_not_take_the_lean_for_motion():
+    # Speeding up to 1 m/s and braking the body leans by a quarter radian: the encoders, which
+    # count the wheels against the body, read r x pitch less than was rolled (11 mm here) until
+    # the odometry adds the lean back (odometry.py). What is left is the 0.5 % wheel mismatch.
+    result = run_line(TaskOptions(tracker="pursuit", speed=1.0), length=1.5)
+    trace = result.drive.rig.trace
+    assert np.max(np.abs(trace.array("truth")[:, 3])) > 0.2
+    error = np.hypot(*(trace.array("truth")[:, :2] - trace.array("odometry")[:, :2]).T)
+    assert np.max(error) < 0.004
+
+
 def test_one_lap_of_the_gates_without_contact():
     from balancebot.scenario.loader import load_scenario
 
@@ -171,6 +182,21 @@ def test_one_lap_of_the_gates_without_contact():
         "duration_s",
         "realtime_factor",
     }
+
+
+def test_a_lap_of_tight_gates_without_contact():
+    # 7.5 mm a side: the plan slows where the room is small, the tracker steers its error out
+    # at low speed too, and the odometry no longer takes the lean for motion. It touched by
+    # 9 cm (the monitor cut the speed under the tracker, which cut the bends into the posts).
+    from balancebot.scenario.loader import load_scenario
+
+    scenario = replace(load_scenario("tight-gates"), laps=1)
+    plan, margin = plan_gates(scenario)
+    result = run_gates(TaskOptions(tracker="trajectory"), scenario, plan, margin)
+    assert result.laps_completed == 1 and not result.fell
+    assert result.min_clearance_m > 0.0
+    assert result.ok
+    assert result.duration_s <= 1.05 * result.planned_time_s
 
 
 def cli_json(capsys, argv) -> dict:
