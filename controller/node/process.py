@@ -85,9 +85,7 @@ def run_controller(
     rig = make_rig(setup.plant, scenario, options)
     # After RobotPlant: importing rcpy installs handlers of its own.
     stop = stop_on_signals(rig)
-    runner = MissionRunner(
-        rig, options, manual=setup.manual, guard=MissionGuard(scenario, setup.guard)
-    )
+    runner = make_runner(rig, scenario, options, setup)
     metrics = make_metrics(setup.plant, scenario, runner)
     if options.world is not None and setup.plant != "robot":
         from balancebot.controller.sim.world import WorldEvents
@@ -189,6 +187,22 @@ def make_rig(plant_name: str, scenario: Scenario, options: TaskOptions):
         record=False,
         estimator=FusedPose(),  # odometry alone until NS/robot/mocap brings poses
         controller=options.controller,
+    )
+
+
+def make_runner(rig, scenario: Scenario, options: TaskOptions, setup: NodeSetup) -> MissionRunner:
+    """The mission runner of ``rig``. Its drive limits are the controller's own model's, the
+    report's robot (:func:`balancebot.model.limits.derive_limits`), as on the board: a world
+    file's robot is the simulator's truth, which the controller cannot know (with it, a replan
+    timed for the nominal robot was refused as beyond a heavier world's limits)."""
+    from balancebot.model.limits import derive_limits
+
+    return MissionRunner(
+        rig,
+        options,
+        manual=setup.manual,
+        guard=MissionGuard(scenario, setup.guard),
+        limits=derive_limits(),
     )
 
 
