@@ -41,6 +41,9 @@ class Course:
     crossings: tuple[tuple[int, int, int], ...]
     junctions: tuple[int, ...]
     spaces: object
+    clearance_m: float = 0.0
+    """The planning clearance the course keeps (the plan's ``clearance_m``), m: the room the
+    tracker needs, which a replan's connector keeps from the obstacles added to the world."""
     memo: dict = field(default_factory=dict, repr=False)
     """What replans of this course derive from it alone and reuse (keyed by what it is of:
     :mod:`.replan`'s waypoints of each stretch between two crossings)."""
@@ -69,7 +72,7 @@ def shaped_course(world: Scenario, options: PlanOptions, limits: DriveLimits) ->
     parts = route_parts(route.legs)
     kept = route.plan.extra.get("clearance_m", 0.0)
     shaped = shaping.shape_route(route.scenario, parts, route.spaces, limits, kept)
-    course = _course(world, shaped, parts.count, Spaces(world))
+    course = replace(_course(world, shaped, parts.count, Spaces(world)), clearance_m=kept)
     _CACHE[key] = course
     while len(_CACHE) > CACHE_SIZE:
         _CACHE.popitem(last=False)

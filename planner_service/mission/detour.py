@@ -15,17 +15,19 @@ from __future__ import annotations
 import numpy as np
 
 from balancebot.errors import BalanceBotError, ErrorCode
+from balancebot.geometry.cspace import ConfigurationSpace
 from balancebot.geometry.gates import make_gate
 from balancebot.interface.plan import Waypoint
 from balancebot.planner_service.mission import postprocess
 from balancebot.planner_service.mission.course import check_start
+from balancebot.planner_service.mission.tracking_room import NO_ROOM
 
 
-def detour(world, options, course, state, progress, limits, from_state):
+def detour(world, options, course, state, progress, limits, from_state, room=NO_ROOM):
     """``(trajectory, waypoints, what it did)`` of the detour from ``state`` (at rest);
-    ``from_state`` is the replan's rejoin (:func:`.replan.from_state`)."""
+    ``from_state`` is the replan's rejoin (:func:`.replan.from_state`); the detour and that
+    rejoin keep ``room`` from the added obstacles (:mod:`.tracking_room`)."""
     from balancebot.interface.trajectory import concat
-    from balancebot.planner_service.mission.planner import make_leg_planner
     from balancebot.planner_service.mission.replan import (
         REST_SPEED_MPS,
         RobotState,
@@ -46,10 +48,8 @@ def detour(world, options, course, state, progress, limits, from_state):
     else:
         target, kind, gate = world.goal.xy, "goal", None
     start = (float(state.x), float(state.y))
-    planner = make_leg_planner(world, options)
-    raw = planner.plan_leg(start, tuple(target), closed, options.time_limit_s).points
-    points = postprocess.postprocess([start, *raw[1:-1], tuple(target)], space.segment_free)
-    if not space.path_free(points):
+    points = _led(world, options, closed, space, start, tuple(target), room)
+    if not space.path_free(points) or not room.keeps(_dense(points)):
         raise BalanceBotError.of(
             ErrorCode.NO_VALID_PATH,
             f"no detour from ({state.x:.3f}, {state.y:.3f}) passes the exact collision check",
@@ -66,9 +66,49 @@ def detour(world, options, course, state, progress, limits, from_state):
         return lead, waypoints, {"kind": "detour", "detour_m": _length(points)}
     heading = float(lead.rows()[-1, 3])
     at_gate = RobotState(float(target[0]), float(target[1]), heading, 0.0)
-    rest, more, how = from_state(world, course, at_gate, progress, limits)
+    rest, more, how = from_state(world, course, at_gate, progress, limits, room)
     traj = concat([lead, rest])
     return traj, waypoints + list(more[1:]), {**how, "kind": "detour", "detour_m": _length(points)}
+
+
+ROOM_SLACK_M = 1e-3
+"""How much less than the robot has where it stands a detour's widened footprint takes, m (so
+its start is free in the widened world)."""
+
+
+def _led(world, options, closed, space, start, target, room) -> list:
+    """The leg planner's polyline from ``start`` to ``target``, planned (and shortcut) for the
+    footprint widened by the room the detour keeps (``room.margin_m``, or as little as the
+    robot has where it stands); for the true footprint when the widened one finds no way."""
+    from balancebot.planner_service.mission.clearance import widened
+    from balancebot.planner_service.mission.planner import make_leg_planner
+
+    wide = min(room.needed(start), space.clearance(*start) - ROOM_SLACK_M)
+    worlds = [widened(world, wide), world] if wide > 0.0 else [world]
+    for k, each in enumerate(worlds):
+        free = space if each is world else ConfigurationSpace(each).with_closed_gates(closed)
+        try:
+            planner = make_leg_planner(each, options)
+            raw = planner.plan_leg(start, target, closed, options.time_limit_s).points
+        except BalanceBotError as exc:
+            if k + 1 < len(worlds) and exc.code in _WIDE_REFUSALS:
+                continue
+            raise
+        return postprocess.postprocess([start, *raw[1:-1], target], free.segment_free)
+    raise AssertionError("unreachable")
+
+
+_WIDE_REFUSALS = frozenset(
+    {ErrorCode.NO_VALID_PATH, ErrorCode.START_OCCUPIED, ErrorCode.GOAL_OCCUPIED}
+)
+"""Refusals of the widened footprint after which the true one is tried."""
+
+
+def _dense(points) -> np.ndarray:
+    """``points`` with a point about every centimetre (for the room's check)."""
+    from balancebot.planner_service.trajectory.path import densify
+
+    return densify(np.asarray(points, dtype=float), 0.01)
 
 
 def _length(points) -> float:

@@ -58,6 +58,7 @@ from balancebot.planner_service.mission.course import (
     tangent_at,
 )
 from balancebot.planner_service.mission.postprocess import polyline_length
+from balancebot.planner_service.mission.tracking_room import NO_ROOM, TrackingRoom
 from balancebot.scenario.model import Obstacle, Scenario
 
 REST_SPEED_MPS = 0.05
@@ -81,6 +82,9 @@ course's own braking speeds take over."""
 ENTRY_SLACK = 0.01
 """A join whose entry speed is within this fraction of the robot's takes it whole: the search
 stops there (farther joins that might gain the last percent cost a replan its tail)."""
+AWAY_TURNS_RAD = (0.5, -0.5, 1.0, -1.0)
+"""Headings off the chord, rad, a robot at rest before an added obstacle may also leave along
+(the connector bows round the obstacle, keeping the tracker's room)."""
 HEADING_SLACK_RAD = 0.15
 """A robot heading this close to the course's tangent may start along the tangent, rad (the
 tracker takes the difference out)."""
@@ -113,14 +117,19 @@ def plan_from_state(
     world = replace(scenario, obstacles=scenario.obstacles + tuple(obstacles))
     progress = _normalised(world, progress)
     course = shaped_course(world, options, limits)
+    # The added obstacles were not there when the robot's plan was made: a connector keeps the
+    # course's clearance from them (the tracker's room), as the course itself does.
+    room = TrackingRoom(tuple(obstacles), world.robot.radius, course.clearance_m)
     try:
-        traj, waypoints, how = from_state(world, course, state, progress, limits)
+        traj, waypoints, how = from_state(world, course, state, progress, limits, room)
     except BalanceBotError as exc:
         if exc.code != ErrorCode.NO_VALID_PATH:
             raise
         from balancebot.planner_service.mission.detour import detour
 
-        traj, waypoints, how = detour(world, options, course, state, progress, limits, from_state)
+        traj, waypoints, how = detour(
+            world, options, course, state, progress, limits, from_state, room
+        )
     plan = Plan(
         planner=options.planner,
         scenario=scenario.name,
@@ -141,13 +150,21 @@ def plan_from_state(
     return replace(plan, planning_time_s=time.perf_counter() - began)
 
 
-def from_state(world: Scenario, course: Course, state: RobotState, progress: Progress, limits):
-    """The rejoin from ``state``: ``(trajectory, waypoints, what it did)``; BalanceBotError
-    (``START_*``, ``NO_VALID_PATH``) when refused."""
+def from_state(
+    world: Scenario,
+    course: Course,
+    state: RobotState,
+    progress: Progress,
+    limits,
+    room: TrackingRoom = NO_ROOM,
+):
+    """The rejoin from ``state``: ``(trajectory, waypoints, what it did)``, its connector
+    keeping ``room`` from the added obstacles; BalanceBotError (``START_*``,
+    ``NO_VALID_PATH``) when refused."""
     lo, hi = _window(course, world, progress)
     space = _space(course, world, progress, state, lo, hi)
     check_start(world, space, state)
-    traj, _, start = _rejoin(course, world, progress, space, state, lo, hi, limits)
+    traj, _, start = _rejoin(course, world, progress, space, state, lo, hi, limits, room)
     how = {
         "kind": "rejoin",
         "rejoin_m": float(start["rejoin_m"]),
@@ -231,9 +248,10 @@ def _free(space: ConfigurationSpace, xy: np.ndarray) -> bool:
     return all(space.segment_free(tuple(xy[i]), tuple(xy[i + 1])) for i in near)
 
 
-def _rejoin(course, world, progress, space, state, lo, hi, limits):
+def _rejoin(course, world, progress, space, state, lo, hi, limits, room=NO_ROOM):
     """The rejoin that can be driven fastest from the robot's speed (the nearest of those
-    that take it whole): ``(trajectory, connector, info)``. A join comes before the next
+    that take it whole) whose connector keeps ``room`` (:mod:`.tracking_room`):
+    ``(trajectory, connector, info)``. A join comes before the next
     gate's crossing, or after it when the connector itself passes the gate (straight through
     its posts, in its direction: a robot close to the gate)."""
     xy = course.xy
@@ -272,6 +290,13 @@ def _rejoin(course, world, progress, space, state, lo, hi, limits):
             # Beside a post the course leaves no room to turn: start along the course itself.
             curves.append(offset_rejoin(xy, near, j, p0, along))
         curves += [bezier(p0, h0, pj, tj, f * chord) for f in TANGENT_FACTORS]
+        if not moving and room.obstacles:
+            # At rest before an added obstacle the robot may turn away from it first: the
+            # curve bows round it instead of grazing it on the chord.
+            curves += [
+                bezier(p0, _turned(h0, a), pj, tj, TANGENT_FACTORS[0] * chord)
+                for a in AWAY_TURNS_RAD
+            ]
         for curve in curves:
             # The next gate's bar only forbids crossing its line early or the wrong way: with
             # the crossing checked, the connector is checked with that gate open.
@@ -284,7 +309,7 @@ def _rejoin(course, world, progress, space, state, lo, hi, limits):
             # Only a faster entry can win: the exact collision check (the dearest) comes last.
             if best is not None and entry <= best[0] + 1e-9:
                 continue
-            if not _free(through, curve):
+            if not room.keeps(curve) or not _free(through, curve):
                 continue
             best = (entry, curve, j, crossing)
             if entry >= whole:
@@ -322,6 +347,12 @@ def _rejoin(course, world, progress, space, state, lo, hi, limits):
         "crossing": None if crossing is None else (crossing, gate.name),
     }
     return traj, curve, info
+
+
+def _turned(h: np.ndarray, a: float) -> np.ndarray:
+    """Unit ``h`` turned by ``a`` rad."""
+    c, s = math.cos(a), math.sin(a)
+    return np.array([c * h[0] - s * h[1], s * h[0] + c * h[1]])
 
 
 def _entry_bound(course: Course, curve: np.ndarray, j: int, limits: DriveLimits) -> float:
