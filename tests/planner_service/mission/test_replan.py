@@ -308,3 +308,34 @@ def test_a_robot_at_the_courses_end_gets_a_plan_or_a_refusal_never_a_crash():
             assert refused.code == ErrorCode.NO_VALID_PATH
         else:
             assert _crossed(plan) == []
+
+
+@pytest.mark.parametrize("when", [0.3, 0.6])
+def test_a_replan_from_a_stop_before_an_added_disk_keeps_the_courses_margin_from_it(task4, when):
+    # The controller stops 5 cm (along the path) short of the first point where an obstacle
+    # put down on the path blocks it, and asks from rest. The connector from there was checked
+    # against the bare footprint only and ran tangent to the disk: driven with the tracker's
+    # error it touched. It keeps the course's clearance from the disk, or, from a robot
+    # already nearer than that, comes no nearer than the robot is.
+    scenario, traj = task4
+    rows, r = traj.rows(), scenario.robot.radius
+    k = round(when * traj.duration_s / traj.dt_s)
+    ahead = rows[k + round(1.0 / traj.dt_s)]
+    disk = CircleObstacle((float(ahead[1]), float(ahead[2])), 0.04)
+
+    def gaps(xy):
+        return np.hypot(xy[:, 0] - disk.center[0], xy[:, 1] - disk.center[1]) - disk.radius - r
+
+    xy = rows[k:, 1:3]
+    s = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(xy, axis=0).T))])
+    blocked = s[int(np.argmax(gaps(xy) <= 0.0))]
+    stop = rows[k + int(np.searchsorted(s, blocked - 0.05))]
+    progress = _progress_at(scenario, traj, stop[0])
+    state = RobotState(float(stop[1]), float(stop[2]), float(stop[3]), 0.0)
+    plan = plan_from_state(scenario, TIME, state, progress, (disk,))
+    margin = plan_mission(scenario, TIME).extra["clearance_m"]
+    assert margin > 0.0
+    path = from_wire(plan.extra["trajectory"]).rows()[:, 1:3]
+    kept = gaps(path)
+    assert kept[0] > 0.0
+    assert kept.min() >= min(margin, kept[0]) - 2e-3
