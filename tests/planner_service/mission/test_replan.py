@@ -310,13 +310,26 @@ def test_a_robot_at_the_courses_end_gets_a_plan_or_a_refusal_never_a_crash():
             assert _crossed(plan) == []
 
 
-@pytest.mark.parametrize("when", [0.3, 0.6])
-def test_a_replan_from_a_stop_before_an_added_disk_keeps_the_courses_margin_from_it(task4, when):
+@pytest.mark.parametrize(("when", "detour"), [(0.3, False), (0.6, False), (0.3, True)])
+def test_a_replan_from_a_stop_before_an_added_disk_keeps_the_courses_margin_from_it(
+    task4, when, detour, monkeypatch
+):
     # The controller stops 5 cm (along the path) short of the first point where an obstacle
     # put down on the path blocks it, and asks from rest. The connector from there was checked
     # against the bare footprint only and ran tangent to the disk: driven with the tracker's
     # error it touched. It keeps the course's clearance from the disk, or, from a robot
-    # already nearer than that, comes no nearer than the robot is.
+    # already nearer than that, comes no nearer than the robot is; so does a detour (forced
+    # here: the first rejoin asked fails), whose legs were planned for the bare footprint.
+    if detour:
+        real, calls = replan._rejoin, []
+
+        def first_fails(*args):
+            calls.append(1)
+            if len(calls) == 1:
+                raise BalanceBotError.of(ErrorCode.NO_VALID_PATH, "forced", "state")
+            return real(*args)
+
+        monkeypatch.setattr(replan, "_rejoin", first_fails)
     scenario, traj = task4
     rows, r = traj.rows(), scenario.robot.radius
     k = round(when * traj.duration_s / traj.dt_s)
@@ -333,6 +346,7 @@ def test_a_replan_from_a_stop_before_an_added_disk_keeps_the_courses_margin_from
     progress = _progress_at(scenario, traj, stop[0])
     state = RobotState(float(stop[1]), float(stop[2]), float(stop[3]), 0.0)
     plan = plan_from_state(scenario, TIME, state, progress, (disk,))
+    assert plan.extra["replan"]["kind"] == ("detour" if detour else "rejoin")
     margin = plan_mission(scenario, TIME).extra["clearance_m"]
     assert margin > 0.0
     path = from_wire(plan.extra["trajectory"]).rows()[:, 1:3]
