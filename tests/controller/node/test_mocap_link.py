@@ -90,6 +90,10 @@ def test_the_stand_in_publishes_the_truth_and_the_link_hears_it_in_simulated_tim
     faults = MocapFaults(dropout_every_s=0.0, outlier_probability=0.0)
     link = MocapLink(controller, ns, simulated=True, standin=MocapStandIn(faults, seed=1))
     try:
+        # Readiness: the viewer's subscriber hears the controller's session before the 100
+        # samples go out (published earlier, they would be lost, not late).
+        wait_for(lambda: controller.put(mocap_key(ns), b"probe") or len(heard) > 0)
+        heard.clear()
         rig = SimpleNamespace(t=0.0, truth=None, estimator=Estimator())
         for k in range(100):
             rig.t = 3.0 + 0.01 * k
