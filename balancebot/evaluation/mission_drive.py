@@ -15,7 +15,6 @@ reach the battery and effort watches.
 from __future__ import annotations
 
 import json
-import time
 from dataclasses import dataclass, field
 
 from balancebot.controller.mission.options import TaskOptions
@@ -27,39 +26,6 @@ MAX_REFUSALS_KEPT = 5
 """Replan refusals a run keeps (their codes and messages), the first ones."""
 SETTLE_BUDGET_S = 30.0
 """Robot seconds allowed beyond three times the plan's duration before the run is cut off."""
-
-
-class LocalFetch:
-    """A replan answered in this process, ready :data:`REPLAN_LATENCY_S` after it was asked."""
-
-    def __init__(self, rig, request: dict, log: list[float]) -> None:
-        from balancebot.errors import BalanceBotError, ErrorCode
-        from balancebot.interface import plan_request as wire
-        from balancebot.planner_service.mission.replan import plan_from_state
-        from balancebot.planner_service.service import intake
-
-        began = time.perf_counter()
-        self.plan, self.error = None, None
-        try:
-            decoded = wire.decode_request(json.dumps(request).encode())
-            scenario, options = intake.resolve(decoded)
-            self.plan = plan_from_state(scenario, options, **decoded.replan_args()).to_json()
-        except BalanceBotError as exc:
-            self.error = exc
-        except Exception as exc:  # the service answers INTERNAL to its own faults, as here
-            self.error = BalanceBotError.of(
-                ErrorCode.INTERNAL, f"internal error: {type(exc).__name__}: {exc}", None
-            )
-        log.append(time.perf_counter() - began)
-        self.ready_at = rig.t + REPLAN_LATENCY_S
-        self.rig = rig
-
-    def poll(self, _now: float):
-        if self.rig.t < self.ready_at - 1e-9:
-            return None
-        if self.error is not None:
-            raise self.error
-        return self.plan
 
 
 @dataclass
@@ -124,6 +90,7 @@ def drive_mission(
     from balancebot.interface.plan_check import decode_plan
 
     plan = plan if plan is not None else timed_plan(request)
+    from balancebot.evaluation.replan_drive import LocalFetch
     from balancebot.model.limits import derive_limits
 
     rig = make_rig(options.plant, scenario, options)
@@ -142,7 +109,7 @@ def drive_mission(
     replanner = Replanner(
         runner,
         request,
-        lambda req, _now: LocalFetch(rig, req, compute),
+        lambda req, _now: LocalFetch(rig, req, compute, REPLAN_LATENCY_S),
         len(scenario.gates),
         scenario.laps,
         say=say,

@@ -25,7 +25,7 @@ from balancebot.controller.mission.runner import MissionRunner, MissionState
 from balancebot.controller.node.process import make_rig
 from balancebot.controller.sim.mocap import MocapFaults
 from balancebot.controller.sim.world import WorldEvents
-from balancebot.errors import BalanceBotError
+from balancebot.errors import BalanceBotError, ErrorCode
 from balancebot.evaluation.gates_task import PLAN_MARGIN
 from balancebot.interface import plan_request as wire
 from balancebot.interface.plan_check import decode_plan
@@ -36,25 +36,37 @@ from balancebot.scenario.world import World
 
 
 class LocalFetch:
-    """A replan answered in process, ready once its planning's wall time has passed in robot
-    time (the lockstep of a replan through the chain)."""
+    """A replan answered in process by the planner's own ``plan_from_state``. It is ready once
+    ``latency_s`` of robot time has passed since it was asked, or, with None, once as much
+    robot time has passed as its planning took in wall time (the lockstep of a replan through
+    the chain). The planning's wall time is appended to ``log`` if one is given; a fault of the
+    planner's own is answered ``INTERNAL``, as the service answers it."""
 
-    def __init__(self, rig, request: dict) -> None:
+    def __init__(
+        self, rig, request: dict, log: list[float] | None = None, latency_s: float | None = None
+    ) -> None:
         from balancebot.planner_service.mission.replan import plan_from_state
 
-        decoded = wire.decode_request(json.dumps(request).encode())
-        scenario, options = intake.resolve(decoded)
         began = time.perf_counter()
         self.plan, self.error = None, None
         try:
+            decoded = wire.decode_request(json.dumps(request).encode())
+            scenario, options = intake.resolve(decoded)
             self.plan = plan_from_state(scenario, options, **decoded.replan_args()).to_json()
         except BalanceBotError as exc:
             self.error = exc
-        self.ready_at = rig.t + (time.perf_counter() - began)
+        except Exception as exc:  # the service answers INTERNAL to its own faults, as here
+            self.error = BalanceBotError.of(
+                ErrorCode.INTERNAL, f"internal error: {type(exc).__name__}: {exc}", None
+            )
+        took = time.perf_counter() - began
+        if log is not None:
+            log.append(took)
+        self.ready_at = rig.t + (took if latency_s is None else latency_s)
         self.rig = rig
 
     def poll(self, _now: float):
-        if self.rig.t < self.ready_at:
+        if self.rig.t < self.ready_at - 1e-9:
             return None
         if self.error is not None:
             raise self.error
