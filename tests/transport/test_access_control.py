@@ -108,7 +108,7 @@ class Net:
         ("teleop", TELEMETRY): ["controller"],
         ("viewer", TELEMETRY): ["controller"],
         ("viewer", PLAN): ["controller"],
-        ("controller", ARENA): ["operator"],
+        ("controller", ARENA): ["operator", "mocap"],
     }
 
     def __init__(self, sessions: dict[str, zenoh.Session]):
