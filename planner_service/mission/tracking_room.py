@@ -12,10 +12,11 @@ a few centimetres short of the obstacle), come no nearer than the robot is.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
-import shapely
 
+from balancebot.planner_service.trajectory.obstacles import Obstacles
 from balancebot.scenario.model import CircleObstacle
 
 SLACK_M = 2e-3
@@ -32,22 +33,20 @@ class TrackingRoom:
     radius: float
     margin_m: float
 
+    @cached_property
+    def _bodies(self) -> Obstacles:
+        """The added obstacles as one distance field, built once per replan."""
+        circles = [(*o.center, o.radius) for o in self.obstacles if isinstance(o, CircleObstacle)]
+        polygons = [o.vertices for o in self.obstacles if not isinstance(o, CircleObstacle)]
+        return Obstacles.build(circles, (), polygons)
+
     def gaps(self, xy) -> np.ndarray:
         """Per point of ``xy`` ((n, 2) m), the footprint's distance to the nearest added
-        obstacle, m (infinite with none)."""
+        obstacle, m (infinite with none; negative inside one)."""
         xy = np.asarray(xy, dtype=float).reshape(-1, 2)
         if not self.obstacles or len(xy) == 0:
             return np.full(len(xy), np.inf)
-        shapes, reach = [], []
-        for o in self.obstacles:
-            if isinstance(o, CircleObstacle):
-                shapes.append(shapely.Point(*o.center))
-                reach.append(o.radius)
-            else:
-                shapes.append(shapely.Polygon(o.vertices))
-                reach.append(0.0)
-        d = shapely.distance(shapely.points(xy)[:, None], np.array(shapes)[None, :])
-        return (d - np.asarray(reach)[None, :]).min(axis=1) - self.radius
+        return self._bodies.distance(xy)[0] - self.radius
 
     def needed(self, start) -> float:
         """The room a path from ``start`` ((x, y) m) keeps: the margin, or as little as the
